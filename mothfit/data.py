@@ -1,0 +1,270 @@
+"""Reading the published moth flight data (and the synthetic data set in the same format).
+
+A data folder holds ``forest.mat`` (struct ``forest`` with fields ``x``, ``y``, ``r``: tree
+centres and radii in metres) and one ``moth-N-speed-2.mat`` per moth (struct ``n_data``
+with a cell array ``data`` of fog trials, each a struct array with one element per 60 Hz
+sample; see ``docs/data.md``).  A trial may also be stored as a scalar struct whose fields
+are column vectors (the compact layout the synthetic data set uses); both read the same.
+
+The frames returned here are plain pandas frames with documented columns.
+
+``rows`` (one row per retained 60 Hz sample, file order):
+
+=========  ====================================================================
+moth       moth id (int)
+trial      global trial index, 0-based, in file order (int)
+fog_min    lower edge of the trial's fog band
+fog_max    upper edge of the trial's fog band: the visibility distance F (m)
+t          POSIX time stamp (s)
+x, y       position in the forest (m)
+heading    atan2(head_y, head_x) (rad, in (-pi, pi])
+control    -yaw_control: the control u of the MDP (section 3)
+torque     yaw_torque
+=========  ====================================================================
+
+``forest``: columns ``x``, ``y``, ``r`` (m), one row per tree.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import scipy.io
+
+from ._io import InputError
+from .grid import Grid
+
+__all__ = [
+    "TRIAL_FIELDS",
+    "ROW_COLUMNS",
+    "Dataset",
+    "load_forest",
+    "load_moth",
+    "load_dataset",
+    "moth_files",
+    "fingerprint",
+    "real_data_dir",
+]
+
+#: Fields each trial must carry (others, such as ``seq`` or ``datetime``, are ignored).
+TRIAL_FIELDS: tuple[str, ...] = (
+    "fog_min", "fog_max", "t", "pos_x", "pos_y", "head_x", "head_y", "yaw_torque", "yaw_control",
+)
+#: Columns of :attr:`Dataset.rows`.
+ROW_COLUMNS: tuple[str, ...] = (
+    "moth", "trial", "fog_min", "fog_max", "t", "x", "y", "heading", "control", "torque",
+)
+#: Columns whose NaN drops a row (section 3: position, heading, control, fog, torque).
+_NAN_COLUMNS: tuple[str, ...] = ("x", "y", "heading", "control", "fog_max", "torque")
+
+_MOTH_FILE = re.compile(r"^moth-(\d+)-speed-2\.mat$")
+
+
+def real_data_dir() -> Path:
+    """Where the published data sits beside a checkout: ``../shared/moth_navigation/raw``."""
+    return Path(__file__).resolve().parents[2] / "shared" / "moth_navigation" / "raw"
+
+
+def _loadmat(path: Path, var: str) -> np.ndarray:
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    try:
+        mat = scipy.io.loadmat(path)
+    except Exception as exc:  # scipy raises several types for a corrupt file
+        raise InputError(f"{path}: not a readable MATLAB file ({exc})") from exc
+    if var not in mat:
+        found = ", ".join(k for k in mat if not k.startswith("__")) or "none"
+        raise InputError(f"{path}: missing variable '{var}' (found: {found})")
+    return mat[var]
+
+
+def _struct_field(struct: np.ndarray, name: str, path: Path, where: str) -> np.ndarray:
+    names = struct.dtype.names or ()
+    if name not in names:
+        raise InputError(f"{path}: {where} has no field '{name}' (fields: {', '.join(names) or 'none'})")
+    return struct[name]
+
+
+def _numeric(values, path: Path, where: str) -> np.ndarray:
+    """Flatten a MATLAB field (matrix, or object array of 1x1 matrices) to float64."""
+    a = np.asarray(values)
+    if a.dtype == object:
+        parts = [np.ravel(np.asarray(v)) for v in a.ravel()]
+        sizes = {p.size for p in parts}
+        if sizes - {1}:
+            raise InputError(
+                f"{path}: {where} must hold one number per sample; found elements of sizes "
+                f"{sorted(sizes)}"
+            )
+        a = np.concatenate(parts) if parts else np.zeros(0)
+    if not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
+        raise InputError(f"{path}: {where} is not numeric (dtype {a.dtype})")
+    return np.ravel(a).astype(float)
+
+
+def load_forest(path: str | Path) -> pd.DataFrame:
+    """Read ``forest.mat`` into a frame with columns ``x``, ``y``, ``r`` (m).
+
+    Raises
+    ------
+    InputError
+        The file is missing or unreadable, a field is missing or non-numeric, the fields
+        differ in length, a value is not finite or a radius is not positive.
+    """
+    path = Path(path)
+    forest = _loadmat(path, "forest")
+    if forest.dtype.names is None or forest.size != 1:
+        raise InputError(f"{path}: 'forest' must be a 1x1 struct with fields x, y, r")
+    cols = {k: _numeric(_struct_field(forest, k, path, "forest")[0, 0] if forest.ndim == 2
+                        else _struct_field(forest, k, path, "forest").item(), path, f"forest.{k}")
+            for k in ("x", "y", "r")}
+    n = {k: v.size for k, v in cols.items()}
+    if len(set(n.values())) != 1:
+        raise InputError(f"{path}: forest.x, forest.y, forest.r differ in length ({n})")
+    for k, v in cols.items():
+        if not np.isfinite(v).all():
+            raise InputError(f"{path}: forest.{k} holds non-finite values")
+    if (cols["r"] <= 0).any():
+        raise InputError(f"{path}: forest.r must be > 0 (found {cols['r'].min()})")
+    return pd.DataFrame(cols)
+
+
+def _trial_columns(trial: np.ndarray, path: Path, where: str) -> dict[str, np.ndarray]:
+    if trial.dtype.names is None:
+        raise InputError(f"{path}: {where} is not a struct array")
+    if trial.size == 1 and np.asarray(_struct_field(trial, "pos_x", path, where).item()).size > 1:
+        # compact layout: a scalar struct whose fields are column vectors
+        cols = {f: _numeric(_struct_field(trial, f, path, where).item(), path, f"{where}.{f}")
+                for f in TRIAL_FIELDS}
+    else:
+        cols = {f: _numeric(_struct_field(trial, f, path, where), path, f"{where}.{f}")
+                for f in TRIAL_FIELDS}
+    n = {f: v.size for f, v in cols.items()}
+    if len(set(n.values())) != 1:
+        raise InputError(f"{path}: {where} fields differ in length ({n})")
+    return cols
+
+
+def load_moth(path: str | Path) -> tuple[int, list[dict[str, np.ndarray]]]:
+    """Read one ``moth-N-speed-2.mat``: the moth id and a list of trials (dict of columns)."""
+    path = Path(path)
+    n_data = _loadmat(path, "n_data")
+    if n_data.dtype.names is None or n_data.size != 1:
+        raise InputError(f"{path}: 'n_data' must be a 1x1 struct")
+    ids = _numeric(_struct_field(n_data, "id", path, "n_data").item(), path, "n_data.id")
+    if ids.size != 1:
+        raise InputError(f"{path}: n_data.id must be one number (found {ids.size})")
+    data = _struct_field(n_data, "data", path, "n_data").item()
+    if not isinstance(data, np.ndarray) or data.dtype != object:
+        raise InputError(f"{path}: n_data.data must be a cell array of trials")
+    trials = [_trial_columns(tr, path, f"n_data.data{{{k + 1}}}") for k, tr in enumerate(data.ravel())]
+    if not trials:
+        raise InputError(f"{path}: n_data.data holds no trials")
+    return int(ids[0]), trials
+
+
+def moth_files(data_dir: str | Path) -> list[Path]:
+    """The ``moth-N-speed-2.mat`` files of a folder, by moth number."""
+    data_dir = Path(data_dir)
+    if not data_dir.is_dir():
+        raise InputError(f"{data_dir}: no such data folder")
+    files = [p for p in data_dir.iterdir() if _MOTH_FILE.match(p.name)]
+    if not files:
+        raise InputError(f"{data_dir}: no moth-N-speed-2.mat files")
+    return sorted(files, key=lambda p: int(_MOTH_FILE.match(p.name).group(1)))
+
+
+def fingerprint(data_dir: str | Path) -> str:
+    """SHA-256 (hex, first 16 digits) of a data folder's forest and moth files."""
+    data_dir = Path(data_dir)
+    h = hashlib.sha256()
+    for p in [data_dir / "forest.mat", *moth_files(data_dir)]:
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A data folder read into frames.
+
+    Attributes
+    ----------
+    rows : DataFrame
+        Retained 60 Hz rows, columns :data:`ROW_COLUMNS` (see the module docstring).
+    forest : DataFrame
+        Trees, columns ``x``, ``y``, ``r``.
+    grid : Grid
+        The state-space grid over all trajectory positions (NaN rows included) and trees.
+    n_raw : int
+        Rows read before dropping.
+    n_dropped : int
+        Rows dropped for a NaN in position, heading, control, fog or torque.
+    data_dir : str
+    fingerprint : str
+    """
+
+    rows: pd.DataFrame = field(repr=False)
+    forest: pd.DataFrame = field(repr=False)
+    grid: Grid
+    n_raw: int
+    n_dropped: int
+    data_dir: str
+    fingerprint: str
+
+    @property
+    def n_trials(self) -> int:
+        return int(self.rows["trial"].max()) + 1 if len(self.rows) else 0
+
+
+def load_dataset(data_dir: str | Path) -> Dataset:
+    """Read a data folder (``forest.mat`` and ``moth-N-speed-2.mat``) into a :class:`Dataset`.
+
+    Reading is memoized per folder and file modification times, so repeated calls in one
+    process are free; the frames returned are copies.
+    """
+    data_dir = Path(data_dir).resolve()
+    files = moth_files(data_dir)
+    key = tuple((str(p), p.stat().st_mtime_ns) for p in [data_dir / "forest.mat", *files]
+                if p.exists())
+    ds = _load_dataset_cached(str(data_dir), key)
+    return Dataset(ds.rows.copy(), ds.forest.copy(), ds.grid, ds.n_raw, ds.n_dropped,
+                   ds.data_dir, ds.fingerprint)
+
+
+@lru_cache(maxsize=4)
+def _load_dataset_cached(data_dir: str, _key: tuple) -> Dataset:
+    root = Path(data_dir)
+    forest = load_forest(root / "forest.mat")
+    parts: list[pd.DataFrame] = []
+    trial_index = 0
+    for path in moth_files(root):
+        moth, trials = load_moth(path)
+        for cols in trials:
+            n = cols["pos_x"].size
+            parts.append(pd.DataFrame({
+                "moth": np.full(n, moth, dtype=np.int64),
+                "trial": np.full(n, trial_index, dtype=np.int64),
+                "fog_min": cols["fog_min"],
+                "fog_max": cols["fog_max"],
+                "t": cols["t"],
+                "x": cols["pos_x"],
+                "y": cols["pos_y"],
+                "heading": np.arctan2(cols["head_y"], cols["head_x"]),
+                "control": -cols["yaw_control"],
+                "torque": cols["yaw_torque"],
+            }))
+            trial_index += 1
+    allrows = pd.concat(parts, ignore_index=True)
+    grid = Grid.from_points([allrows["x"].to_numpy(), forest["x"].to_numpy()],
+                            [allrows["y"].to_numpy(), forest["y"].to_numpy()])
+    keep = ~allrows[list(_NAN_COLUMNS)].isna().any(axis=1).to_numpy()
+    rows = allrows.loc[keep].reset_index(drop=True)
+    return Dataset(rows, forest, grid, int(len(allrows)), int((~keep).sum()), str(root),
+                   fingerprint(root))
