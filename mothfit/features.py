@@ -137,6 +137,7 @@ EQ4_EPS: float = 1e-9
 ENERGY_LOGISTIC_SLOPE: float = 3.0 / (np.pi / 2)
 #: Energy: width sigma of the Gaussian profile exp(-a^2 / sigma^2), sigma = pi/3.
 ENERGY_GAUSS_WIDTH: float = np.pi / 3
+_SERIAL_MAX: int = 64
 _THRESHOLD_OF = {"OSD(0)": 0.0, "OSD(0.1)": 0.1, "OSD(0.5)": 0.5}
 _NEEDS_OF = {"OF"}
 _NEEDS_NEXT = {"OF(Eq4)"}
@@ -352,10 +353,13 @@ def _geometry(forest, grid, cx, cy, hk, fog, want_of, want_next):
     osd = np.zeros((n, N_ACTIONS))
     of = np.zeros((n, N_ACTIONS))
     nxt = np.zeros((n, N_ACTIONS))
-    if n:
-        vis.states_kernel(px, py, nbx, nby, np.ascontiguousarray(fog), hk, *idx.args(), a_rows,
-                          np.ascontiguousarray(vis.OSD_WIDTHS), ent.kstart, ent.j, ent.d, ent.kp,
-                          ent.p, STRAIGHT_ACTION, want_of, want_next, osd, of, nxt)
+    args = (px, py, nbx, nby, np.ascontiguousarray(fog), hk, *idx.args(), a_rows,
+            np.ascontiguousarray(vis.OSD_WIDTHS), ent.kstart, ent.j, ent.d, ent.kp, ent.p,
+            STRAIGHT_ACTION, want_of, want_next, osd, of, nxt)
+    if n > _SERIAL_MAX:  # thread start-up costs more than a few states
+        vis.states_kernel(*args)
+    elif n:
+        vis.states_range(0, n, *args)
     return osd, of, nxt
 
 

@@ -406,58 +406,68 @@ def _store32(v):
     return f
 
 
-@nb.njit(parallel=True, cache=True)
-def states_kernel(px, py, nbx_pos, nby_pos, fog, hk, tx, ty, tr, start, x0, y0, size, nbx, nby,
-                  reach, a_rows, widths, kstart, ej, ed, ekp, ep, straight, want_of, want_next,
-                  osd_out, of_out, next_out):
-    """OSD, OF and the expected next OSD (straight flight) of n single states.
+@nb.njit(cache=True)
+def states_range(i0, i1, px, py, nbx_pos, nby_pos, fog, hk, tx, ty, tr, start, x0, y0, size, nbx,
+                 nby, reach, a_rows, widths, kstart, ej, ed, ekp, ep, straight, want_of, want_next,
+                 osd_out, of_out, next_out):
+    """OSD, OF and the expected next OSD (straight flight) of states i0..i1-1 (serial).
 
     ``osd_out``, ``of_out`` and ``next_out`` (n, 19) float64 must be zero on entry. The
     neighbour positions ``nbx_pos``/``nby_pos`` (n, 4) are the centres of the E, N, W, S
     cells. ``(kstart, ej, ed, ekp, ep)`` list the kernel's nonzero entries by heading bin.
     """
-    n = px.shape[0]
     cap = 2 * tx.shape[0] + 2
+    lo = np.empty(cap)
+    hi = np.empty(cap)
+    tlo = np.empty(cap)
+    thi = np.empty(cap)
+    c0 = np.empty(N_CIRCLE_BINS)
+    cn = np.empty((4, N_CIRCLE_BINS))
+    sq = np.empty(N_CIRCLE_BINS)
+    dist = np.empty((4, N_CIRCLE_BINS))
+    have = np.zeros((4, N_CIRCLE_BINS), dtype=np.bool_)
+    row = np.empty(widths.shape[0])
+    for i in range(i0, i1):
+        k = hk[i]
+        na = _arcs(px[i], py[i], fog[i], tx, ty, tr, start, x0, y0, size, nbx, nby, reach,
+                   lo, hi, tlo, thi)
+        _osd_row(lo, hi, na, a_rows[k], widths, osd_out[i])
+        if not (want_of or want_next):
+            continue
+        _circle_bins(lo, hi, na, c0)
+        for d in range(4):
+            nd = _arcs(nbx_pos[i, d], nby_pos[i, d], fog[i], tx, ty, tr, start, x0, y0, size,
+                       nbx, nby, reach, lo, hi, tlo, thi)
+            _circle_bins(lo, hi, nd, cn[d])
+            if want_next:
+                for e in range(kstart[k], kstart[k + 1]):
+                    if ej[e] == straight and ed[e] == d:
+                        _osd_row(lo, hi, nd, a_rows[ekp[e]], widths, row)
+                        for j in range(row.shape[0]):
+                            next_out[i, j] += ep[e] * row[j]
+        if want_of:
+            have[:, :] = False
+            for e in range(kstart[k], kstart[k + 1]):
+                d = ed[e]
+                kp = ekp[e]
+                if not have[d, kp]:
+                    _window_sq(cn[d], c0, (kp - k) % N_CIRCLE_BINS, sq)
+                    dist[d, kp] = np.sqrt(sq[k])
+                    have[d, kp] = True
+                of_out[i, ej[e]] += ep[e] * dist[d, kp]
+
+
+@nb.njit(parallel=True, cache=True)
+def states_kernel(px, py, nbx_pos, nby_pos, fog, hk, tx, ty, tr, start, x0, y0, size, nbx, nby,
+                  reach, a_rows, widths, kstart, ej, ed, ekp, ep, straight, want_of, want_next,
+                  osd_out, of_out, next_out):
+    """:func:`states_range` over all states, chunks of states in parallel."""
+    n = px.shape[0]
     n_chunks = (n + _CHUNK - 1) // _CHUNK
     for ch in nb.prange(n_chunks):
-        lo = np.empty(cap)
-        hi = np.empty(cap)
-        tlo = np.empty(cap)
-        thi = np.empty(cap)
-        c0 = np.empty(N_CIRCLE_BINS)
-        cn = np.empty((4, N_CIRCLE_BINS))
-        sq = np.empty(N_CIRCLE_BINS)
-        dist = np.empty((4, N_CIRCLE_BINS))
-        have = np.zeros((4, N_CIRCLE_BINS), dtype=np.bool_)
-        row = np.empty(widths.shape[0])
-        for i in range(ch * _CHUNK, min(n, (ch + 1) * _CHUNK)):
-            k = hk[i]
-            na = _arcs(px[i], py[i], fog[i], tx, ty, tr, start, x0, y0, size, nbx, nby, reach,
-                       lo, hi, tlo, thi)
-            _osd_row(lo, hi, na, a_rows[k], widths, osd_out[i])
-            if not (want_of or want_next):
-                continue
-            _circle_bins(lo, hi, na, c0)
-            for d in range(4):
-                nd = _arcs(nbx_pos[i, d], nby_pos[i, d], fog[i], tx, ty, tr, start, x0, y0, size,
-                           nbx, nby, reach, lo, hi, tlo, thi)
-                _circle_bins(lo, hi, nd, cn[d])
-                if want_next:
-                    for e in range(kstart[k], kstart[k + 1]):
-                        if ej[e] == straight and ed[e] == d:
-                            _osd_row(lo, hi, nd, a_rows[ekp[e]], widths, row)
-                            for j in range(row.shape[0]):
-                                next_out[i, j] += ep[e] * row[j]
-            if want_of:
-                have[:, :] = False
-                for e in range(kstart[k], kstart[k + 1]):
-                    d = ed[e]
-                    kp = ekp[e]
-                    if not have[d, kp]:
-                        _window_sq(cn[d], c0, (kp - k) % N_CIRCLE_BINS, sq)
-                        dist[d, kp] = np.sqrt(sq[k])
-                        have[d, kp] = True
-                    of_out[i, ej[e]] += ep[e] * dist[d, kp]
+        states_range(ch * _CHUNK, min(n, (ch + 1) * _CHUNK), px, py, nbx_pos, nby_pos, fog, hk,
+                     tx, ty, tr, start, x0, y0, size, nbx, nby, reach, a_rows, widths, kstart,
+                     ej, ed, ekp, ep, straight, want_of, want_next, osd_out, of_out, next_out)
 
 
 @nb.njit(parallel=True, cache=True)
