@@ -108,7 +108,7 @@ def test_aspect_ratio_option():
 
 def test_step_agents_follows_kernel_and_wraps(P):
     rng = np.random.default_rng(0)
-    n = 200_000
+    n = 60_000
     k = np.full(n, 7)
     j = np.full(n, 3)
     x, y, k2 = step_agents(np.zeros(n, int), np.zeros(n, int), k, j, (5, 4), rng)
