@@ -1,0 +1,128 @@
+"""The reduced chain of Eq. (11), its stationary distribution and the full MDP chain."""
+
+import numpy as np
+import pandas as pd
+import pytest
+import scipy.sparse as sp
+
+from mothfit._io import InputError
+from mothfit.evaluate import (
+    PolicyFeatures,
+    action_frequencies,
+    damped_iteration,
+    eval_headings,
+    evaluate_policy,
+    full_chain,
+    full_chain_average_reward,
+    reduced_chain,
+    stationary_distribution,
+)
+from mothfit.features import DEFAULT_FEATURES, Standardization, state_space_table
+from mothfit.grid import Grid
+from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel
+from mothfit.policy import policy
+from mothfit.reward import RewardConfig, reward_map
+
+MOTH = np.array([0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546])
+STD = Standardization(DEFAULT_FEATURES, (0.5, 0.5, 0.5, 0.9, 4.5, 0.5), (1.0, 1.0, 1.0, 0.5, 3.5, 0.3))
+
+
+def periodic_forest(nx, ny, tree=(0.4, 0.3, 0.08), reach=8.6):
+    """One tile of nx x ny cells of a periodic forest with one tree, its copies within reach."""
+    side = 0.23
+    grid = Grid(0.0, nx * side, 0.0, ny * side, nx, ny)
+    w, h = nx * side, ny * side
+    ax, ay = int(np.ceil(reach / w)) + 1, int(np.ceil(reach / h)) + 1
+    ii, jj = np.meshgrid(np.arange(-ax, ax + 1), np.arange(-ay, ay + 1), indexing="ij")
+    x, y = tree[0] + w * ii.ravel(), tree[1] + h * jj.ravel()
+    keep = (x > -reach) & (x < w + reach) & (y > -reach) & (y < h + reach)
+    forest = pd.DataFrame({"x": x[keep], "y": y[keep], "r": np.full(int(keep.sum()), tree[2])})
+    base = pd.DataFrame({"x": [tree[0]], "y": [tree[1]], "r": [tree[2]]})
+    return grid, forest, base
+
+
+@pytest.fixture(scope="module", params=[(7, 5), (6, 4)], ids=["odd", "even"])
+def world(request):
+    nx, ny = request.param
+    grid, forest, base = periodic_forest(nx, ny)
+    table = state_space_table(forest, grid, headings=eval_headings() if nx == 6 else None)
+    pf = PolicyFeatures.compile(table, DEFAULT_FEATURES, STD)
+    R = reward_map(base, grid, RewardConfig(periodic=True))
+    w = action_frequencies(np.random.default_rng(0).integers(3, 17, 500))
+    return grid, table, pf, R, w
+
+
+def test_action_frequencies_symmetric():
+    f = action_frequencies([0, 0, 1, 18])
+    np.testing.assert_allclose(f, f[::-1])
+    assert f.sum() == pytest.approx(1.0)
+    assert f[0] == pytest.approx((0.5 + 0.25) / 2)
+    with pytest.raises(InputError):
+        action_frequencies([19])
+
+
+def test_reduced_chain_matches_eq11_by_hand(world):
+    grid, table, pf, R, w = world
+    T = reduced_chain(pf, MOTH, w)
+    assert isinstance(T, sp.csr_matrix) and T.shape == (grid.n_cells,) * 2
+    np.testing.assert_allclose(np.asarray(T.sum(axis=1)).ravel(), 1.0, atol=1e-12)
+    assert (np.diff(T.indptr) == 4).all()
+    P = transition_kernel()
+    std = STD
+    for c in (0, 7, grid.n_cells - 1):
+        cx, cy = divmod(c, grid.n_y)
+        probs = np.zeros(4)
+        for h in eval_headings():
+            for up in range(19):
+                raw = table.features(DEFAULT_FEATURES, [cx], [cy], [h], [up])
+                mu = policy(std.apply(raw), MOTH)[0]
+                probs += w[up] * mu @ P[h].sum(axis=2) / 8
+        dense = T[c].toarray().ravel()
+        for d in range(4):
+            nb = ((cx + MOVE_DX[d]) % grid.n_x) * grid.n_y + (cy + MOVE_DY[d]) % grid.n_y
+            assert dense[nb] == pytest.approx(probs[d], abs=1e-12)
+
+
+def test_stationary_distribution_is_invariant(world):
+    grid, table, pf, R, w = world
+    T = reduced_chain(pf, MOTH, w)
+    pi, res = stationary_distribution(T)
+    assert np.abs(pi @ T - pi).sum() < 1e-10
+    assert res < 1e-10
+    assert pi.sum() == pytest.approx(1.0, abs=1e-14)
+    assert (pi > 0).all()
+
+
+def test_damped_iteration_is_the_published_recursion(world):
+    grid, table, pf, R, w = world
+    T = reduced_chain(pf, MOTH, w)
+    p0 = np.full(grid.n_cells, 1.0 / grid.n_cells)
+    p = p0.copy()
+    Td = T.toarray()
+    for _ in range(25):
+        p = 0.01 * p + 0.99 * Td.T @ p
+    np.testing.assert_allclose(damped_iteration(T, p0, n_steps=25), p, atol=1e-15)
+    ev = evaluate_policy(pf, MOTH, R, w)
+    assert ev.exact == pytest.approx(float(R.ravel() @ ev.pi.ravel()))
+    assert np.isfinite(ev.damped) and -0.1 <= ev.exact <= 1
+
+
+def test_full_chain_stochastic_and_close_to_reduced(world):
+    grid, table, pf, R, w = world
+    if table.headings is not None:
+        pytest.skip("the full chain needs all 72 headings")
+    T = full_chain(pf, MOTH)
+    np.testing.assert_allclose(np.asarray(T.sum(axis=1)).ravel(), 1.0, atol=1e-12)
+    J, pi, info = full_chain_average_reward(pf, MOTH, R)
+    assert info["residual"] < 1e-10
+    assert pi.sum() == pytest.approx(1.0)
+    # the reduced chain approximates the MDP's average reward (it averages headings away)
+    assert abs(J - evaluate_policy(pf, MOTH, R, w, damped=False).exact) < 0.05
+
+
+def test_unknown_feature_and_mismatched_standardization_refused(world):
+    grid, table, pf, R, w = world
+    with pytest.raises(InputError, match="cannot be computed"):
+        PolicyFeatures.compile(table, ("OSD", "Sparkle"), STD.select(["OSD", "OF"]))
+    with pytest.raises(InputError, match="standardization is for features"):
+        PolicyFeatures.compile(table, DEFAULT_FEATURES, STD.select(list(DEFAULT_FEATURES[::-1])))
