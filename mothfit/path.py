@@ -188,7 +188,8 @@ def _path_results(df, lambdas, solver, theta0, show_progress, desc):
         if fast and lam >= lmax:
             # screening: theta = 0 satisfies the KKT conditions exactly (lambda_max rule)
             theta = np.zeros(df.n_features)
-        res = slv.solve(df, L1(lam), theta)
+        # BFGS starts every lambda at theta = 0 as the paper's S1 Text; Clarabel takes no start
+        res = slv.solve(df, L1(lam), theta if fast else None)
         out.append(res)
         theta = np.array(res.theta)
     return out, lmax
