@@ -638,13 +638,15 @@ def state_space_table(
     nudge = dtype == np.dtype(np.float32)
     vis.table_circle_osd(cx, cy, off, nx, ny, float(fog), *idx.args(), vis.osd_lower_edges(hk),
                          np.ascontiguousarray(vis.OSD_WIDTHS), nudge, circle, osd)
-    # kernel entries of the selected headings, in the order states_kernel adds them
+    # kernel entries of the selected headings, grouped by (heading, action) in the order
+    # states_range adds them
     sel = [np.arange(ent.kstart[k], ent.kstart[k + 1]) for k in hk]
-    hstart = np.zeros(hk.size + 1, dtype=np.int64)
-    np.cumsum([s.size for s in sel], out=hstart[1:])
     take = np.concatenate(sel)
+    h_of = np.repeat(np.arange(hk.size), [t.size for t in sel])
+    group = h_of * N_ACTIONS + ent.j[take]  # non-decreasing: entries are sorted by (k, j)
+    jstart = np.searchsorted(group, np.arange(hk.size * N_ACTIONS + 1)).astype(np.int64)
     of = np.empty_like(osd)
-    vis.table_of(circle, off, nx, ny, bool(wrap), ent.pair_d, ent.pair_s, hk, hstart,
-                 ent.j[take], ent.slot[take], ent.p[take], nudge, of)
+    vis.table_of(circle, off, nx, ny, bool(wrap), ent.pair_d, ent.pair_s, hk, jstart,
+                 ent.slot[take], ent.p[take], nudge, of)
     del circle
     return StateSpaceTable(osd, of, None if headings is None else hk, grid, float(fog), bool(wrap))

@@ -306,21 +306,22 @@ def _osd_row(lo, hi, n, a_row, widths, out):
 
 
 @nb.njit(cache=True)
-def _window_sq(cn, c, s, out):
-    """``out[k] = ||view(cn, k + s) - view(c, k)||^2`` for every heading bin k.
+def _window_sq(cn, c, s, out, e, suf, pre):
+    """``out[k] = ||view(cn, k + s) - view(c, k)||^2`` for every heading bin k (0 <= s < 72).
 
     The view of heading k is the window ``C[k - 18 .. k + 17]`` (mod 72). Each window is a
     suffix of one aligned 36-block plus a prefix of the next, so every value is a sum of
     non-negative terms (no cancellation: exact to rounding, zero when the views agree).
+    ``e``, ``suf`` and ``pre`` are scratch arrays of 72.
     """
     nb_ = N_CIRCLE_BINS
     half = N_VIEW_BINS
-    e = np.empty(nb_)
-    for m in range(nb_):
-        dlt = cn[(m + s) % nb_] - c[m]
+    for m in range(nb_ - s):
+        dlt = cn[m + s] - c[m]
         e[m] = dlt * dlt
-    suf = np.empty(nb_)
-    pre = np.empty(nb_)
+    for m in range(nb_ - s, nb_):
+        dlt = cn[m + s - nb_] - c[m]
+        e[m] = dlt * dlt
     for blk in range(2):
         b0 = blk * half
         acc = 0.0
@@ -331,12 +332,61 @@ def _window_sq(cn, c, s, out):
         for m in range(b0, b0 + half):
             acc = acc + e[m]
             pre[m] = acc
+    q = half // 2  # heading k's window starts at m0 = k - 18 (mod 72)
     for k in range(nb_):
-        m0 = (k - half // 2) % nb_
-        if m0 % half == 0:
+        m0 = k - q if k >= q else k - q + nb_
+        if m0 == 0 or m0 == half:
             out[k] = suf[m0]
+        elif m0 < half:
+            out[k] = suf[m0] + pre[m0 + half - 1]
         else:
-            out[k] = suf[m0] + pre[(m0 + half - 1) % nb_]
+            out[k] = suf[m0] + pre[m0 - half - 1]
+
+
+@nb.njit(cache=True)
+def _window_sq_pairs(cns, c, pair_d, pair_s, E, SUF, PRE, out_t):
+    """:func:`_window_sq` for every (move, shift) pair at once, then the square root.
+
+    ``cns`` (4, 72) are the neighbour cells' bin coverages, ``out_t[k, q]`` gets
+    ``||view(neighbour pair_d[q], k + pair_s[q]) - view(c, k)||``. The arithmetic of each
+    pair is that of :func:`_window_sq` (same operations, same order); laying pairs along the
+    inner axis lets the running sums vectorize across pairs. ``E``, ``SUF``, ``PRE`` are
+    (72, n_pairs) scratch arrays.
+    """
+    nb_ = N_CIRCLE_BINS
+    half = N_VIEW_BINS
+    n_pairs = pair_d.shape[0]
+    for q in range(n_pairs):
+        cn = cns[pair_d[q]]
+        s = pair_s[q]
+        for m in range(nb_ - s):
+            dlt = cn[m + s] - c[m]
+            E[m, q] = dlt * dlt
+        for m in range(nb_ - s, nb_):
+            dlt = cn[m + s - nb_] - c[m]
+            E[m, q] = dlt * dlt
+    for blk in range(2):
+        b0 = blk * half
+        last = b0 + half - 1
+        for q in range(n_pairs):
+            SUF[last, q] = E[last, q] + 0.0
+            PRE[b0, q] = 0.0 + E[b0, q]
+        for m in range(last - 1, b0 - 1, -1):
+            for q in range(n_pairs):
+                SUF[m, q] = E[m, q] + SUF[m + 1, q]
+        for m in range(b0 + 1, b0 + half):
+            for q in range(n_pairs):
+                PRE[m, q] = PRE[m - 1, q] + E[m, q]
+    qh = half // 2
+    for k in range(nb_):
+        m0 = k - qh if k >= qh else k - qh + nb_
+        if m0 == 0 or m0 == half:
+            for q in range(n_pairs):
+                out_t[k, q] = np.sqrt(SUF[m0, q])
+        else:
+            m1 = m0 + half - 1 if m0 < half else m0 - half - 1
+            for q in range(n_pairs):
+                out_t[k, q] = np.sqrt(SUF[m0, q] + PRE[m1, q])
 
 
 # --------------------------------------------------------------------------- python API
@@ -427,6 +477,9 @@ def states_range(i0, i1, px, py, nbx_pos, nby_pos, fog, hk, tx, ty, tr, start, x
     dist = np.empty((4, N_CIRCLE_BINS))
     have = np.zeros((4, N_CIRCLE_BINS), dtype=np.bool_)
     row = np.empty(widths.shape[0])
+    e1 = np.empty(N_CIRCLE_BINS)
+    e2 = np.empty(N_CIRCLE_BINS)
+    e3 = np.empty(N_CIRCLE_BINS)
     for i in range(i0, i1):
         k = hk[i]
         na = _arcs(px[i], py[i], fog[i], tx, ty, tr, start, x0, y0, size, nbx, nby, reach,
@@ -451,7 +504,7 @@ def states_range(i0, i1, px, py, nbx_pos, nby_pos, fog, hk, tx, ty, tr, start, x
                 d = ed[e]
                 kp = ekp[e]
                 if not have[d, kp]:
-                    _window_sq(cn[d], c0, (kp - k) % N_CIRCLE_BINS, sq)
+                    _window_sq(cn[d], c0, (kp - k) % N_CIRCLE_BINS, sq, e1, e2, e3)
                     dist[d, kp] = np.sqrt(sq[k])
                     have[d, kp] = True
                 of_out[i, ej[e]] += ep[e] * dist[d, kp]
@@ -509,14 +562,15 @@ def table_circle_osd(cx, cy, off, nx, ny, fog, tx, ty, tr, start, x0, y0, size, 
 
 
 @nb.njit(parallel=True, cache=True)
-def table_of(circle, off, nx, ny, wrap, pair_d, pair_s, headings, hstart, ej, eslot, ep, nudge,
+def table_of(circle, off, nx, ny, wrap, pair_d, pair_s, headings, jstart, eslot, ep, nudge,
              of_out):
     """Phase 2 of the state-space table: OF of every interior cell, heading and action.
 
-    ``(pair_d, pair_s)`` list the (move, heading shift) pairs the kernel uses; for heading
-    ``headings[h]`` the kernel entries are ``hstart[h]:hstart[h + 1]`` with action ``ej``,
-    pair slot ``eslot`` and probability ``ep``, in the same order as :func:`states_kernel`
-    adds them (so both paths give bit-identical float64 sums).
+    ``(pair_d, pair_s)`` list the (move, heading shift) pairs the kernel uses; for the h-th
+    computed heading ``headings[h]`` and action j the kernel entries are
+    ``jstart[h * 19 + j]:jstart[h * 19 + j + 1]`` with pair slot ``eslot`` and probability
+    ``ep``, in the order :func:`states_range` adds them (so both paths give bit-identical
+    float64 sums).
     """
     n_pairs = pair_d.shape[0]
     nh = headings.shape[0]
@@ -524,28 +578,29 @@ def table_of(circle, off, nx, ny, wrap, pair_d, pair_s, headings, hstart, ej, es
     mdx = (1, 0, -1, 0)
     mdy = (0, 1, 0, -1)
     for qx in nb.prange(nx):
-        dist = np.empty((n_pairs, N_CIRCLE_BINS))
-        acc = np.empty(nw)
+        dist_t = np.empty((N_CIRCLE_BINS, n_pairs))
+        E = np.empty((N_CIRCLE_BINS, n_pairs))
+        SUF = np.empty((N_CIRCLE_BINS, n_pairs))
+        PRE = np.empty((N_CIRCLE_BINS, n_pairs))
+        cns = np.empty((4, N_CIRCLE_BINS))
         for qy in range(ny):
             c0 = circle[qx + off, qy + off]
-            for q in range(n_pairs):
-                d = pair_d[q]
+            for d in range(4):
                 if wrap:
                     ux = (qx + mdx[d]) % nx
                     uy = (qy + mdy[d]) % ny
                 else:
                     ux = qx + off + mdx[d]
                     uy = qy + off + mdy[d]
-                _window_sq(circle[ux, uy], c0, pair_s[q], dist[q])
-                for k in range(N_CIRCLE_BINS):
-                    dist[q, k] = np.sqrt(dist[q, k])
+                cns[d] = circle[ux, uy]
+            _window_sq_pairs(cns, c0, pair_d, pair_s, E, SUF, PRE, dist_t)
             for h in range(nh):
-                k = headings[h]
-                acc[:] = 0.0
-                for e in range(hstart[h], hstart[h + 1]):
-                    acc[ej[e]] += ep[e] * dist[eslot[e], k]
+                row = dist_t[headings[h]]
                 for j in range(nw):
+                    acc = 0.0
+                    for e in range(jstart[h * nw + j], jstart[h * nw + j + 1]):
+                        acc += ep[e] * row[eslot[e]]
                     if nudge:
-                        of_out[qx, qy, h, j] = np.float32(acc[j])
+                        of_out[qx, qy, h, j] = np.float32(acc)
                     else:
-                        of_out[qx, qy, h, j] = acc[j]
+                        of_out[qx, qy, h, j] = acc

@@ -9,6 +9,7 @@ transition kernel. It is the oracle of the tests and the baseline of
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from scipy.integrate import quad
@@ -23,12 +24,16 @@ EDGES = np.sort(np.concatenate([-np.logspace(-3, math.log10(math.pi / 2), 10),
 
 
 def seen_union(trees, px, py, w, fog):
-    """Union of the seen tree intervals relative to heading w; None when inside a tree."""
+    """Union of the seen tree intervals relative to heading w; None when inside a tree.
+
+    ``trees`` is an (n, 3) array of x, y, r; distances are computed for all trees at once,
+    the rest is a loop over the trees within the fog.
+    """
+    d_all = np.hypot(trees[:, 0] - px, trees[:, 1] - py)
     intervals = []
-    for tx, ty, r in trees:
-        d = math.hypot(tx - px, ty - py)
-        if not d < fog:
-            continue
+    for t in np.flatnonzero(d_all < fog):
+        tx, ty, r = trees[t]
+        d = d_all[t]
         if d <= r:
             return None
         if not d < r / math.sin(DW / 20):
@@ -101,6 +106,7 @@ def next_osd_straight(trees, grid, cx, cy, k, fog):
     return out
 
 
+@lru_cache(maxsize=None)
 def energy(profile):
     f = {"Energy(linear)": lambda a: abs(a) / (math.pi / 2),
          "Energy(logistic)": lambda a: 2 * (1 / (1 + math.exp(-3 * abs(a) / (math.pi / 2))) - 0.5),
@@ -112,7 +118,7 @@ def energy(profile):
 
 def features(forest, grid, cx, cy, k, prev, fog, names, wrap=False):
     """Raw features (19, p) of one state, from the definitions."""
-    trees = list(zip(forest["x"], forest["y"], forest["r"]))
+    trees = forest[["x", "y", "r"]].to_numpy(dtype=float)
     px, py = float(grid.centre_x(cx)), float(grid.centre_y(cy))
     V = osd(trees, px, py, k, fog)
     cols = []
