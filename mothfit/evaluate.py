@@ -154,6 +154,32 @@ class PolicyFeatures:
     def p(self) -> int:
         return len(self.names)
 
+    @staticmethod
+    def check_names(names, src: str = "theta") -> tuple[list, list]:
+        """Feature codes and thresholds of ``names``; InputError for a name not supported."""
+        names = tuple(str(n) for n in names)
+        if not names:
+            raise InputError(f"{src}: no features")
+        kinds, thr = [], []
+        for n in names:
+            m = _THRESHOLD.match(n)
+            if n == "OSD":
+                kinds.append(KIND_OSD); thr.append(0.0)
+            elif m:
+                kinds.append(KIND_OSD_THRESHOLD); thr.append(float(m.group(1)))
+            elif n == "OF":
+                kinds.append(KIND_OF); thr.append(0.0)
+            elif n == "History":
+                kinds.append(KIND_HISTORY); thr.append(0.0)
+            elif n == "Energy":
+                kinds.append(KIND_ENERGY); thr.append(0.0)
+            else:
+                raise InputError(
+                    f"{src}: feature {n!r} cannot be computed by the refiner; supported: "
+                    f"{', '.join(PolicyFeatures.SUPPORTED)}"
+                )
+        return kinds, thr
+
     @classmethod
     def compile(cls, table, names, standardization, grid: Grid | None = None,
                 check_states: int = 64, seed: int = 0) -> "PolicyFeatures":
@@ -179,26 +205,7 @@ class PolicyFeatures:
             names, or compiled features that disagree with the feature library.
         """
         names = tuple(str(n) for n in names)
-        if not names:
-            raise InputError("theta has no features")
-        kinds, thr = [], []
-        for n in names:
-            m = _THRESHOLD.match(n)
-            if n == "OSD":
-                kinds.append(KIND_OSD); thr.append(0.0)
-            elif m:
-                kinds.append(KIND_OSD_THRESHOLD); thr.append(float(m.group(1)))
-            elif n == "OF":
-                kinds.append(KIND_OF); thr.append(0.0)
-            elif n == "History":
-                kinds.append(KIND_HISTORY); thr.append(0.0)
-            elif n == "Energy":
-                kinds.append(KIND_ENERGY); thr.append(0.0)
-            else:
-                raise InputError(
-                    f"feature {n!r} cannot be computed by the refiner; supported: "
-                    f"{', '.join(cls.SUPPORTED)}"
-                )
+        kinds, thr = cls.check_names(names)
         std_names = getattr(standardization, "names", None)
         if std_names is not None and tuple(std_names) != names:
             raise InputError(
