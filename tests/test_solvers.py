@@ -114,8 +114,10 @@ def test_non_convergence_warns(df):
 
 def test_clarabel_failure_names_lambda_and_status(df):
     slv = Clarabel(max_iter=2)
-    with pytest.raises(ClarabelError, match=r"lambda=0\.01.*status"):
-        slv.solve(df, L1(0.01))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # CVXPY's "may be inaccurate"
+        with pytest.raises(ClarabelError, match=r"lambda=0\.01.*status"):
+            slv.solve(df, L1(0.01))
 
 
 @pytest.mark.realdata
