@@ -236,9 +236,8 @@ def _arcs(px, py, fog, tx, ty, tr, start, x0, y0, size, nbx, nby, reach, lo, hi,
 
 
 @nb.njit(cache=True)
-def _part(lo, hi, n, a, b):
-    """Measure of [a, b] (0 <= a <= b <= 2 pi) covered by the first n sorted disjoint arcs."""
-    # first arc ending after a (the his are sorted because the arcs are disjoint)
+def _first_after(hi, n, a):
+    """Index of the first arc ending after a (the arcs are disjoint, so hi is sorted)."""
     left = 0
     right = n
     while left < right:
@@ -247,8 +246,17 @@ def _part(lo, hi, n, a, b):
             left = mid + 1
         else:
             right = mid
+    return left
+
+
+@nb.njit(cache=True)
+def _part(lo, hi, n, a, b):
+    """Measure of [a, b] (0 <= a <= b <= 2 pi) covered by the first n sorted disjoint arcs;
+    -1.0 when one arc covers all of [a, b]."""
+    i = _first_after(hi, n, a)
+    if i < n and lo[i] <= a and hi[i] >= b:
+        return -1.0
     s = 0.0
-    i = left
     while i < n and lo[i] < b:
         top = hi[i] if hi[i] < b else b
         bot = lo[i] if lo[i] > a else a
@@ -260,12 +268,21 @@ def _part(lo, hi, n, a, b):
 
 @nb.njit(cache=True)
 def _coverage(lo, hi, n, a, width):
-    """Covered fraction of the interval [a, a + width] (0 <= a < 2 pi, width <= pi)."""
+    """Covered fraction of the interval [a, a + width] (0 <= a < 2 pi, width <= pi).
+
+    Exactly 1 when the union covers the whole interval (no rounding from the angles).
+    """
     b = a + width
     if b > TWO_PI:
-        s = _part(lo, hi, n, a, TWO_PI) + _part(lo, hi, n, 0.0, b - TWO_PI)
+        s1 = _part(lo, hi, n, a, TWO_PI)
+        s2 = _part(lo, hi, n, 0.0, b - TWO_PI)
+        if s1 < 0.0 and s2 < 0.0:
+            return 1.0
+        s = (TWO_PI - a if s1 < 0.0 else s1) + (b - TWO_PI if s2 < 0.0 else s2)
     else:
         s = _part(lo, hi, n, a, b)
+        if s < 0.0:
+            return 1.0
     v = s / width
     return 1.0 if v > 1.0 else v
 
