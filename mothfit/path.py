@@ -350,10 +350,10 @@ class CVResult:
     seconds: float = 0.0
 
 
-def _fold_path(F, y, train, val, lambdas, solver, verbose=False):
+def _fold_path(F, y, train, val, lambdas, solver, verbose=False, n_jobs=1):
     tr = ConditionalLogit(F[train], y[train])
     va = ConditionalLogit(F[val], y[val])
-    path = fit_path(tr, lambdas=lambdas, solver=solver, verbose=verbose)
+    path = fit_path(tr, lambdas=lambdas, solver=solver, verbose=verbose, n_jobs=n_jobs)
     val_nll = np.array([va.value(path.coefs[:, k]) for k in range(lambdas.size)])
     return path, val_nll
 
@@ -398,7 +398,8 @@ def cross_validate(F, y=None, lambdas=None, cv: str = DEFAULT_CV, seed: int = 0,
             delayed(_fold_path)(F_, y_, tr, va, lambdas, solver) for tr, va in folds)
     else:
         it = progress(folds, desc=f"cv folds ({cv})") if verbose and not single else folds
-        out = [_fold_path(F_, y_, tr, va, lambdas, solver, verbose and single and solver != "fast")
+        out = [_fold_path(F_, y_, tr, va, lambdas, solver, verbose and single and solver != "fast",
+                          n_jobs if single else 1)
                for tr, va in it]
     train_nll = np.stack([o[0].train_nll for o in out])
     val_nll = np.stack([o[1] for o in out])
