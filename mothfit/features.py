@@ -46,7 +46,7 @@ import pandas as pd
 from scipy.special import erf
 
 from . import visibility as vis
-from ._io import InputError, run_cli, write_json, write_table
+from ._io import InputError, atomic_path, run_cli, write_table
 from .forests import FOG_SIM
 from .grid import N_ACTIONS, N_HEADINGS, Grid
 from .kernel import MOVE_DX, MOVE_DY, transition_kernel
@@ -650,3 +650,157 @@ def state_space_table(
                  ent.slot[take], ent.p[take], nudge, of)
     del circle
     return StateSpaceTable(osd, of, None if headings is None else hk, grid, float(fog), bool(wrap))
+
+
+# --------------------------------------------------------------------------- audit CLI
+def audit_table(raw: np.ndarray, y: np.ndarray, names: Sequence[str],
+                standardization: Standardization | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Per-feature audit of raw features (n, 19, p) with chosen actions y (n,).
+
+    Returns
+    -------
+    (table, correlation) : DataFrames
+        ``table``: one row per feature with its symbol, raw min / max, mean, std, share of
+        zeros, mean at the chosen action, the correlation over all (sample, action) pairs
+        of the feature with the indicator "this action was chosen", and the
+        standardization's shift and scale; ``correlation``: the features' correlation
+        matrix over all (sample, action) pairs.
+    """
+    n, m, p = raw.shape
+    flat = raw.reshape(n * m, p)
+    chosen = np.zeros((n, m))
+    chosen[np.arange(n), y] = 1.0
+    chosen = chosen.ravel()
+    rows = []
+    for i, name in enumerate(names):
+        v = flat[:, i]
+        ok = np.isfinite(v)
+        sd = v[ok].std()
+        corr = float(np.corrcoef(v[ok], chosen[ok])[0, 1]) if sd > 0 else float("nan")
+        rows.append({
+            "feature": name, "symbol": FEATURES[name].symbol,
+            "min": float(v[ok].min()), "max": float(v[ok].max()),
+            "mean": float(v[ok].mean()), "std": float(sd), "share_zero": float((v[ok] == 0).mean()),
+            "mean_at_chosen": float(raw[np.arange(n), y, i].mean()),
+            "corr_with_chosen": corr,
+            "shift": standardization.shift[i] if standardization else float("nan"),
+            "scale": standardization.scale[i] if standardization else float("nan"),
+        })
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = np.corrcoef(flat[np.isfinite(flat).all(axis=1)], rowvar=False)
+    corr = pd.DataFrame(np.atleast_2d(c), index=list(names), columns=list(names))
+    return pd.DataFrame(rows), corr
+
+
+def _audit_figures(raw: np.ndarray, y: np.ndarray, names: Sequence[str], out_dir: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    p = len(names)
+    ncol = min(p, 4)
+    nrow = int(np.ceil(p / ncol))
+    paths = []
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.6 * nrow), squeeze=False)
+    for i, name in enumerate(names):
+        ax = axes.flat[i]
+        v = raw[..., i].ravel()
+        v = v[np.isfinite(v)]
+        if name == "OF(Eq4)":  # heavy tails: show the central 98 %
+            lo, hi = np.percentile(v, [1, 99])
+            v = v[(v >= lo) & (v <= hi)]
+        ax.hist(v, bins=50, color="0.35")
+        ax.set_yscale("log")
+        ax.set_title(name, fontsize=9)
+    for ax in list(axes.flat)[p:]:
+        ax.set_visible(False)
+    fig.suptitle("Raw feature values over all (sample, action) pairs", fontsize=10)
+    fig.tight_layout()
+    paths.append(out_dir / "features_distribution.png")
+    with atomic_path(paths[-1]) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.6 * nrow), squeeze=False)
+    a = np.arange(N_ACTIONS)
+    for i, name in enumerate(names):
+        ax = axes.flat[i]
+        v = raw[..., i]
+        if name == "OF(Eq4)":
+            ax.plot(a, np.nanmedian(v, axis=0), "k.-", label="median over samples")
+        else:
+            ax.plot(a, np.nanmean(v, axis=0), "k.-", label="mean over samples")
+        ax.set_title(name, fontsize=9)
+        ax.set_xticks([0, 9, 18])
+        ax.set_xlabel("action", fontsize=8)
+    for ax in list(axes.flat)[p:]:
+        ax.set_visible(False)
+    axes.flat[0].legend(fontsize=7)
+    fig.suptitle("Feature over the 19 actions (0 = hardest negative turn)", fontsize=10)
+    fig.tight_layout()
+    paths.append(out_dir / "features_by_action.png")
+    with atomic_path(paths[-1]) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return paths
+
+
+def long_table(raw: np.ndarray, sample: np.ndarray, names: Sequence[str]) -> pd.DataFrame:
+    """One row per (sample, action): columns ``sample``, ``action`` and one per feature."""
+    n = raw.shape[0]
+    cols = {"sample": np.repeat(np.asarray(sample, dtype=np.int64), N_ACTIONS),
+            "action": np.tile(np.arange(N_ACTIONS, dtype=np.int64), n)}
+    for i, name in enumerate(names):
+        cols[name] = raw[..., i].ravel()
+    return pd.DataFrame(cols)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m mothfit.features --data DIR (--audit OUTDIR | --out FILE)``."""
+    ap = argparse.ArgumentParser(
+        prog="python -m mothfit.features",
+        description="Audit the features of a data set, or write the raw features of its samples.")
+    ap.add_argument("--data", type=Path, default=None,
+                    help="data folder with forest.mat and moth-N-speed-2.mat "
+                         "(default: the embedded synthetic data set)")
+    ap.add_argument("--audit", type=Path, default=None, metavar="OUTDIR",
+                    help="write features_audit.csv, features_correlation.csv and two figures here")
+    ap.add_argument("--out", type=Path, default=None, metavar="FILE",
+                    help="write the raw features, one row per (sample, action), .csv or .parquet")
+    ap.add_argument("--features", default=",".join(FEATURE_NAMES),
+                    help="comma-separated feature names (default: all registered)")
+    ap.add_argument("--per-trial", action="store_true",
+                    help="do not chain samples across trial boundaries")
+    args = ap.parse_args(argv)
+    if args.audit is None and args.out is None:
+        raise InputError("give --audit OUTDIR and/or --out FILE")
+    if args.out is not None and args.out.suffix.lower() not in (".csv", ".parquet"):
+        raise InputError(f"--out {args.out}: expected a .csv or .parquet file name")
+    if args.audit is not None and args.audit.exists() and not args.audit.is_dir():
+        raise InputError(f"--audit {args.audit}: not a folder")
+    names = check_names(args.features)
+    from .design import load_design
+
+    d = load_design(args.data, names, cross_trials=not args.per_trial)
+    print(f"data: {d.data_dir}")
+    print(f"samples with features: {d.n_samples} (of {d.n_samples_total}; sample 0 has no previous action)")
+    if args.out is not None:
+        write_table(long_table(d.raw, d.samples["sample"].to_numpy(), names), args.out)
+        print(f"written: {args.out} ({d.n_samples * N_ACTIONS} rows)")
+    if args.audit is not None:
+        args.audit.mkdir(parents=True, exist_ok=True)
+        table, corr = audit_table(d.raw, d.y, names, d.standardization)
+        write_table(table, args.audit / "features_audit.csv")
+        with atomic_path(args.audit / "features_correlation.csv") as tmp:
+            corr.to_csv(tmp, float_format="%.4f")
+        figs = _audit_figures(d.raw, d.y, names, args.audit)
+        with pd.option_context("display.width", 160, "display.max_columns", 20):
+            print(table.drop(columns=["symbol"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+        print(f"written: {args.audit / 'features_audit.csv'}, {args.audit / 'features_correlation.csv'}, "
+              + ", ".join(str(f) for f in figs))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_cli(main))

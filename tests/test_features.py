@@ -215,3 +215,28 @@ def test_table_float32_keeps_thresholds(small_forest):
         T32.features(["OF(Eq4)"], [0], [0], [5], [0])
     with pytest.raises(InputError, match="headings"):
         fe.state_space_table(forest, grid, headings=[72])
+
+
+# --------------------------------------------------------------------------- audit CLI
+def test_cli_out_and_audit(tmp_path, capsys):
+    from mothfit._io import run_cli
+    from mothfit.design import load_design
+
+    out = tmp_path / "feats.csv"
+    assert fe.main(["--out", str(out), "--audit", str(tmp_path / "audit"), "--features", "OSD,OF,History"]) == 0
+    t = pd.read_csv(out)
+    d = load_design(None, ["OSD", "OF", "History"])
+    assert list(t.columns) == ["sample", "action", "OSD", "OF", "History"]
+    assert len(t) == d.n_samples * 19 and t["sample"].iloc[0] == 1 and t["action"].iloc[18] == 18
+    np.testing.assert_allclose(t[["OSD", "OF", "History"]].to_numpy(), d.raw.reshape(-1, 3), rtol=1e-15)
+    audit = pd.read_csv(tmp_path / "audit" / "features_audit.csv")
+    assert list(audit["feature"]) == ["OSD", "OF", "History"]
+    for col in ("mean", "std", "share_zero", "corr_with_chosen", "mean_at_chosen"):
+        assert audit[col].notna().all()
+    assert (tmp_path / "audit" / "features_correlation.csv").is_file()
+    assert (tmp_path / "audit" / "features_distribution.png").stat().st_size > 0
+    assert (tmp_path / "audit" / "features_by_action.png").stat().st_size > 0
+    assert run_cli(fe.main, ["--out", str(tmp_path / "x.txt")]) == 2
+    assert run_cli(fe.main, ["--features", "OSD,Nope", "--out", str(out)]) == 2
+    assert run_cli(fe.main, []) == 2
+    assert "valid names" in capsys.readouterr().err
