@@ -138,7 +138,7 @@ ENERGY_LOGISTIC_SLOPE: float = 3.0 / (np.pi / 2)
 #: Energy: width sigma of the Gaussian profile exp(-a^2 / sigma^2), sigma = pi/3.
 ENERGY_GAUSS_WIDTH: float = np.pi / 3
 _SERIAL_MAX: int = 64
-_THRESHOLD_OF = {"OSD(0)": 0.0, "OSD(0.1)": 0.1, "OSD(0.5)": 0.5}
+_THRESHOLD_OF = dict(zip(("OSD(0)", "OSD(0.1)", "OSD(0.5)"), vis.OSD_THRESHOLDS))  # V_p, p = 0, 0.1, 0.5
 _NEEDS_OF = {"OF"}
 _NEEDS_NEXT = {"OF(Eq4)"}
 
