@@ -50,6 +50,8 @@ def main(argv=None) -> int:
                  zip(ds.forest.x, ds.forest.y, ds.forest.r)]
         ax.add_collection(PatchCollection(trees, facecolor="none", edgecolor="k", lw=0.4))
         ax.set_title(f"{lab}: exact R = {ev[key]['exact']:.4f}", fontsize=10)
+        ax.set_xlim(extent[0], extent[1])
+        ax.set_ylim(extent[2], extent[3])
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
     fig.colorbar(im, ax=axes, label="stationary probability (log scale)", shrink=0.85)
