@@ -114,7 +114,9 @@ def write_json(obj, path: str | os.PathLike) -> Path:
 
 def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[str] | None = None) -> int:
     """Run a command-line ``main``; an :class:`InputError` becomes one line and exit 2."""
-    prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "mothfit"
+    script = Path(sys.argv[0]) if sys.argv and sys.argv[0] else Path("mothfit")
+    # ``python -m mothfit.path`` runs .../mothfit/path.py: name the module, not the file
+    prog = f"mothfit.{script.stem}" if script.parent.name == "mothfit" else script.name
     try:
         return int(main(argv) or 0)
     except InputError as exc:

@@ -48,7 +48,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from ._io import InputError
-from .grid import Grid, N_ACTIONS, N_HEADINGS
+from .grid import FOG_SIM, Grid, N_ACTIONS, N_HEADINGS
 from .kernel import MOVE_DX, MOVE_DY, transition_kernel
 
 __all__ = [
@@ -83,8 +83,8 @@ DAMPING: float = 0.01
 N_DAMPED: int = 1000
 #: Uniform share mixed into the empirical occupancy that starts the damped iteration.
 UNIFORM_MIX: float = 0.01
-#: Fog distance F (m) used for every evaluation and simulation (paper: 6.6).
-FOG_EVAL: float = 6.6
+#: Fog distance F (m) used for every evaluation (``grid.FOG_SIM``, the paper's 6.6).
+FOG_EVAL: float = FOG_SIM
 
 #: Feature codes of the compiled loops.
 KIND_OSD, KIND_OSD_THRESHOLD, KIND_OF, KIND_HISTORY, KIND_ENERGY = range(5)

@@ -23,14 +23,12 @@ import numpy as np
 import pandas as pd
 
 from ._io import InputError
-from .grid import CELL_SIDE, Grid
+from .grid import CELL_SIDE, FOG_SIM, Grid
 
-__all__ = ["TREE_RADIUS", "FOG_SIM", "EXPERIMENTAL_CELL", "ArtificialForest", "artificial_forest", "block_density"]
+__all__ = ["TREE_RADIUS", "EXPERIMENTAL_CELL", "ArtificialForest", "artificial_forest", "tile_trees", "block_density"]
 
 #: Radius of the artificial trees (m): the mean radius of the experimental forest.
 TREE_RADIUS: float = 0.0811
-#: Fog distance F (m) of every simulation and evaluation.
-FOG_SIM: float = 6.6
 #: Cell widths (m) of the experimental forest's 605 x 599 grid, used by the code's layout.
 EXPERIMENTAL_CELL: tuple[float, float] = (0.22966104302524534, 0.2298837936192728)
 #: How far (m) copies of the tree are kept beyond the block: the fog distance plus the
@@ -107,14 +105,40 @@ def artificial_forest(
         tx, ty = float(grid.centre_x(0)), float(grid.centre_y(0))
     else:
         raise InputError(f"The 'layout' parameter of artificial_forest must be 'paper' or 'code'. Got {layout!r} instead.")
-    ax = int(np.ceil(reach / w)) + 1
-    ay = int(np.ceil(reach / h)) + 1
+    forest = tile_trees(pd.DataFrame({"x": [tx], "y": [ty], "r": [float(radius)]}), w, h, reach)
+    return ArtificialForest(int(n), layout, grid, forest, (tx, ty, float(radius)))
+
+
+def tile_trees(trees: pd.DataFrame, width: float, height: float, reach: float) -> pd.DataFrame:
+    """Copies of a block's trees on the periodic lattice, out to ``reach`` beyond the block.
+
+    Parameters
+    ----------
+    trees : DataFrame
+        Columns x, y, r: the trees of one block [0, width) x [0, height).
+    width, height : float
+        Block size (m): the lattice periods.
+    reach : float
+        Keep the copies whose centres lie within this distance (m) of the block's rectangle.
+
+    Returns
+    -------
+    DataFrame
+        Columns x, y, r; the block's own trees come first.
+    """
+    ax = int(np.ceil(reach / width)) + 1
+    ay = int(np.ceil(reach / height)) + 1
     ii, jj = np.meshgrid(np.arange(-ax, ax + 1), np.arange(-ay, ay + 1), indexing="ij")
-    x = tx + w * ii.ravel()
-    y = ty + h * jj.ravel()
-    near = (x > -reach) & (x < w + reach) & (y > -reach) & (y < h + reach)
-    forest = pd.DataFrame({"x": x[near], "y": y[near], "r": np.full(int(near.sum()), float(radius))})
-    return ArtificialForest(int(n), layout, grid, forest.reset_index(drop=True), (tx, ty, float(radius)))
+    shift = np.stack([ii.ravel(), jj.ravel()], axis=1)
+    shift = shift[np.argsort((shift != 0).any(axis=1), kind="stable")]  # (0, 0) first
+    tx = np.asarray(trees["x"], float)
+    ty = np.asarray(trees["y"], float)
+    tr = np.asarray(trees["r"], float)
+    x = (tx[None, :] + width * shift[:, :1]).ravel()
+    y = (ty[None, :] + height * shift[:, 1:]).ravel()
+    r = np.broadcast_to(tr, (len(shift), tr.size)).ravel()
+    near = (x > -reach) & (x < width + reach) & (y > -reach) & (y < height + reach)
+    return pd.DataFrame({"x": x[near], "y": y[near], "r": r[near]}).reset_index(drop=True)
 
 
 def block_density(n: int, layout: str = "paper") -> float:

@@ -31,6 +31,7 @@ __all__ = [
     "U_MAX",
     "U_MIN_ABS",
     "GAIN",
+    "FOG_SIM",
     "ACTION_EDGES",
     "ACTION_CENTRES",
     "KERNEL_ACTION_EDGES",
@@ -59,6 +60,9 @@ U_MAX: float = 0.6
 U_MIN_ABS: float = 0.001
 #: Gain K from control units to angular velocity (rad/s): omega' = omega + K u dt (section 4).
 GAIN: float = 57.0
+#: Fog distance F (m) of every simulation and evaluation (the paper's 6.6; data samples use
+#: their trial's fog_max instead).
+FOG_SIM: float = 6.6
 
 
 def _log_edges(lo: float, hi: float, n_half: int) -> np.ndarray:

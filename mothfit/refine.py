@@ -38,7 +38,6 @@ Progress goes to stderr; the summary to stdout.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path

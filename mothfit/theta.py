@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from ._io import InputError, write_json
+from ._io import InputError, _json_default, write_json
 
 __all__ = ["SCHEMA_VERSION", "ThetaFile", "load_theta", "save_theta"]
 
@@ -128,18 +128,9 @@ def save_theta(obj: ThetaFile, path: str | os.PathLike) -> Path:
     """Validate ``obj`` and write it to ``path`` atomically; returns the path."""
     if not isinstance(obj, ThetaFile):
         raise InputError(f"save_theta expects a ThetaFile; got {type(obj).__name__}")
-    d = json.loads(json.dumps(obj.to_dict(), default=_plain))
+    d = json.loads(json.dumps(obj.to_dict(), default=_json_default))
     _validate(d, path)
     return write_json(d, path)
 
 
-def _plain(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.floating,)):
-        return float(o)
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+

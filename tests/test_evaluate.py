@@ -1,7 +1,6 @@
 """The reduced chain of Eq. (11), its stationary distribution and the full MDP chain."""
 
 import numpy as np
-import pandas as pd
 import pytest
 import scipy.sparse as sp
 
@@ -17,28 +16,15 @@ from mothfit.evaluate import (
     reduced_chain,
     stationary_distribution,
 )
-from mothfit.features import DEFAULT_FEATURES, Standardization, state_space_table
-from mothfit.grid import Grid
+from mothfit.features import DEFAULT_FEATURES, state_space_table
 from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel
 from mothfit.policy import policy
 from mothfit.reward import RewardConfig, reward_map
 
-MOTH = np.array([0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546])
-STD = Standardization(DEFAULT_FEATURES, (0.5, 0.5, 0.5, 0.9, 4.5, 0.5), (1.0, 1.0, 1.0, 0.5, 3.5, 0.3))
+from forest_cases import MOTH, STD, periodic_forest
 
 
-def periodic_forest(nx, ny, tree=(0.4, 0.3, 0.08), reach=8.6):
-    """One tile of nx x ny cells of a periodic forest with one tree, its copies within reach."""
-    side = 0.23
-    grid = Grid(0.0, nx * side, 0.0, ny * side, nx, ny)
-    w, h = nx * side, ny * side
-    ax, ay = int(np.ceil(reach / w)) + 1, int(np.ceil(reach / h)) + 1
-    ii, jj = np.meshgrid(np.arange(-ax, ax + 1), np.arange(-ay, ay + 1), indexing="ij")
-    x, y = tree[0] + w * ii.ravel(), tree[1] + h * jj.ravel()
-    keep = (x > -reach) & (x < w + reach) & (y > -reach) & (y < h + reach)
-    forest = pd.DataFrame({"x": x[keep], "y": y[keep], "r": np.full(int(keep.sum()), tree[2])})
-    base = pd.DataFrame({"x": [tree[0]], "y": [tree[1]], "r": [tree[2]]})
-    return grid, forest, base
+
 
 
 @pytest.fixture(scope="module", params=[(7, 5), (6, 4)], ids=["odd", "even"])

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from mothfit._io import InputError
-from mothfit.forests import FOG_SIM, artificial_forest, block_density
+from mothfit.forests import artificial_forest, block_density
+from mothfit.grid import FOG_SIM
 
 
 @pytest.mark.parametrize("n", [2, 4, 20])
