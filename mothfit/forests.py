@@ -144,3 +144,86 @@ def tile_trees(trees: pd.DataFrame, width: float, height: float, reach: float) -
 def block_density(n: int, layout: str = "paper") -> float:
     """Trees per square metre of the forest of size ``n`` (1/48 for the paper's n = 2)."""
     return artificial_forest(n, layout, reach=0.0).density
+
+
+@dataclass(frozen=True)
+class ForestComparison:
+    """Policies evaluated in one artificial forest.
+
+    Attributes
+    ----------
+    forest : ArtificialForest
+    exact, damped : dict of str to float
+        Expected average reward (Eq. 3 on the reduced chain of Eq. 11) of each named policy:
+        with the exact stationary distribution, and after the published damped iteration
+        started from the uniform distribution (section 9).
+    best_theta : ndarray or None
+        The best policy found by actor-critic runs in this forest (when asked for).
+    """
+
+    forest: ArtificialForest
+    exact: dict
+    damped: dict
+    best_theta: np.ndarray | None = field(default=None, repr=False)
+
+
+def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization, weights,
+                      reward_config=None, best_of: tuple[int, int, int] | None = None,
+                      seed: int = 0, n_jobs: int = -1) -> ForestComparison:
+    """Evaluate named policies in an artificial forest, optionally refining the first one.
+
+    Parameters
+    ----------
+    af : ArtificialForest
+    thetas : dict of str to array_like
+        The policies (same feature names and standardization), e.g. ``{"moth": ..., "AC": ...}``.
+    names : sequence of str
+        Feature names of theta (``theta.json``'s ``features``).
+    standardization : Standardization
+    weights : array_like of shape (19,)
+        Previous-action distribution of Eq. (11) (``evaluate.action_frequencies``).
+    reward_config : RewardConfig, optional
+        The reward of Eqs. (9)-(10); alpha = beta = 1 by default.
+    best_of : (runs, steps, top), optional
+        Also run the actor-critic in this forest from the FIRST policy (the code: 400 runs of
+        5000 steps), evaluate the ``top`` runs by final estimate exactly and report the best
+        as policy ``"best"`` (``R_best`` of Fig. 8b).
+    seed, n_jobs : int
+        Seed and parallelism of the actor-critic runs.
+
+    Returns
+    -------
+    ForestComparison
+    """
+    from .actor_critic import ActorCriticConfig, run_many
+    from .evaluate import PolicyFeatures, evaluate_policy
+    from .features import state_space_table
+    from .reward import RewardConfig, reward_map
+
+    reward_config = RewardConfig() if reward_config is None else reward_config
+    table = state_space_table(af.forest, af.grid, fog=FOG_SIM)
+    pf = PolicyFeatures.compile(table, list(names), standardization)
+    R = reward_map(af.forest, af.grid, reward_config)
+    exact, damped = {}, {}
+    for key, th in thetas.items():
+        ev = evaluate_policy(pf, np.asarray(th, float), R, weights)
+        exact[key], damped[key] = ev.exact, ev.damped
+    best = None
+    if best_of is not None:
+        n_runs, steps, top = best_of
+        first = next(iter(thetas))
+        runs = run_many(pf, np.asarray(thetas[first], float), R, exact[first], n_runs,
+                        ActorCriticConfig(steps=steps), seed=seed, n_jobs=n_jobs)
+        finite = [r for r in runs if np.isfinite(r.estimate) and np.isfinite(r.theta).all()]
+        cands = sorted(finite, key=lambda r: -r.estimate)[:top]
+        scored = [(evaluate_policy(pf, r.theta, R, weights, damped=False).exact, r) for r in cands]
+        best_exact, best_run = max(scored, key=lambda t: t[0])
+        # the start policy is a candidate too: refinement never reports a worse "best"
+        if best_exact >= exact[first]:
+            best = np.asarray(best_run.theta, float)
+            ev = evaluate_policy(pf, best, R, weights)
+            exact["best"], damped["best"] = ev.exact, ev.damped
+        else:
+            best = np.asarray(thetas[first], float)
+            exact["best"], damped["best"] = exact[first], damped[first]
+    return ForestComparison(af, exact, damped, best)

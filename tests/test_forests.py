@@ -47,3 +47,25 @@ def test_bad_parameters():
         artificial_forest(2, layout="hex")
     with pytest.raises(InputError, match="'radius'"):
         artificial_forest(2, radius=-1.0)
+
+
+def test_compare_in_forest_evaluates_and_refines():
+    from forest_cases import MOTH, STD
+
+    from mothfit.evaluate import PolicyFeatures, evaluate_policy
+    from mothfit.features import DEFAULT_FEATURES, state_space_table
+    from mothfit.forests import compare_in_forest
+    from mothfit.reward import reward_map
+
+    af = artificial_forest(1)
+    w = np.full(19, 1 / 19)
+    other = MOTH * np.array([1, 1, -1, 1, 0.5, 1])
+    c = compare_in_forest(af, {"moth": MOTH, "other": other}, DEFAULT_FEATURES, STD, w,
+                          best_of=(8, 2000, 3), seed=1, n_jobs=1)
+    pf = PolicyFeatures.compile(state_space_table(af.forest, af.grid), list(DEFAULT_FEATURES), STD)
+    direct = evaluate_policy(pf, MOTH, reward_map(af.forest, af.grid), w)
+    assert c.exact["moth"] == pytest.approx(direct.exact, rel=1e-12)
+    assert c.damped["moth"] == pytest.approx(direct.damped, rel=1e-12)
+    assert set(c.exact) == {"moth", "other", "best"}
+    assert c.exact["best"] >= c.exact["moth"]  # the start policy is always a candidate
+    assert c.best_theta.shape == MOTH.shape

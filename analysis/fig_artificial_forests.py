@@ -1,0 +1,148 @@
+"""Paper Figs 8 and 9: the moth policy and the refined policy in periodic artificial forests.
+
+Fig 8(a): R_moth / R_AC in forests of 4n x 3n m blocks (one tree each), n = 2..20, with
+R_AC the policy refined in the experimental forest.  Fig 8(b): R_moth / R_best, R_best the
+best of actor-critic runs started at the moth policy in each forest (the code: 400 runs of
+5000 steps, the top 10 by final estimate evaluated exactly).  Fig 9: the 16 x 12 m forest
+(n = 4) with the reward's alpha varied (beta = 1) and beta varied (alpha = 1).
+
+Rewards are the exact expected average rewards of the reduced chain (Eq. 11); the published
+damped iteration (from the uniform distribution here) is written to the csv beside them.
+
+Usage::
+
+    python analysis/fig_artificial_forests.py --moth out/real/theta.json \
+        --refined out/real/refine/theta.json [--n 2:20] [--runs 400] [--steps 5000] [--top 10]
+
+Writes ``docs/figures/fig8_artificial_forests.{png,csv}`` and
+``docs/figures/fig9_reward_parameters.{png,csv}``; progress on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from mothfit._io import atomic_path, write_table  # noqa: E402
+from mothfit.design import load_design  # noqa: E402
+from mothfit.evaluate import action_frequencies  # noqa: E402
+from mothfit.features import Standardization  # noqa: E402
+from mothfit.forests import artificial_forest, compare_in_forest  # noqa: E402
+from mothfit.reward import RewardConfig  # noqa: E402
+from mothfit.theta import load_theta  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+ALPHAS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+BETAS = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _range(text: str) -> list[int]:
+    lo, hi = (int(v) for v in text.split(":"))
+    return list(range(lo, hi + 1))
+
+
+def _savefig(fig, path: Path) -> None:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=130, format="png")
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--moth", default=str(ROOT / "out" / "real" / "theta.json"))
+    ap.add_argument("--refined", default=str(ROOT / "out" / "real" / "refine" / "theta.json"))
+    ap.add_argument("--n", default="2:20", help="range of n, lo:hi")
+    ap.add_argument("--runs", type=int, default=400)
+    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--top", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=str(ROOT / "docs" / "figures"))
+    args = ap.parse_args(argv)
+    moth, refined = load_theta(args.moth), load_theta(args.refined)
+    if tuple(moth.features) != tuple(refined.features):
+        raise SystemExit(f"{args.refined}: features {refined.features} differ from {args.moth}")
+    std = Standardization.from_dict(moth.standardization)
+    weights = action_frequencies(load_design(moth.data["dir"]).y)
+    thetas = {"moth": moth.theta_array, "AC": refined.theta_array}
+    out = Path(args.out)
+
+    rows = []
+    t0 = time.perf_counter()
+    for n in _range(args.n):
+        af = artificial_forest(n)
+        c = compare_in_forest(af, thetas, moth.features, std, weights,
+                              best_of=(args.runs, args.steps, args.top), seed=args.seed + n)
+        rows.append({"n": n, "block_m": f"{4 * n} x {3 * n}", "density": af.density,
+                     "cells": af.grid.n_cells,
+                     **{f"R_{k}": v for k, v in c.exact.items()},
+                     **{f"R_{k}_damped": v for k, v in c.damped.items()},
+                     **{f"best_{name}": float(v) for name, v in zip(moth.features, c.best_theta)}})
+        r = rows[-1]
+        _log(f"fig 8: n = {n:2d}: R_moth {r['R_moth']:.4f}  R_AC {r['R_AC']:.4f}  "
+             f"R_best {r['R_best']:.4f}  ({time.perf_counter() - t0:.0f} s)")
+    f8 = pd.DataFrame(rows)
+    f8["moth_over_AC"] = f8["R_moth"] / f8["R_AC"]
+    f8["moth_over_best"] = f8["R_moth"] / f8["R_best"]
+    write_table(f8, out / "fig8_artificial_forests.csv")
+
+    rows = []
+    af = artificial_forest(4)
+    for label, configs in (("alpha", [RewardConfig(alpha=a) for a in ALPHAS]),
+                           ("beta", [RewardConfig(beta=b) for b in BETAS])):
+        for cfg in configs:
+            c = compare_in_forest(af, thetas, moth.features, std, weights, reward_config=cfg)
+            rows.append({"vary": label, "alpha": cfg.alpha, "beta": cfg.beta,
+                         "R_moth": c.exact["moth"], "R_AC": c.exact["AC"],
+                         "R_moth_damped": c.damped["moth"], "R_AC_damped": c.damped["AC"]})
+            _log(f"fig 9: alpha {cfg.alpha}, beta {cfg.beta}: R_moth/R_AC = "
+                 f"{rows[-1]['R_moth'] / rows[-1]['R_AC']:.3f}")
+    f9 = pd.DataFrame(rows)
+    f9["moth_over_AC"] = f9["R_moth"] / f9["R_AC"]
+    write_table(f9, out / "fig9_reward_parameters.csv")
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    axes[0].plot(f8["n"], f8["moth_over_AC"], "o-")
+    axes[0].set_title("(a) R_moth / R_AC (AC refined in the experimental forest)", fontsize=10)
+    axes[1].plot(f8["n"], f8["moth_over_best"], "o-", color="C1")
+    axes[1].set_title("(b) R_moth / R_best (best AC policy of each forest)", fontsize=10)
+    for ax in axes:
+        ax.axhline(1.0, color="0.5", lw=0.8)
+        ax.set_xlabel("n (block 4n x 3n m)")
+        ax.set_xticks(f8["n"][::2])
+    axes[0].set_ylabel("ratio of expected average rewards")
+    fig.suptitle("Fig 8: the moth policy in periodic artificial forests (exact stationary rewards)")
+    fig.tight_layout()
+    _savefig(fig, out / "fig8_artificial_forests.png")
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, key in zip(axes, ("alpha", "beta")):
+        s = f9[f9["vary"] == key]
+        ax.plot(s[key], s["moth_over_AC"], "o-")
+        ax.axhline(1.0, color="0.5", lw=0.8)
+        ax.set_xlabel(key)
+        ax.set_title(f"({'a' if key == 'alpha' else 'b'}) vary {key} "
+                     f"({'beta' if key == 'alpha' else 'alpha'} = 1)", fontsize=10)
+    axes[0].set_ylabel("R_moth / R_AC")
+    fig.suptitle("Fig 9: 16 x 12 m forest, reward parameters varied (exact stationary rewards)")
+    fig.tight_layout()
+    _savefig(fig, out / "fig9_reward_parameters.png")
+    _log(f"wrote {out}/fig8_artificial_forests.{{png,csv}}, fig9_reward_parameters.{{png,csv}} "
+         f"({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
