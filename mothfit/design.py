@@ -98,7 +98,8 @@ def load_design(
         Folder with ``forest.mat`` and ``moth-N-speed-2.mat``; None = the embedded synthetic
         data set (:data:`mothfit.synthetic.DEFAULT_DATA_DIR`).
     features : sequence of str, optional
-        Feature names; default the paper's Table 1 set.
+        Feature names or set names (:data:`mothfit.features.FEATURE_SETS`: ``"table1"``,
+        ``"paper"``), expanded in order; default the paper's Table 1 set.
     cross_trials : bool
         Chain samples across trial boundaries as the published code does (section 3).
     standardization : Standardization, optional
@@ -113,7 +114,8 @@ def load_design(
     Raises
     ------
     InputError
-        Unknown feature names (the message lists the valid ones), a missing or bad folder.
+        Unknown feature names (the message lists the valid ones and the set names), a missing
+        or bad folder.
     """
     names = check_names(features)
     if data_dir is None:

@@ -14,14 +14,21 @@ OSD(0)             V_0        [V > 0] ({0, 1})
 OSD(0.1)           V_0.1      [V > 0.1] ({0, 1})
 OSD(0.5)           V_0.5      [V > 0.5] ({0, 1})
 OF                 OF(x,u)    sum_x' P(x'|x,u) ||view(x') - view(x)||_2 ([0, 6])
-OF(Eq4)            s(u)       the paper's Eq. (4) ratio (unbounded)
+OF(Eq4)            s(u)       the paper's Eq. (4) ratio on the paper's segments (unbounded)
 History            h(u)       |u - u_prev| in action-index units, q = 1 ([0, 18])
 Energy(linear)     E_1(u)     mean over segment u of |a| / (pi/2) ([0, 1])
 Energy(logistic)   E_2(u)     mean of 2 (1 / (1 + exp(-3|a| / (pi/2))) - 1/2) ([0, 1))
 Energy             E(u)       mean of exp(-a^2 / (pi/3)^2) ((0, 1])
+OSD[paper]         V(x,u)     covered fraction of equal segment u of the paper's pi/2-wide
+                              field of view ([0, 1])
+OSD[paper](p)      V_p        [V[paper] > p], p = 0, 0.1, 0.5 ({0, 1})
 =================  =========  ==========================================================
 
-The default set is the paper's Table 1 set :data:`DEFAULT_FEATURES`.
+The default set is the paper's Table 1 set :data:`DEFAULT_FEATURES` on the published code's
+geometry (pi-wide field of view, log-spaced segments); :data:`FEATURE_SETS` names it
+``"table1"`` beside ``"paper"``, the same model on the paper's geometry (pi/2-wide field of
+view, equal segments). A set name may stand wherever feature names are accepted
+(:func:`resolve_feature_names`).
 
 Three entry points share one numba core: :func:`states_features` (any states, e.g. one step
 of a simulation; :func:`state_features` for a single one), :func:`sample_features` (the data
@@ -56,9 +63,11 @@ __all__ = [
     "FEATURES",
     "FEATURE_NAMES",
     "DEFAULT_FEATURES",
+    "FEATURE_SETS",
     "OSD_FAMILY",
     "STRAIGHT_ACTION",
     "EQ4_EPS",
+    "resolve_feature_names",
     "check_names",
     "energy_profiles",
     "states_features",
@@ -115,15 +124,32 @@ _SPECS = (
     FeatureSpec("Energy", "E(u)", "mean over segment u of exp(-a^2 / (pi/3)^2)",
                 (0.0, 1.0), "zscore_nonzero"),
     FeatureSpec("OF(Eq4)", "s(u)",
-                "paper Eq. (4): (V(x,u) - V'(u)) / (V(x,u+1) - V(x,u)), V' the expected OSD "
-                "after one straight step", (-np.inf, np.inf), "zscore_nonzero"),
+                "paper Eq. (4) on the paper's segments: (V(x,u) - V'(u)) / (V(x,u+1) - V(x,u)), "
+                "V = OSD[paper], V' its expected value after one straight step",
+                (-np.inf, np.inf), "zscore_nonzero"),
+    FeatureSpec("OSD[paper]", "V(x,u)",
+                "covered fraction of the equal visual segment of action u, 19 segments spanning "
+                "the paper's pi/2-wide field of view", (0.0, 1.0), "minus_half"),
+    FeatureSpec("OSD[paper](0)", "V_0(x,u)", "[V(x,u) > 0], V = OSD[paper]", (0.0, 1.0), "minus_half"),
+    FeatureSpec("OSD[paper](0.1)", "V_0.1(x,u)", "[V(x,u) > 0.1], V = OSD[paper]", (0.0, 1.0),
+                "minus_half"),
+    FeatureSpec("OSD[paper](0.5)", "V_0.5(x,u)", "[V(x,u) > 0.5], V = OSD[paper]", (0.0, 1.0),
+                "minus_half"),
 )
-#: The feature registry, by name (the 9 candidates of the published code, then Eq. 4).
+#: The feature registry, by name (the 9 candidates of the published code, then Eq. 4, then
+#: the obstacle density on the paper's geometry).
 FEATURES: Mapping[str, FeatureSpec] = {s.name: s for s in _SPECS}
 #: All registered names, in registry order.
 FEATURE_NAMES: tuple[str, ...] = tuple(FEATURES)
-#: The paper's Table 1 feature set.
+#: The paper's Table 1 feature set (on the published code's geometry).
 DEFAULT_FEATURES: tuple[str, ...] = ("OSD", "OSD(0)", "OSD(0.5)", "OF", "History", "Energy")
+#: Named feature sets: ``"table1"``, the default (the code's geometry, behind Table 1), and
+#: ``"paper"``, the same model as the paper's text defines it (pi/2-wide field of view, equal
+#: segments, Eq. (4) optical flow).
+FEATURE_SETS: Mapping[str, tuple[str, ...]] = {
+    "table1": DEFAULT_FEATURES,
+    "paper": ("OSD[paper]", "OSD[paper](0)", "OSD[paper](0.5)", "OF(Eq4)", "History", "Energy"),
+}
 #: Features standardized by subtracting 0.5.
 OSD_FAMILY: tuple[str, ...] = tuple(s.name for s in _SPECS if s.standardize == "minus_half")
 #: Shift of the OSD family in the published standardization.
@@ -139,26 +165,44 @@ ENERGY_LOGISTIC_SLOPE: float = 3.0 / (np.pi / 2)
 ENERGY_GAUSS_WIDTH: float = np.pi / 3
 _SERIAL_MAX: int = 64
 _THRESHOLD_OF = dict(zip(("OSD(0)", "OSD(0.1)", "OSD(0.5)"), vis.OSD_THRESHOLDS))  # V_p, p = 0, 0.1, 0.5
+_PAPER_THRESHOLD_OF = dict(zip(("OSD[paper](0)", "OSD[paper](0.1)", "OSD[paper](0.5)"), vis.OSD_THRESHOLDS))
 _NEEDS_OF = {"OF"}
 _NEEDS_NEXT = {"OF(Eq4)"}
+_NEEDS_PAPER = {"OSD[paper]", *_PAPER_THRESHOLD_OF, *_NEEDS_NEXT}  # Eq. (4) is on the paper's OSD
 
 
-def check_names(names: Sequence[str] | str | None) -> tuple[str, ...]:
-    """Validate feature names; ``None`` gives :data:`DEFAULT_FEATURES`.
+def resolve_feature_names(names: Sequence[str] | str | None) -> tuple[str, ...]:
+    """Feature names with set names (:data:`FEATURE_SETS`) expanded, in order; not validated.
 
-    Raises
-    ------
-    InputError
-        An unknown or repeated name (the message lists the valid names).
+    ``None`` gives :data:`DEFAULT_FEATURES`; a string is split at commas; each entry is a
+    feature name or a set name (``"table1"``, ``"paper"``).
     """
     if names is None:
         return DEFAULT_FEATURES
     if isinstance(names, str):
-        names = [n.strip() for n in names.split(",") if n.strip()]
-    names = tuple(names)
+        names = [names]
+    out: list[str] = []
+    for entry in names:
+        for n in (p.strip() for p in str(entry).split(",")):
+            if n:
+                out.extend(FEATURE_SETS.get(n, (n,)))
+    return tuple(out)
+
+
+def check_names(names: Sequence[str] | str | None) -> tuple[str, ...]:
+    """Validate feature names (set names expanded, :func:`resolve_feature_names`); ``None``
+    gives :data:`DEFAULT_FEATURES`.
+
+    Raises
+    ------
+    InputError
+        An unknown or repeated name (the message lists the valid names and the set names).
+    """
+    names = resolve_feature_names(names)
     bad = [n for n in names if n not in FEATURES]
     if bad:
-        raise InputError(f"unknown feature name(s) {bad}; valid names: {', '.join(FEATURE_NAMES)}")
+        raise InputError(f"unknown feature name(s) {bad}; valid names: {', '.join(FEATURE_NAMES)}; "
+                         f"feature sets: {', '.join(FEATURE_SETS)}")
     if len(set(names)) != len(names) or not names:
         raise InputError(f"feature names must be distinct and non-empty. Got {list(names)}.")
     return names
@@ -250,8 +294,9 @@ def _int_array(v, n: int, what: str, lo: int, hi: int) -> np.ndarray:
     return a
 
 
-def _assemble(names, osd, of, nxt, prev_action) -> np.ndarray:
-    """Stack the requested features from the OSD / OF / next-OSD blocks, (n, 19, p)."""
+def _assemble(names, osd, of, osdp, nxt, prev_action) -> np.ndarray:
+    """Stack the requested features from the OSD / OF / paper OSD / next paper OSD blocks,
+    (n, 19, p)."""
     n = osd.shape[0]
     out = np.empty((n, N_ACTIONS, len(names)))
     energy = _energy_cached()
@@ -263,8 +308,12 @@ def _assemble(names, osd, of, nxt, prev_action) -> np.ndarray:
             out[:, :, p] = (osd > _THRESHOLD_OF[name]).astype(float)
         elif name == "OF":
             out[:, :, p] = of
+        elif name == "OSD[paper]":
+            out[:, :, p] = osdp
+        elif name in _PAPER_THRESHOLD_OF:
+            out[:, :, p] = (osdp > _PAPER_THRESHOLD_OF[name]).astype(float)
         elif name == "OF(Eq4)":
-            out[:, :, p] = _eq4(osd, nxt)
+            out[:, :, p] = _eq4(osdp, nxt)
         elif name == "History":
             h = np.abs(actions[None, :] - prev_action[:, None]).astype(float)
             h[prev_action < 0] = np.nan
@@ -277,8 +326,8 @@ def _assemble(names, osd, of, nxt, prev_action) -> np.ndarray:
 def _eq4(v: np.ndarray, v_next: np.ndarray) -> np.ndarray:
     """Paper Eq. (4) with a first-order difference: s(u) = (V(u) - V'(u)) / (V(u+1) - V(u)).
 
-    ``v`` is the OSD of the current state, ``v_next`` the expected OSD after one straight
-    step; s(19) = s(18) (1-based; the derivative of the last segment is missing). Where
+    ``v`` is the paper OSD (equal segments, ``OSD[paper]``) of the current state, ``v_next``
+    its expected value after one straight step; s(19) = s(18) (1-based; the derivative of the last segment is missing). Where
     ``|V(u+1) - V(u)| <= EQ4_EPS`` the density has no gradient and s(u) = 0.
     """
     den = v[:, 1:] - v[:, :-1]
@@ -337,11 +386,12 @@ def states_features(
         raise InputError(f"fog must be > 0 with shape ({n},). Got shape {fog.shape}.")
     want_of = any(nm in _NEEDS_OF for nm in names)
     want_next = any(nm in _NEEDS_NEXT for nm in names)
-    osd, of, nxt = _geometry(forest, grid, cx, cy, hk, fog, want_of, want_next)
-    return _assemble(names, osd, of, nxt, prev)
+    want_paper = any(nm in _NEEDS_PAPER for nm in names)
+    osd, of, osdp, nxt = _geometry(forest, grid, cx, cy, hk, fog, want_of, want_paper, want_next)
+    return _assemble(names, osd, of, osdp, nxt, prev)
 
 
-def _geometry(forest, grid, cx, cy, hk, fog, want_of, want_next):
+def _geometry(forest, grid, cx, cy, hk, fog, want_of, want_paper, want_next):
     idx = vis.TreeIndex.from_forest(forest)
     ent = _entries()
     n = cx.shape[0]
@@ -350,17 +400,21 @@ def _geometry(forest, grid, cx, cy, hk, fog, want_of, want_next):
     nbx = np.ascontiguousarray(grid.centre_x(cx[:, None] + MOVE_DX[None, :]), dtype=float)
     nby = np.ascontiguousarray(grid.centre_y(cy[:, None] + MOVE_DY[None, :]), dtype=float)
     a_rows = vis.osd_lower_edges(np.arange(N_HEADINGS))
+    a_rows_p = vis.osd_lower_edges(np.arange(N_HEADINGS), vis.PAPER_OSD_EDGES)
+    want_paper = bool(want_paper or want_next)
     osd = np.zeros((n, N_ACTIONS))
     of = np.zeros((n, N_ACTIONS))
+    osdp = np.zeros((n, N_ACTIONS))
     nxt = np.zeros((n, N_ACTIONS))
     args = (px, py, nbx, nby, np.ascontiguousarray(fog), hk, *idx.args(), a_rows,
-            np.ascontiguousarray(vis.OSD_WIDTHS), ent.kstart, ent.j, ent.d, ent.kp, ent.p,
-            STRAIGHT_ACTION, want_of, want_next, osd, of, nxt)
+            np.ascontiguousarray(vis.OSD_WIDTHS), a_rows_p, np.ascontiguousarray(vis.PAPER_OSD_WIDTHS),
+            ent.kstart, ent.j, ent.d, ent.kp, ent.p, STRAIGHT_ACTION, bool(want_of), want_paper,
+            bool(want_next), osd, of, osdp, nxt)
     if n > _SERIAL_MAX:  # thread start-up costs more than a few states
         vis.states_kernel(*args)
     elif n:
         vis.states_range(0, n, *args)
-    return osd, of, nxt
+    return osd, of, osdp, nxt
 
 
 def state_features(
@@ -558,12 +612,14 @@ class StateSpaceTable:
         """Raw features (n, 19, p) float64 of states read from the table.
 
         OSD(0)/OSD(0.1)/OSD(0.5) threshold the stored OSD, History = |u - u_prev|, the energy
-        profiles depend on the action only. OF(Eq4) is not tabulated (use
-        :func:`states_features`).
+        profiles depend on the action only. OF(Eq4) and the paper-geometry OSD features
+        (``OSD[paper]...``) are not tabulated (use :func:`states_features`).
         """
         names = check_names(names)
-        if "OF(Eq4)" in names:
-            raise InputError("OF(Eq4) is not available from the state-space table; use states_features")
+        untab = [nm for nm in names if nm in _NEEDS_PAPER]
+        if untab:
+            raise InputError(f"{', '.join(untab)} not available from the state-space table "
+                             "(it holds the code's OSD and OF); use states_features")
         cx = np.asarray(cell_x, dtype=np.int64).ravel()
         n = cx.size
         cx = _int_array(cx, n, "cell_x", 0, self.grid.n_x - 1)
@@ -572,7 +628,7 @@ class StateSpaceTable:
         prev = _int_array(np.ravel(prev_action), n, "prev_action", -1, N_ACTIONS - 1)
         osd = self.osd[cx, cy, h].astype(np.float64)
         of = self.of[cx, cy, h].astype(np.float64) if "OF" in names else None
-        return _assemble(names, osd, of, None, prev)
+        return _assemble(names, osd, of, None, None, prev)
 
     @property
     def nbytes(self) -> int:
@@ -769,7 +825,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, metavar="FILE",
                     help="write the raw features, one row per (sample, action), .csv or .parquet")
     ap.add_argument("--features", default=",".join(FEATURE_NAMES),
-                    help="comma-separated feature names (default: all registered)")
+                    help="comma-separated feature names or set names (table1, paper); "
+                         "default: all registered")
     ap.add_argument("--per-trial", action="store_true",
                     help="do not chain samples across trial boundaries")
     args = ap.parse_args(argv)

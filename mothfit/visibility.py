@@ -7,7 +7,7 @@ spatial density"; ``reference-conventions.md`` section 5):
   (the angular-resolution rule, dw = 5 degrees: trees subtending under 2 x 0.25 degrees are
   dropped) and its angular interval ``[b - asin(r / d), b + asin(r / d)]`` (b = bearing)
   meets the field of view ``[w - pi/2, w + pi/2]`` (the code's field of view is pi wide;
-  the paper says pi/2);
+  the paper says pi/2, the paper OSD below);
 * the seen intervals are merged into their union;
 * if some tree with d < F has d <= r the point is *inside a tree* and everything is fully
   covered (coverage 1). The published code returns segment widths times 36/pi there (a quirk,
@@ -19,7 +19,11 @@ Two coverages are built on the union:
   being ``[w + e_j, w + e_{j+1}]`` with the 20 log-spaced boundaries :data:`OSD_EDGES`
   (the paper says equal segments; the code's are log-spaced);
 * the *view*: the covered fraction of 36 equal 5-degree bins spanning the field of view,
-  used by the optical-flow feature.
+  used by the optical-flow feature;
+* the paper's OSD (``OSD[paper]`` features): the covered fraction of 2m + 1 = 19 EQUAL
+  segments spanning the paper's pi/2-wide field of view ``[w - pi/4, w + pi/4]``
+  (:data:`PAPER_OSD_EDGES`). The union is the same: restricting it to the narrower field of
+  view is measuring coverage only inside these segments.
 
 Structure used for speed (all exact): the union depends on the cell only, not the heading,
 so it is built once per cell on the absolute circle [0, 2 pi). Because heading centres are
@@ -47,6 +51,11 @@ __all__ = [
     "OSD_HALF_EDGES",
     "OSD_EDGES",
     "OSD_WIDTHS",
+    "PAPER_M",
+    "PAPER_FOV",
+    "PAPER_FOV_HALF",
+    "PAPER_OSD_EDGES",
+    "PAPER_OSD_WIDTHS",
     "N_VIEW_BINS",
     "VIEW_BIN",
     "N_CIRCLE_BINS",
@@ -57,7 +66,7 @@ __all__ = [
 
 TWO_PI: float = 2.0 * np.pi
 #: Half width of the field of view (rad): the code's field of view [w - pi/2, w + pi/2]
-#: is pi wide (the paper says pi/2 in total).
+#: is pi wide (the paper says pi/2 in total: :data:`PAPER_FOV`, the ``OSD[paper]`` features).
 FOV_HALF: float = np.pi / 2
 #: dw, the heading-bin width (5 degrees) behind the angular-resolution rule.
 DW: float = np.deg2rad(5.0)
@@ -77,17 +86,31 @@ N_VIEW_BINS: int = 36
 VIEW_BIN: float = DW
 #: Number of 5-degree bins of the full circle (the cell's absolute coverage array C).
 N_CIRCLE_BINS: int = 72
-for _a in (OSD_HALF_EDGES, OSD_EDGES, OSD_WIDTHS):
+#: m of the paper: the field of view is divided into 2m + 1 = 19 segments, one per action.
+PAPER_M: int = 9
+#: The paper's field of view: "the entire field of view has a range of pi/2" (rad).
+PAPER_FOV: float = np.pi / 2
+#: Half of it: the paper's field of view is [w - pi/4, w + pi/4].
+PAPER_FOV_HALF: float = PAPER_FOV / 2
+#: The 2m + 2 = 20 boundaries of the paper's 2m + 1 EQUAL segments relative to the heading
+#: (rad), -pi/4 .. pi/4 in steps of (pi/2) / 19; segment j belongs to action j (action 0 turns
+#: hardest toward negative angles), as the code's segments.
+PAPER_OSD_EDGES: np.ndarray = np.linspace(-PAPER_FOV_HALF, PAPER_FOV_HALF, 2 * PAPER_M + 2)
+#: Widths of the paper's 19 segments (rad), all (pi/2) / 19 up to rounding.
+PAPER_OSD_WIDTHS: np.ndarray = np.diff(PAPER_OSD_EDGES)
+for _a in (OSD_HALF_EDGES, OSD_EDGES, OSD_WIDTHS, PAPER_OSD_EDGES, PAPER_OSD_WIDTHS):
     _a.setflags(write=False)
 
 
-def osd_lower_edges(headings: np.ndarray) -> np.ndarray:
-    """Absolute lower edges ``(5k deg + vr0[j]) mod 2 pi`` of the OSD segments, shape (n, 19).
+def osd_lower_edges(headings: np.ndarray, edges: np.ndarray = OSD_EDGES) -> np.ndarray:
+    """Absolute lower edges ``(5k deg + edges[j]) mod 2 pi`` of 19 segments, shape (n, 19).
 
-    Computed once in numpy so the sample and the table paths use bit-identical angles.
+    ``edges`` are the 20 relative boundaries: :data:`OSD_EDGES` (the code's, default) or
+    :data:`PAPER_OSD_EDGES`. Computed once in numpy so the sample and the table paths use
+    bit-identical angles.
     """
     w = np.deg2rad(5.0 * np.asarray(headings, dtype=float))
-    a = w[:, None] + OSD_EDGES[None, :-1]
+    a = w[:, None] + np.asarray(edges, dtype=float)[None, :-1]
     return a - TWO_PI * np.floor(a / TWO_PI)
 
 
@@ -475,11 +498,15 @@ def _store32(v):
 
 @nb.njit(cache=True)
 def states_range(i0, i1, px, py, nbx_pos, nby_pos, fog, hk, tx, ty, tr, start, x0, y0, size, nbx,
-                 nby, reach, a_rows, widths, kstart, ej, ed, ekp, ep, straight, want_of, want_next,
-                 osd_out, of_out, next_out):
-    """OSD, OF and the expected next OSD (straight flight) of states i0..i1-1 (serial).
+                 nby, reach, a_rows, widths, a_rows_p, widths_p, kstart, ej, ed, ekp, ep, straight,
+                 want_of, want_paper, want_next, osd_out, of_out, osdp_out, next_out):
+    """OSD, OF, paper OSD and the expected next paper OSD (straight flight) of states
+    i0..i1-1 (serial).
 
-    ``osd_out``, ``of_out`` and ``next_out`` (n, 19) float64 must be zero on entry. The
+    ``osd_out``, ``of_out``, ``osdp_out`` and ``next_out`` (n, 19) float64 must be zero on
+    entry. ``a_rows``/``widths`` are the code's segments, ``a_rows_p``/``widths_p`` the
+    paper's (by heading bin); the paper OSD is computed when ``want_paper`` and the expected
+    next paper OSD (the input of Eq. 4) when ``want_next`` (which needs ``want_paper``). The
     neighbour positions ``nbx_pos``/``nby_pos`` (n, 4) are the centres of the E, N, W, S
     cells. ``(kstart, ej, ed, ekp, ep)`` list the kernel's nonzero entries by heading bin.
     """
@@ -493,7 +520,7 @@ def states_range(i0, i1, px, py, nbx_pos, nby_pos, fog, hk, tx, ty, tr, start, x
     sq = np.empty(N_CIRCLE_BINS)
     dist = np.empty((4, N_CIRCLE_BINS))
     have = np.zeros((4, N_CIRCLE_BINS), dtype=np.bool_)
-    row = np.empty(widths.shape[0])
+    row = np.empty(widths_p.shape[0])
     e1 = np.empty(N_CIRCLE_BINS)
     e2 = np.empty(N_CIRCLE_BINS)
     e3 = np.empty(N_CIRCLE_BINS)
@@ -502,6 +529,8 @@ def states_range(i0, i1, px, py, nbx_pos, nby_pos, fog, hk, tx, ty, tr, start, x
         na = _arcs(px[i], py[i], fog[i], tx, ty, tr, start, x0, y0, size, nbx, nby, reach,
                    lo, hi, tlo, thi)
         _osd_row(lo, hi, na, a_rows[k], widths, osd_out[i])
+        if want_paper:
+            _osd_row(lo, hi, na, a_rows_p[k], widths_p, osdp_out[i])
         if not (want_of or want_next):
             continue
         _circle_bins(lo, hi, na, c0)
@@ -512,7 +541,7 @@ def states_range(i0, i1, px, py, nbx_pos, nby_pos, fog, hk, tx, ty, tr, start, x
             if want_next:
                 for e in range(kstart[k], kstart[k + 1]):
                     if ej[e] == straight and ed[e] == d:
-                        _osd_row(lo, hi, nd, a_rows[ekp[e]], widths, row)
+                        _osd_row(lo, hi, nd, a_rows_p[ekp[e]], widths_p, row)
                         for j in range(row.shape[0]):
                             next_out[i, j] += ep[e] * row[j]
         if want_of:
@@ -529,15 +558,16 @@ def states_range(i0, i1, px, py, nbx_pos, nby_pos, fog, hk, tx, ty, tr, start, x
 
 @nb.njit(parallel=True, cache=True)
 def states_kernel(px, py, nbx_pos, nby_pos, fog, hk, tx, ty, tr, start, x0, y0, size, nbx, nby,
-                  reach, a_rows, widths, kstart, ej, ed, ekp, ep, straight, want_of, want_next,
-                  osd_out, of_out, next_out):
+                  reach, a_rows, widths, a_rows_p, widths_p, kstart, ej, ed, ekp, ep, straight,
+                  want_of, want_paper, want_next, osd_out, of_out, osdp_out, next_out):
     """:func:`states_range` over all states, chunks of states in parallel."""
     n = px.shape[0]
     n_chunks = (n + _CHUNK - 1) // _CHUNK
     for ch in nb.prange(n_chunks):
         states_range(ch * _CHUNK, min(n, (ch + 1) * _CHUNK), px, py, nbx_pos, nby_pos, fog, hk,
-                     tx, ty, tr, start, x0, y0, size, nbx, nby, reach, a_rows, widths, kstart,
-                     ej, ed, ekp, ep, straight, want_of, want_next, osd_out, of_out, next_out)
+                     tx, ty, tr, start, x0, y0, size, nbx, nby, reach, a_rows, widths, a_rows_p,
+                     widths_p, kstart, ej, ed, ekp, ep, straight, want_of, want_paper, want_next,
+                     osd_out, of_out, osdp_out, next_out)
 
 
 @nb.njit(parallel=True, cache=True)

@@ -4,6 +4,10 @@
 with Python loops and no shared code with ``mothfit.visibility`` beyond the grid and the
 transition kernel. It is the oracle of the tests and the baseline of
 ``analysis/bench_features.py``; it is slow on purpose (clarity over speed).
+
+Two geometries: the code's (``"code"``, the default: field of view [w - pi/2, w + pi/2],
+19 log-spaced segments) and the paper's (``"paper"``, the ``OSD[paper]`` features and Eq. 4:
+"the entire field of view has a range of pi/2", "divided into 2m + 1 equal segments", m = 9).
 """
 
 from __future__ import annotations
@@ -21,9 +25,13 @@ DW = math.radians(5.0)
 FOV = (-math.pi / 2, math.pi / 2)
 EDGES = np.sort(np.concatenate([-np.logspace(-3, math.log10(math.pi / 2), 10),
                                 np.logspace(-3, math.log10(math.pi / 2), 10)]))
+# the paper: a field of view of range pi/2 centred on the heading, 2m + 1 = 19 equal segments
+PAPER_FOV = (-math.pi / 4, math.pi / 4)
+PAPER_EDGES = np.array([-math.pi / 4 + j * (math.pi / 2) / 19 for j in range(20)])
+GEOMETRY = {"code": (FOV, EDGES), "paper": (PAPER_FOV, PAPER_EDGES)}
 
 
-def seen_union(trees, px, py, w, fog):
+def seen_union(trees, px, py, w, fog, fov=FOV):
     """Union of the seen tree intervals relative to heading w; None when inside a tree.
 
     ``trees`` is an (n, 3) array of x, y, r; distances are computed for all trees at once,
@@ -42,7 +50,7 @@ def seen_union(trees, px, py, w, fog):
         b = (b + math.pi) % (2 * math.pi) - math.pi  # bearing in [w - pi, w + pi)
         h = math.asin(r / d)
         lo, hi = b - h, b + h
-        if hi < FOV[0] or lo > FOV[1]:  # does not meet the field of view
+        if hi < fov[0] or lo > fov[1]:  # does not meet the field of view
             continue
         intervals.append((lo, hi))
     intervals.sort()
@@ -63,10 +71,11 @@ def covered(union, a, b):
     return min(s / (b - a), 1.0)
 
 
-def osd(trees, px, py, k, fog):
+def osd(trees, px, py, k, fog, geometry="code"):
+    fov, edges = GEOMETRY[geometry]
     w = math.radians(5.0 * k)
-    u = seen_union(trees, px, py, w, fog)
-    return np.array([covered(u, EDGES[j], EDGES[j + 1]) for j in range(N_ACTIONS)])
+    u = seen_union(trees, px, py, w, fog, fov)
+    return np.array([covered(u, edges[j], edges[j + 1]) for j in range(N_ACTIONS)])
 
 
 def view(trees, px, py, k, fog):
@@ -94,7 +103,7 @@ def optical_flow(trees, grid, cx, cy, k, fog, wrap=False):
     return out
 
 
-def next_osd_straight(trees, grid, cx, cy, k, fog):
+def next_osd_straight(trees, grid, cx, cy, k, fog, geometry="paper"):
     """Expected OSD after one step of the middle (straight) action."""
     P = transition_kernel()
     out = np.zeros(N_ACTIONS)
@@ -102,7 +111,8 @@ def next_osd_straight(trees, grid, cx, cy, k, fog):
         for kp in range(N_HEADINGS):
             p = P[k, N_ACTIONS // 2, d, kp]
             if p > 0:
-                out += p * osd(trees, grid.centre_x(cx + MOVE_DX[d]), grid.centre_y(cy + MOVE_DY[d]), kp, fog)
+                out += p * osd(trees, grid.centre_x(cx + MOVE_DX[d]), grid.centre_y(cy + MOVE_DY[d]), kp, fog,
+                               geometry)
     return out
 
 
@@ -121,20 +131,25 @@ def features(forest, grid, cx, cy, k, prev, fog, names, wrap=False):
     trees = forest[["x", "y", "r"]].to_numpy(dtype=float)
     px, py = float(grid.centre_x(cx)), float(grid.centre_y(cy))
     V = osd(trees, px, py, k, fog)
+    Vp = osd(trees, px, py, k, fog, "paper") if any("[paper]" in n or n == "OF(Eq4)" for n in names) else None
     cols = []
     for name in names:
         if name == "OSD":
             cols.append(V)
         elif name.startswith("OSD("):
             cols.append((V > float(name[4:-1])).astype(float))
+        elif name == "OSD[paper]":
+            cols.append(Vp)
+        elif name.startswith("OSD[paper]("):
+            cols.append((Vp > float(name[11:-1])).astype(float))
         elif name == "OF":
             cols.append(optical_flow(trees, grid, cx, cy, k, fog, wrap))
-        elif name == "OF(Eq4)":
-            Vn = next_osd_straight(trees, grid, cx, cy, k, fog)
+        elif name == "OF(Eq4)":  # on the paper's segments, as the paper's V_k
+            Vn = next_osd_straight(trees, grid, cx, cy, k, fog, "paper")
             s = np.zeros(N_ACTIONS)
             for u in range(N_ACTIONS - 1):
-                den = V[u + 1] - V[u]
-                s[u] = (V[u] - Vn[u]) / den if abs(den) > 1e-9 else 0.0
+                den = Vp[u + 1] - Vp[u]
+                s[u] = (Vp[u] - Vn[u]) / den if abs(den) > 1e-9 else 0.0
             s[-1] = s[-2]
             cols.append(s)
         elif name == "History":

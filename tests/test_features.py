@@ -15,6 +15,7 @@ from mothfit.grid import Grid
 
 GEOMETRIC = ("OSD", "OSD(0)", "OSD(0.1)", "OSD(0.5)", "OF")
 CHEAP = ("OSD", "OSD(0)", "OSD(0.1)", "OSD(0.5)", "History", "Energy(linear)", "Energy(logistic)", "Energy")
+PAPER_OSD = ("OSD[paper]", "OSD[paper](0)", "OSD[paper](0.1)", "OSD[paper](0.5)")
 
 
 def random_forest(rng, n, lo=-8.0, hi=8.0, r=(0.03, 0.4)) -> pd.DataFrame:
@@ -34,17 +35,42 @@ def oracle_many(forest, grid, cx, cy, k, prev, fog, names, wrap=False):
 # --------------------------------------------------------------------------- registry
 def test_registry():
     assert fe.FEATURE_NAMES == ("OSD", "OSD(0)", "OSD(0.1)", "OSD(0.5)", "OF", "History", "Energy(linear)",
-                                "Energy(logistic)", "Energy", "OF(Eq4)")
+                                "Energy(logistic)", "Energy", "OF(Eq4)") + PAPER_OSD
     assert fe.DEFAULT_FEATURES == ("OSD", "OSD(0)", "OSD(0.5)", "OF", "History", "Energy")
-    assert fe.OSD_FAMILY == ("OSD", "OSD(0)", "OSD(0.1)", "OSD(0.5)")
+    assert fe.OSD_FAMILY == ("OSD", "OSD(0)", "OSD(0.1)", "OSD(0.5)") + PAPER_OSD
     for spec in fe.FEATURES.values():
         assert spec.symbol and spec.definition and spec.raw_range[0] <= spec.raw_range[1]
     assert fe.check_names(None) == fe.DEFAULT_FEATURES
     assert fe.check_names("OSD, OF") == ("OSD", "OF")
-    with pytest.raises(InputError, match="valid names: OSD, OSD\\(0\\)"):
+    with pytest.raises(InputError, match="valid names: OSD, OSD\\(0\\).*feature sets: table1, paper"):
         fe.check_names(["OSD", "Flow"])
     with pytest.raises(InputError, match="distinct"):
         fe.check_names(["OSD", "OSD"])
+
+
+def test_feature_sets_expand():
+    assert fe.FEATURE_SETS["table1"] == fe.DEFAULT_FEATURES
+    assert fe.FEATURE_SETS["paper"] == ("OSD[paper]", "OSD[paper](0)", "OSD[paper](0.5)", "OF(Eq4)", "History",
+                                        "Energy")
+    assert fe.check_names(["paper"]) == fe.FEATURE_SETS["paper"]
+    assert fe.check_names("table1") == fe.DEFAULT_FEATURES
+    assert fe.check_names(["table1", "OSD[paper](0.1)"]) == fe.DEFAULT_FEATURES + ("OSD[paper](0.1)",)
+    assert fe.resolve_feature_names("OF, paper")[:2] == ("OF", "OSD[paper]")
+    with pytest.raises(InputError, match="distinct"):
+        fe.check_names(["paper", "History"])
+    with pytest.raises(InputError, match="feature sets: table1, paper"):
+        fe.check_names(["papers"])
+
+
+def test_path_cli_expands_feature_sets():
+    from mothfit import path
+
+    args = path._parser().parse_args(["--features", "paper"])
+    d = path._load(args.data, args.features)
+    assert d.names == fe.FEATURE_SETS["paper"] and d.F.shape[2] == 6
+    assert np.isfinite(d.F).all() and d.standardization.shift[:3] == (0.5, 0.5, 0.5)
+    assert path._load(None, path._parser().parse_args(["--features", "table1"]).features).names == fe.DEFAULT_FEATURES
+    assert path._load(None, ["OSD[paper]", "History"]).names == ("OSD[paper]", "History")
 
 
 def test_energy_profiles_equal_quadrature():
@@ -101,11 +127,31 @@ def test_fast_equals_oracle_random_forests(seed):
     np.testing.assert_allclose(ours[..., 1], ref[..., 1], rtol=1e-6, atol=1e-9)
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_paper_osd_equals_oracle_random_forests(seed):
+    rng = np.random.default_rng(100 + seed)
+    grid = Grid(-4.6, 4.6, -4.6, 4.6, 40, 40)
+    forest = random_forest(rng, 60 + 40 * seed)
+    n = 1000
+    cx, cy, k, prev = random_states(rng, grid, n)
+    fog = rng.uniform(1.0, 12.0, n)
+    ours = fe.states_features(forest, grid, cx, cy, k, prev, fog, PAPER_OSD)
+    ref = oracle_many(forest, grid, cx, cy, k, prev, fog, PAPER_OSD)
+    np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9)
+    assert (ours[..., 0] == 1).all(axis=1).any() and (ours[..., 0] == 0).all(axis=1).any()
+    assert ((ours[..., 0] > 0) & (ours[..., 0] < 1)).any()
+    # the code's OSD does not change when the paper's is asked for at the same time
+    both = fe.states_features(forest, grid, cx, cy, k, prev, fog, ("OSD",) + PAPER_OSD)
+    np.testing.assert_array_equal(both[..., 1:], ours)
+    np.testing.assert_array_equal(both[..., 0], fe.states_features(forest, grid, cx, cy, k, prev, fog, ["OSD"])[..., 0])
+
+
 def test_fast_equals_oracle_real_forest(real_dataset, real_samples):
     ds = real_dataset
     rng = np.random.default_rng(5)
     s = real_samples[real_samples["prev_action"] >= 0]
-    names = ("OSD", "OSD(0)", "OSD(0.5)", "OF", "History", "Energy")
+    names = ("OSD", "OSD(0)", "OSD(0.5)", "OF", "History", "Energy", "OSD[paper]", "OSD[paper](0)",
+             "OSD[paper](0.5)")
     clear = s[s["fog"] < 20]  # the oracle's optical flow loops over every tree in the fog
     sub = pd.concat([clear.iloc[rng.choice(len(clear), 120, replace=False)],
                      s.iloc[rng.choice(len(s), 30, replace=False)]])
@@ -117,9 +163,16 @@ def test_fast_equals_oracle_real_forest(real_dataset, real_samples):
     n = 1500
     cx, cy, k, prev = random_states(rng, ds.grid, n)
     fog = rng.choice([1.667, 6.6, 13.33, 26.67, 53.33], n)
-    ours = fe.states_features(ds.forest, ds.grid, cx, cy, k, prev, fog, ["OSD", "OSD(0.1)"])
-    ref = oracle_many(ds.forest, ds.grid, cx, cy, k, prev, fog, ["OSD", "OSD(0.1)"])
+    cheap = ["OSD", "OSD(0.1)", "OSD[paper]", "OSD[paper](0.1)"]
+    ours = fe.states_features(ds.forest, ds.grid, cx, cy, k, prev, fog, cheap)
+    ref = oracle_many(ds.forest, ds.grid, cx, cy, k, prev, fog, cheap)
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9)
+    # Eq. (4) on the paper's segments, data samples at their trials' fog
+    sub = clear.iloc[rng.choice(len(clear), 40, replace=False)]
+    ours = fe.sample_features(sub, ds.forest, ["OF(Eq4)"], ds.grid)
+    ref = oracle_many(ds.forest, ds.grid, sub["cell_x"], sub["cell_y"], sub["heading_bin"], sub["prev_action"],
+                      sub["fog"].to_numpy(), ["OF(Eq4)"])
+    np.testing.assert_allclose(ours, ref, rtol=1e-6, atol=1e-9)
 
 
 def test_single_state_equals_batch():
@@ -213,6 +266,8 @@ def test_table_float32_keeps_thresholds(small_forest):
         T32.features(["OSD"], [0], [0], [7], [0])
     with pytest.raises(InputError, match="OF\\(Eq4\\)"):
         T32.features(["OF(Eq4)"], [0], [0], [5], [0])
+    with pytest.raises(InputError, match="OSD\\[paper\\], .*OF\\(Eq4\\) not available from the state-space table"):
+        T32.features(["paper"], [0], [0], [5], [0])
     with pytest.raises(InputError, match="headings"):
         fe.state_space_table(forest, grid, headings=[72])
 

@@ -23,8 +23,15 @@ def forest(*trees) -> pd.DataFrame:
     return pd.DataFrame(list(trees), columns=["x", "y", "r"], dtype=float)
 
 
-def osd(trees: pd.DataFrame, heading: int = 0, fog: float = 6.6) -> np.ndarray:
-    return state_features(trees, ONE_CELL, 0, 0, heading, 9, fog, ["OSD"])[:, 0]
+def osd(trees: pd.DataFrame, heading: int = 0, fog: float = 6.6, name: str = "OSD") -> np.ndarray:
+    return state_features(trees, ONE_CELL, 0, 0, heading, 9, fog, [name])[:, 0]
+
+
+def paper_osd(trees: pd.DataFrame, heading: int = 0, fog: float = 6.6) -> np.ndarray:
+    return osd(trees, heading, fog, "OSD[paper]")
+
+
+SEG = (math.pi / 2) / 19  # width of the paper's equal segments
 
 
 def test_edges_and_widths():
@@ -33,6 +40,51 @@ def test_edges_and_widths():
     np.testing.assert_allclose(vis.OSD_EDGES[9:11], [-0.001, 0.001])
     np.testing.assert_array_equal(vis.OSD_EDGES, -vis.OSD_EDGES[::-1])
     assert vis.RESOLUTION_ANGLE == pytest.approx(math.radians(0.25))
+
+
+def test_paper_edges():
+    E = vis.PAPER_OSD_EDGES
+    assert E.shape == (20,) and vis.PAPER_M == 9 and vis.PAPER_FOV == pytest.approx(math.pi / 2)
+    assert E[0] == pytest.approx(-math.pi / 4) and E[-1] == pytest.approx(math.pi / 4)
+    np.testing.assert_allclose(vis.PAPER_OSD_WIDTHS, SEG, rtol=1e-12)
+    np.testing.assert_allclose(E, -E[::-1], atol=1e-15)
+
+
+def test_paper_one_tree_straight_ahead_covers_the_middle_segments_symmetrically():
+    half = math.asin(0.3 / 2.0)  # 0.1506 rad: segments 8-10 fully, 7 and 11 in part
+    v = paper_osd(forest((2.0, 0.0, 0.3)))
+    expect = np.zeros(19)
+    expect[8:11] = 1.0
+    expect[7] = expect[11] = (half - 1.5 * SEG) / SEG
+    np.testing.assert_allclose(v, expect, atol=1e-12)
+    np.testing.assert_allclose(v, v[::-1], atol=1e-12)  # symmetric up to the angles' rounding
+    # a small tree straight ahead lies inside the middle segment only
+    v = paper_osd(forest((5.0, 0.0, 0.1)))
+    expect = np.zeros(19)
+    expect[9] = 2 * math.asin(0.1 / 5.0) / SEG
+    np.testing.assert_allclose(v, expect, atol=1e-12)
+    assert state_features(forest((5.0, 0.0, 0.1)), ONE_CELL, 0, 0, 0, 9, 6.6, ["OSD[paper](0)"])[:, 0].sum() == 1
+
+
+def test_tree_at_60_degrees_is_outside_the_papers_field_of_view_only():
+    b = math.radians(60.0)
+    d, r = 3.0, 0.1
+    half = math.asin(r / d)
+    for sign, seg in ((1, 18), (-1, 0)):
+        t = forest((d * math.cos(b), sign * d * math.sin(b), r))
+        assert not paper_osd(t).any()
+        v = osd(t)  # inside the code's pi-wide field of view: its outermost segment
+        expect = np.zeros(19)
+        expect[seg] = 2 * half / (math.pi / 2 - H[8])
+        np.testing.assert_allclose(v, expect, atol=1e-12)
+    # on the paper's field-of-view edge (bearing pi/4) half of the tree is in segment 18
+    t = forest((d * math.cos(math.pi / 4), d * math.sin(math.pi / 4), r))
+    expect = np.zeros(19)
+    expect[18] = half / SEG
+    np.testing.assert_allclose(paper_osd(t), expect, atol=1e-12)
+    # heading north (bin 18): the tree at 60 degrees is 30 degrees to the right, seen
+    v = paper_osd(forest((d * math.cos(b), d * math.sin(b), r)), heading=18)
+    assert v.sum() > 0 and not v[9:].any()
 
 
 def test_one_tree_straight_ahead():
@@ -94,7 +146,8 @@ def test_fog_cuts_a_tree_off():
 
 def test_standing_inside_a_tree_is_fully_covered():
     trees = forest((0.05, 0.0, 0.1), (3.0, 0.0, 0.05))
-    F = state_features(trees, ONE_CELL, 0, 0, 0, 9, 6.6, ["OSD", "OSD(0)", "OSD(0.1)", "OSD(0.5)"])
+    F = state_features(trees, ONE_CELL, 0, 0, 0, 9, 6.6, ["OSD", "OSD(0)", "OSD(0.1)", "OSD(0.5)", "OSD[paper]",
+                                                           "OSD[paper](0)", "OSD[paper](0.1)", "OSD[paper](0.5)"])
     np.testing.assert_array_equal(F, 1.0)
     v = vis.visibility(trees, [0.0], [0.0], 6.6)
     assert v.inside[0] and v.arcs[0].shape == (0, 2)
@@ -165,9 +218,10 @@ def test_mirror_symmetry():
                 m["y"] = 2 * py - t["y"]
             else:
                 m["x"] = 2 * px - t["x"]
-            a = state_features(t, grid, 9, 9, heading, 9, 6.6, ["OSD", "OF"])
-            b = state_features(m, grid, 9, 9, heading, 9, 6.6, ["OSD", "OF"])
+            a = state_features(t, grid, 9, 9, heading, 9, 6.6, ["OSD", "OF", "OSD[paper]"])
+            b = state_features(m, grid, 9, 9, heading, 9, 6.6, ["OSD", "OF", "OSD[paper]"])
             np.testing.assert_allclose(a[:, 0], b[::-1, 0], atol=1e-12)
+            np.testing.assert_allclose(a[:, 2], b[::-1, 2], atol=1e-12)
             np.testing.assert_allclose(a[:, 1], b[::-1, 1], atol=0.02 * max(1.0, a[:, 1].max()))
 
 
