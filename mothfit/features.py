@@ -54,8 +54,7 @@ from scipy.special import erf
 
 from . import visibility as vis
 from ._io import InputError, atomic_path, run_cli, write_table
-from .forests import FOG_SIM
-from .grid import N_ACTIONS, N_HEADINGS, Grid
+from .grid import FOG_SIM, N_ACTIONS, N_HEADINGS, Grid
 from .kernel import MOVE_DX, MOVE_DY, transition_kernel
 
 __all__ = [
