@@ -41,7 +41,7 @@ from mothfit.reward import RewardConfig  # noqa: E402
 from mothfit.theta import load_theta  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-ALPHAS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+ALPHAS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 BETAS = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
 
 
@@ -70,6 +70,7 @@ def main(argv=None) -> int:
     ap.add_argument("--top", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures"))
+    ap.add_argument("--figs", default="8,9", help="which figures to make: 8, 9 or 8,9")
     args = ap.parse_args(argv)
     moth, refined = load_theta(args.moth), load_theta(args.refined)
     if tuple(moth.features) != tuple(refined.features):
@@ -79,8 +80,18 @@ def main(argv=None) -> int:
     thetas = {"moth": moth.theta_array, "AC": refined.theta_array}
     out = Path(args.out)
 
-    rows = []
+    figs = {f.strip() for f in args.figs.split(",")}
     t0 = time.perf_counter()
+    if "8" in figs:
+        _fig8(args, moth, thetas, std, weights, out, t0)
+    if "9" in figs:
+        _fig9(moth, thetas, std, weights, out)
+    _log(f"wrote figures {sorted(figs)} to {out} ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def _fig8(args, moth, thetas, std, weights, out: Path, t0: float) -> None:
+    rows = []
     for n in _range(args.n):
         af = artificial_forest(n)
         c = compare_in_forest(af, thetas, moth.features, std, weights,
@@ -97,7 +108,22 @@ def main(argv=None) -> int:
     f8["moth_over_AC"] = f8["R_moth"] / f8["R_AC"]
     f8["moth_over_best"] = f8["R_moth"] / f8["R_best"]
     write_table(f8, out / "fig8_artificial_forests.csv")
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    axes[0].plot(f8["n"], f8["moth_over_AC"], "o-")
+    axes[0].set_title("(a) R_moth / R_AC (AC refined in the experimental forest)", fontsize=10)
+    axes[1].plot(f8["n"], f8["moth_over_best"], "o-", color="C1")
+    axes[1].set_title("(b) R_moth / R_best (best AC policy of each forest)", fontsize=10)
+    for ax in axes:
+        ax.axhline(1.0, color="0.5", lw=0.8)
+        ax.set_xlabel("n (block 4n x 3n m)")
+        ax.set_xticks(f8["n"][::2])
+    axes[0].set_ylabel("ratio of expected average rewards")
+    fig.suptitle("Fig 8: the moth policy in periodic artificial forests (exact stationary rewards)")
+    fig.tight_layout()
+    _savefig(fig, out / "fig8_artificial_forests.png")
 
+
+def _fig9(moth, thetas, std, weights, out: Path) -> None:
     rows = []
     af = artificial_forest(4)
     for label, configs in (("alpha", [RewardConfig(alpha=a) for a in ALPHAS]),
@@ -114,20 +140,6 @@ def main(argv=None) -> int:
     write_table(f9, out / "fig9_reward_parameters.csv")
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    axes[0].plot(f8["n"], f8["moth_over_AC"], "o-")
-    axes[0].set_title("(a) R_moth / R_AC (AC refined in the experimental forest)", fontsize=10)
-    axes[1].plot(f8["n"], f8["moth_over_best"], "o-", color="C1")
-    axes[1].set_title("(b) R_moth / R_best (best AC policy of each forest)", fontsize=10)
-    for ax in axes:
-        ax.axhline(1.0, color="0.5", lw=0.8)
-        ax.set_xlabel("n (block 4n x 3n m)")
-        ax.set_xticks(f8["n"][::2])
-    axes[0].set_ylabel("ratio of expected average rewards")
-    fig.suptitle("Fig 8: the moth policy in periodic artificial forests (exact stationary rewards)")
-    fig.tight_layout()
-    _savefig(fig, out / "fig8_artificial_forests.png")
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, key in zip(axes, ("alpha", "beta")):
         s = f9[f9["vary"] == key]
         ax.plot(s[key], s["moth_over_AC"], "o-")
@@ -139,9 +151,6 @@ def main(argv=None) -> int:
     fig.suptitle("Fig 9: 16 x 12 m forest, reward parameters varied (exact stationary rewards)")
     fig.tight_layout()
     _savefig(fig, out / "fig9_reward_parameters.png")
-    _log(f"wrote {out}/fig8_artificial_forests.{{png,csv}}, fig9_reward_parameters.{{png,csv}} "
-         f"({time.perf_counter() - t0:.0f} s)")
-    return 0
 
 
 if __name__ == "__main__":
