@@ -3,7 +3,7 @@
 Times (wall clock, after numba's one-off compilation, which is cached on disk):
 
 1. the raw features of all data samples with a previous action (38,213 on the published
-   data; target < 10 s), default 6 features and all 10;
+   data; target < 10 s), default 6 features and all the registry's features;
 2. the per-state oracle (``tests/feature_oracle.py``) on a random subsample of the same
    samples, extrapolated to all of them (said so in the output);
 3. the full state-space table of the experimental forest (605 x 599 cells x 72 headings x
@@ -81,7 +81,7 @@ def main(argv=None) -> int:
     sample_features(s.iloc[:10], ds.forest, FEATURE_NAMES, ds.grid)  # compile / cache load
     load0 = _load()
     times = {}
-    for label, names in (("default 6", DEFAULT_FEATURES), ("all 10", FEATURE_NAMES)):
+    for label, names in (("default 6", DEFAULT_FEATURES), ("all", FEATURE_NAMES)):
         t0 = time.perf_counter()
         sample_features(s, ds.forest, names, ds.grid)
         times[label] = time.perf_counter() - t0
@@ -93,7 +93,7 @@ def main(argv=None) -> int:
     per_sample = (time.perf_counter() - t0) / len(sub)
     oracle_samples = per_sample * n
     print(f"data samples ({n}): ours {times['default 6']:.2f} s (default 6 features), "
-          f"{times['all 10']:.2f} s (all 10); oracle {per_sample * 1e3:.1f} ms/sample on {len(sub)} samples "
+          f"{times['all']:.2f} s (all {len(FEATURE_NAMES)}); oracle {per_sample * 1e3:.1f} ms/sample on {len(sub)} samples "
           f"-> {oracle_samples:.0f} s extrapolated; ratio {oracle_samples / times['default 6']:.0f}x")
 
     lines = [
@@ -105,7 +105,7 @@ def main(argv=None) -> int:
         f"| raw features of the {n:,} data samples, default 6 features | {times['default 6']:.2f} s | "
         f"{oracle_samples:,.0f} s (extrapolated from {len(sub)} samples, {per_sample * 1e3:.0f} ms each) | "
         f"{oracle_samples / times['default 6']:,.0f}x | < {SAMPLE_TARGET_S:.0f} s |",
-        f"| same, all 10 features (OF(Eq4) needs the next OSD) | {times['all 10']:.2f} s | | | |",
+        f"| same, all {len(FEATURE_NAMES)} features of the registry | {times['all']:.2f} s | | | |",
     ]
     if not args.skip_table:
         out = subprocess.run([sys.executable, __file__, "--table-child", "--data", str(args.data)],
