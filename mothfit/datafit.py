@@ -53,24 +53,31 @@ def _kernels():
     the serial one whenever another process held a core (measured); parallelism is spent
     across folds, chunks of lambdas and bootstrap replicates instead.
     """
-    njit, prange = numba.njit, range
+    njit = numba.njit
+
+    @njit(cache=True, inline="always")
+    def row_scores(F, i, theta, s):
+        # s[u] = F[i, u] @ theta for every action; returns max_u s[u] (for a stable lse)
+        m, p = F.shape[1], F.shape[2]
+        mx = -np.inf
+        for u in range(m):
+            v = 0.0
+            for j in range(p):
+                v += F[i, u, j] * theta[j]
+            s[u] = v
+            if v > mx:
+                mx = v
+        return mx
 
     @njit(cache=True)
     def value_kernel(F, y, w, theta):
         n, m, p = F.shape
         out = np.zeros(N_CHUNKS)
-        for c in prange(N_CHUNKS):
+        for c in range(N_CHUNKS):
             acc = 0.0
             s = np.empty(m)
             for i in range(c * n // N_CHUNKS, (c + 1) * n // N_CHUNKS):
-                mx = -np.inf
-                for u in range(m):
-                    v = 0.0
-                    for j in range(p):
-                        v += F[i, u, j] * theta[j]
-                    s[u] = v
-                    if v > mx:
-                        mx = v
+                mx = row_scores(F, i, theta, s)
                 z = 0.0
                 for u in range(m):
                     z += np.exp(s[u] - mx)
@@ -85,7 +92,7 @@ def _kernels():
         vals = np.zeros(N_CHUNKS)
         grads = np.zeros((N_CHUNKS, p))
         hess = np.zeros((N_CHUNKS, p * p))
-        for c in prange(N_CHUNKS):
+        for c in range(N_CHUNKS):
             s = np.empty(m)
             e = np.empty(m)
             fbar = np.empty(p)
@@ -93,14 +100,7 @@ def _kernels():
             H = np.zeros(p * p)
             acc = 0.0
             for i in range(c * n // N_CHUNKS, (c + 1) * n // N_CHUNKS):
-                mx = -np.inf
-                for u in range(m):
-                    v = 0.0
-                    for j in range(p):
-                        v += F[i, u, j] * theta[j]
-                    s[u] = v
-                    if v > mx:
-                        mx = v
+                mx = row_scores(F, i, theta, s)
                 z = 0.0
                 for u in range(m):
                     e[u] = np.exp(s[u] - mx)
