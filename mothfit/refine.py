@@ -104,6 +104,26 @@ def check_theta(tf: ThetaFile, src: str, data_dir: Path | None = None, fingerpri
     return std
 
 
+def _recorded_data_dir(tf: ThetaFile, src: Path) -> Path:
+    """The data set theta was fitted on, as recorded in theta.json.
+
+    A theta fitted on the embedded synthetic data set on another machine (or in another
+    checkout) names a folder that is not here; its fingerprint still identifies it.
+    """
+    recorded = tf.data.get("dir")
+    if not recorded:
+        raise InputError(f"{src}: field 'data' names no data set; pass --data DIR")
+    if Path(recorded).is_dir():
+        return Path(recorded)
+    from .data import fingerprint
+    from .synthetic import DEFAULT_DATA_DIR
+
+    if tf.data.get("fingerprint") == fingerprint(DEFAULT_DATA_DIR):
+        return DEFAULT_DATA_DIR
+    raise InputError(f"{src}: the data folder it was fitted on ({recorded}) is not here; "
+                     f"pass --data DIR")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m mothfit.refine", description=__doc__.splitlines()[0])
     p.add_argument("--theta", required=True, metavar="FILE", help="theta.json of the moth policy")
@@ -156,9 +176,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     theta_path = Path(args.theta)
     tf = load_theta(theta_path)
     PolicyFeatures.check_names(tf.features, str(theta_path))  # refuse before any heavy work
-    data_dir = args.data or tf.data.get("dir")
-    if not data_dir:
-        raise InputError(f"{theta_path}: field 'data' names no data set; pass --data DIR")
+    data_dir = args.data or _recorded_data_dir(tf, theta_path)
     ds = load_dataset(data_dir)
     std = check_theta(tf, str(theta_path), Path(ds.data_dir), ds.fingerprint)
     reward_cfg = RewardConfig(alpha=args.alpha, beta=args.beta, f_zero=args.f_zero)

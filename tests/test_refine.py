@@ -107,3 +107,16 @@ def test_bad_arguments_refused(theta_file, tmp_path, capsys):
     assert "--top (3) exceeds --runs (2)" in capsys.readouterr().err
     assert run_cli(main, ["--theta", str(tmp_path / "none.json"), "--out", str(tmp_path)]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_recorded_data_folder_is_found_by_fingerprint(theta_file, tmp_path):
+    """A theta fitted on the embedded data set in another checkout still finds its data."""
+    from mothfit._io import InputError
+    from mothfit.refine import _recorded_data_dir
+
+    path, tf = theta_file
+    moved = ThetaFile(**{**tf.__dict__, "data": {**tf.data, "dir": "/elsewhere/data/synthetic"}})
+    assert _recorded_data_dir(moved, path) == DEFAULT_DATA_DIR
+    lost = ThetaFile(**{**tf.__dict__, "data": {"dir": "/elsewhere/x", "fingerprint": "0" * 16}})
+    with pytest.raises(InputError, match=r"/elsewhere/x\) is not here; pass --data DIR"):
+        _recorded_data_dir(lost, path)
