@@ -109,8 +109,8 @@ def _pilot_standardization(rng, forest, grid, names, cfg) -> Standardization:
     return Standardization.fit(raw, names)
 
 
-def generate(cfg: type[SyntheticConfig] = SyntheticConfig) -> dict:
-    """Simulate the data set in memory.
+def generate(cfg: type[SyntheticConfig] = SyntheticConfig, seed: int = SEED) -> dict:
+    """Simulate the data set in memory (``seed``: the default one gives the committed set).
 
     Returns
     -------
@@ -119,7 +119,7 @@ def generate(cfg: type[SyntheticConfig] = SyntheticConfig) -> dict:
         cell_x, cell_y, heading_bin, action, prev_action per row), ``names``, ``theta``,
         ``standardization`` (the generating one).
     """
-    rng = np.random.default_rng(SEED)
+    rng = np.random.default_rng(seed)
     grid = _grid(cfg)
     forest = make_forest(rng, grid)
     names = check_names(tuple(THETA_TRUE))
@@ -190,7 +190,8 @@ def _moth_mat(steps: pd.DataFrame, grid: Grid, moth: int) -> bytes:
     return _savemat_bytes({"n_data": {"id": float(moth), "data": cell}})
 
 
-def write_dataset(out_dir: str | Path = DEFAULT_DATA_DIR, cfg: type[SyntheticConfig] = SyntheticConfig) -> dict:
+def write_dataset(out_dir: str | Path = DEFAULT_DATA_DIR, cfg: type[SyntheticConfig] = SyntheticConfig,
+                  seed: int = SEED) -> dict:
     """Generate and write the data set into ``out_dir`` (atomic per file).
 
     Returns the :func:`generate` result plus ``theta_json`` (the dict written).
@@ -199,7 +200,7 @@ def write_dataset(out_dir: str | Path = DEFAULT_DATA_DIR, cfg: type[SyntheticCon
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    g = generate(cfg)
+    g = generate(cfg, seed)
     forest = g["forest"]
     _write_bytes(_savemat_bytes({"forest": {c: forest[c].to_numpy().reshape(-1, 1) for c in ("x", "y", "r")}}),
                  out_dir / "forest.mat")
@@ -212,7 +213,7 @@ def write_dataset(out_dir: str | Path = DEFAULT_DATA_DIR, cfg: type[SyntheticCon
         "description": "Synthetic moth data: a Boltzmann policy (Eq. 2) with theta on the "
                        "'standardization' scale; 'theta_design' is the same policy on the "
                        "standardization load_design fits on these files.",
-        "seed": SEED,
+        "seed": seed,
         "names": list(g["names"]),
         "theta": g["theta"],
         "standardization": gen.to_dict(),
@@ -236,10 +237,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  description="Regenerate the synthetic default data set (seeded, bit for bit).")
     ap.add_argument("--out", type=Path, default=DEFAULT_DATA_DIR,
                     help=f"output folder (default {DEFAULT_DATA_DIR})")
+    ap.add_argument("--seed", type=int, default=SEED,
+                    help=f"seed of the forest and the flights (default {SEED}: the committed set)")
     args = ap.parse_args(argv)
     if args.out.exists() and not args.out.is_dir():
         raise InputError(f"--out {args.out}: not a folder")
-    g = write_dataset(args.out)
+    g = write_dataset(args.out, seed=args.seed)
     doc = g["theta_json"]
     print(f"written: {args.out}")
     print(f"grid: {g['grid'].n_x} x {g['grid'].n_y} cells; trees: {doc['n_trees']}; rows: {doc['n_rows']}; "
