@@ -71,6 +71,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures"))
     ap.add_argument("--figs", default="8,9", help="which figures to make: 8, 9 or 8,9")
+    ap.add_argument("--layout", choices=("paper", "code"), default="paper",
+                    help="artificial forests of Fig 8: the paper's 4n x 3n m blocks (default) or "
+                         "the code's 3k x 4k-cell blocks (files get a _code suffix)")
     args = ap.parse_args(argv)
     moth, refined = load_theta(args.moth), load_theta(args.refined)
     if tuple(moth.features) != tuple(refined.features):
@@ -92,11 +95,13 @@ def main(argv=None) -> int:
 
 def _fig8(args, moth, thetas, std, weights, out: Path, t0: float) -> None:
     rows = []
+    suffix = "" if args.layout == "paper" else "_code"
     for n in _range(args.n):
-        af = artificial_forest(n)
+        af = artificial_forest(n, layout=args.layout)
         c = compare_in_forest(af, thetas, moth.features, std, weights,
                               best_of=(args.runs, args.steps, args.top), seed=args.seed + n)
-        rows.append({"n": n, "block_m": f"{4 * n} x {3 * n}", "density": af.density,
+        w, h = af.block_size
+        rows.append({"n": n, "block_m": f"{w:.2f} x {h:.2f}", "density": af.density,
                      "cells": af.grid.n_cells,
                      **{f"R_{k}": v for k, v in c.exact.items()},
                      **{f"R_{k}_damped": v for k, v in c.damped.items()},
@@ -107,7 +112,7 @@ def _fig8(args, moth, thetas, std, weights, out: Path, t0: float) -> None:
     f8 = pd.DataFrame(rows)
     f8["moth_over_AC"] = f8["R_moth"] / f8["R_AC"]
     f8["moth_over_best"] = f8["R_moth"] / f8["R_best"]
-    write_table(f8, out / "fig8_artificial_forests.csv")
+    write_table(f8, out / f"fig8_artificial_forests{suffix}.csv")
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     axes[0].plot(f8["n"], f8["moth_over_AC"], "o-")
     axes[0].set_title("(a) R_moth / R_AC (AC refined in the experimental forest)", fontsize=10)
@@ -115,12 +120,12 @@ def _fig8(args, moth, thetas, std, weights, out: Path, t0: float) -> None:
     axes[1].set_title("(b) R_moth / R_best (best AC policy of each forest)", fontsize=10)
     for ax in axes:
         ax.axhline(1.0, color="0.5", lw=0.8)
-        ax.set_xlabel("n (block 4n x 3n m)")
+        ax.set_xlabel("n (block 4n x 3n m)" if args.layout == "paper" else "k (block 3k x 4k cells)")
         ax.set_xticks(f8["n"][::2])
     axes[0].set_ylabel("ratio of expected average rewards")
     fig.suptitle("Fig 8: the moth policy in periodic artificial forests (exact stationary rewards)")
     fig.tight_layout()
-    _savefig(fig, out / "fig8_artificial_forests.png")
+    _savefig(fig, out / f"fig8_artificial_forests{suffix}.png")
 
 
 def _fig9(moth, thetas, std, weights, out: Path) -> None:
