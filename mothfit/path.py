@@ -748,6 +748,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"  {pair:<15} max |dtheta| {d['max_abs_theta_diff']:.2e} (tol {d['theta_tol']:.0e})  "
               f"objective rel diff {d['objective_rel_diff']:.2e} (tol {d['objective_rtol']:.0e})  "
               f"{'ok' if d['ok'] else 'DISAGREE'}")
+    print("  (kkt is the largest subdifferential distance; interior-point (clarabel) and "
+          "subgradient (bfgs) solutions put ~1e-10 where the exact solver has zeros, which "
+          "inflates their kkt: their duality gap is the certificate)")
     print(f"outputs in {out}/ ({time.perf_counter() - t_start:.1f} s)")
     if not agree["ok"]:
         print("error: the solvers disagree beyond the stated tolerance", file=sys.stderr)
