@@ -29,10 +29,9 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from mothfit._io import atomic_path, write_table  # noqa: E402
+from mothfit._io import save_figure, write_table  # noqa: E402
 from mothfit.design import load_design  # noqa: E402
 from mothfit.evaluate import action_frequencies  # noqa: E402
 from mothfit.features import Standardization  # noqa: E402
@@ -52,12 +51,6 @@ def _log(msg: str) -> None:
 def _range(text: str) -> list[int]:
     lo, hi = (int(v) for v in text.split(":"))
     return list(range(lo, hi + 1))
-
-
-def _savefig(fig, path: Path) -> None:
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=130, format="png")
-    plt.close(fig)
 
 
 def main(argv=None) -> int:
@@ -125,7 +118,7 @@ def _fig8(args, moth, thetas, std, weights, out: Path, t0: float) -> None:
     axes[0].set_ylabel("ratio of expected average rewards")
     fig.suptitle("Fig 8: the moth policy in periodic artificial forests (exact stationary rewards)")
     fig.tight_layout()
-    _savefig(fig, out / f"fig8_artificial_forests{suffix}.png")
+    save_figure(fig, out / f"fig8_artificial_forests{suffix}.png")
 
 
 def _fig9(moth, thetas, std, weights, out: Path) -> None:
@@ -155,7 +148,7 @@ def _fig9(moth, thetas, std, weights, out: Path) -> None:
     axes[0].set_ylabel("R_moth / R_AC")
     fig.suptitle("Fig 9: 16 x 12 m forest, reward parameters varied (exact stationary rewards)")
     fig.tight_layout()
-    _savefig(fig, out / "fig9_reward_parameters.png")
+    save_figure(fig, out / "fig9_reward_parameters.png")
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mothfit._io import atomic_path  # noqa: E402
+from mothfit._io import save_figure  # noqa: E402
 from mothfit.data import load_dataset, real_data_dir  # noqa: E402
 from mothfit.reward import RewardConfig, reward_map, reward_polynomial  # noqa: E402
 
@@ -44,9 +44,7 @@ def main(argv=None) -> int:
     ax.set_ylabel("y (m)")
     ax.set_title("Fig 5(a): one-step reward, experimental forest")
     fig.tight_layout()
-    with atomic_path(out / "fig5a_reward_map.png") as tmp:
-        fig.savefig(tmp, dpi=150, format="png")
-    plt.close(fig)
+    save_figure(fig, out / "fig5a_reward_map.png", dpi=150)
 
     f = reward_polynomial(cfg)
     s = np.linspace(0, cfg.gamma * 1.05, 1000)
@@ -63,9 +61,7 @@ def main(argv=None) -> int:
     ax.set_title("Fig 5(b): f, alpha = beta = 1, P = 43.5", fontsize=10)
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    with atomic_path(out / "fig5b_reward_f.png") as tmp:
-        fig.savefig(tmp, dpi=150, format="png")
-    plt.close(fig)
+    save_figure(fig, out / "fig5b_reward_f.png", dpi=150)
     print(f"wrote {out / 'fig5a_reward_map.png'} and {out / 'fig5b_reward_f.png'}")
     return 0
 

@@ -21,7 +21,7 @@ from matplotlib.collections import PatchCollection  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
-from mothfit._io import atomic_path  # noqa: E402
+from mothfit._io import save_figure  # noqa: E402
 from mothfit.data import load_dataset  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -57,9 +57,7 @@ def main(argv=None) -> int:
     fig.colorbar(im, ax=axes, label="stationary probability (log scale)", shrink=0.85)
     fig.suptitle("Fig 6: stationary distribution of the reduced chain (Eq. 11); trees in black")
     out = Path(args.out)
-    with atomic_path(out / "fig6_stationary.png") as tmp:
-        fig.savefig(tmp, dpi=130, format="png")
-    plt.close(fig)
+    save_figure(fig, out / "fig6_stationary.png", dpi=130)
     print(f"wrote {out / 'fig6_stationary.png'}")
     return 0
 

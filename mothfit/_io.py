@@ -19,6 +19,7 @@ __all__ = [
     "write_table",
     "read_table",
     "write_json",
+    "save_figure",
     "run_cli",
     "progress",
 ]
@@ -109,6 +110,17 @@ def write_json(obj, path: str | os.PathLike) -> Path:
     path = Path(path)
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(obj, indent=2, default=_json_default) + "\n")
+    return path
+
+
+def save_figure(fig, path: str | os.PathLike, dpi: int = 130) -> Path:
+    """Save a matplotlib figure atomically, in the format of ``path``'s suffix, and close it."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
+    plt.close(fig)
     return path
 
 

@@ -53,7 +53,7 @@ import pandas as pd
 from scipy.special import erf
 
 from . import visibility as vis
-from ._io import InputError, atomic_path, run_cli, write_table
+from ._io import InputError, atomic_path, run_cli, save_figure, write_table
 from .grid import FOG_SIM, N_ACTIONS, N_HEADINGS, Grid
 from .kernel import MOVE_DX, MOVE_DY, transition_kernel
 
@@ -772,10 +772,7 @@ def _audit_figures(raw: np.ndarray, y: np.ndarray, names: Sequence[str], out_dir
         ax.set_visible(False)
     fig.suptitle("Raw feature values over all (sample, action) pairs", fontsize=10)
     fig.tight_layout()
-    paths.append(out_dir / "features_distribution.png")
-    with atomic_path(paths[-1]) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    paths.append(save_figure(fig, out_dir / "features_distribution.png", dpi=110))
 
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.6 * nrow), squeeze=False)
     a = np.arange(N_ACTIONS)
@@ -794,10 +791,7 @@ def _audit_figures(raw: np.ndarray, y: np.ndarray, names: Sequence[str], out_dir
     axes.flat[0].legend(fontsize=7)
     fig.suptitle("Feature over the 19 actions (0 = hardest negative turn)", fontsize=10)
     fig.tight_layout()
-    paths.append(out_dir / "features_by_action.png")
-    with atomic_path(paths[-1]) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    paths.append(save_figure(fig, out_dir / "features_by_action.png", dpi=110))
     return paths
 
 

@@ -593,7 +593,7 @@ def _save_fig(fig, stem) -> list[Path]:
         with atomic_path(target) as tmp:
             fig.savefig(tmp, format=ext, dpi=150)
         out.append(target)
-    plt.close(fig)
+    plt.close(fig)  # two formats of one figure: save_figure would close it after the first
     return out
 
 

@@ -47,7 +47,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from ._io import InputError, atomic_path, progress, run_cli, write_json, write_table
+from ._io import InputError, atomic_path, progress, run_cli, save_figure, write_json, write_table
 from .actor_critic import ActorCriticConfig, run_many
 from .data import load_dataset
 from .evaluate import (
@@ -160,9 +160,7 @@ def _plot_estimates(top, steps_per_point: int, path: Path, a0: float) -> None:
     ax.set_title("Actor-critic: average-reward estimate of the top runs", fontsize=10)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=130, format="png")
-    plt.close(fig)
+    save_figure(fig, path, dpi=130)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
