@@ -106,14 +106,17 @@ def test_input_validation():
 
 
 # --------------------------------------------------------------------------- fast == oracle
+def _random_case(rng, n_trees, n=1000):
+    """A random forest on a 40 x 40 grid and n random states with random fog."""
+    grid = Grid(-4.6, 4.6, -4.6, 4.6, 40, 40)
+    forest = random_forest(rng, n_trees)
+    cx, cy, k, prev = random_states(rng, grid, n)
+    return grid, forest, cx, cy, k, prev, rng.uniform(1.0, 12.0, n)
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_fast_equals_oracle_random_forests(seed):
-    rng = np.random.default_rng(seed)
-    grid = Grid(-4.6, 4.6, -4.6, 4.6, 40, 40)
-    forest = random_forest(rng, 60 + 40 * seed)
-    n = 1000
-    cx, cy, k, prev = random_states(rng, grid, n)
-    fog = rng.uniform(1.0, 12.0, n)
+    grid, forest, cx, cy, k, prev, fog = _random_case(np.random.default_rng(seed), 60 + 40 * seed)
     ours = fe.states_features(forest, grid, cx, cy, k, prev, fog, CHEAP)
     ref = oracle_many(forest, grid, cx, cy, k, prev, fog, CHEAP)
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9)
@@ -129,12 +132,7 @@ def test_fast_equals_oracle_random_forests(seed):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_paper_osd_equals_oracle_random_forests(seed):
-    rng = np.random.default_rng(100 + seed)
-    grid = Grid(-4.6, 4.6, -4.6, 4.6, 40, 40)
-    forest = random_forest(rng, 60 + 40 * seed)
-    n = 1000
-    cx, cy, k, prev = random_states(rng, grid, n)
-    fog = rng.uniform(1.0, 12.0, n)
+    grid, forest, cx, cy, k, prev, fog = _random_case(np.random.default_rng(100 + seed), 60 + 40 * seed)
     ours = fe.states_features(forest, grid, cx, cy, k, prev, fog, PAPER_OSD)
     ref = oracle_many(forest, grid, cx, cy, k, prev, fog, PAPER_OSD)
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9)
