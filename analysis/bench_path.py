@@ -25,9 +25,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
+from mothfit.cv import cross_validate  # noqa: E402
 from mothfit.datafit import ConditionalLogit  # noqa: E402
 from mothfit.design import load_design  # noqa: E402
-from mothfit.path import PAPER_GRID, cross_validate, fit_path  # noqa: E402
+from mothfit.path import PAPER_GRID, fit_path  # noqa: E402
 from mothfit.penalty import L1  # noqa: E402
 from mothfit.solvers import ConvergenceWarning, make_solver  # noqa: E402
 

@@ -25,19 +25,16 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from mothfit._io import save_figure, write_table  # noqa: E402
-from mothfit.design import load_design  # noqa: E402
-from mothfit.evaluate import action_frequencies  # noqa: E402
-from mothfit.features import Standardization  # noqa: E402
-from mothfit.forests import artificial_forest, compare_in_forest  # noqa: E402
-from mothfit.reward import RewardConfig  # noqa: E402
-from mothfit.theta import load_theta  # noqa: E402
+from mothfit import plotting
+from mothfit._io import write_table
+from mothfit.design import load_design
+from mothfit.evaluate import action_frequencies
+from mothfit.features import Standardization
+from mothfit.forests import artificial_forest, compare_in_forest
+from mothfit.reward import RewardConfig
+from mothfit.theta import load_theta
 
 ROOT = Path(__file__).resolve().parent.parent
 ALPHAS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
@@ -106,19 +103,16 @@ def _fig8(args, moth, thetas, std, weights, out: Path, t0: float) -> None:
     f8["moth_over_AC"] = f8["R_moth"] / f8["R_AC"]
     f8["moth_over_best"] = f8["R_moth"] / f8["R_best"]
     write_table(f8, out / f"fig8_artificial_forests{suffix}.csv")
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    axes[0].plot(f8["n"], f8["moth_over_AC"], "o-")
-    axes[0].set_title("(a) R_moth / R_AC (AC refined in the experimental forest)", fontsize=10)
-    axes[1].plot(f8["n"], f8["moth_over_best"], "o-", color="C1")
-    axes[1].set_title("(b) R_moth / R_best (best AC policy of each forest)", fontsize=10)
-    for ax in axes:
-        ax.axhline(1.0, color="0.5", lw=0.8)
-        ax.set_xlabel("n (block 4n x 3n m)" if args.layout == "paper" else "k (block 3k x 4k cells)")
-        ax.set_xticks(f8["n"][::2])
-    axes[0].set_ylabel("ratio of expected average rewards")
-    fig.suptitle("Fig 8: the moth policy in periodic artificial forests (exact stationary rewards)")
-    fig.tight_layout()
-    save_figure(fig, out / f"fig8_artificial_forests{suffix}.png")
+    xlabel = "n (block 4n x 3n m)" if args.layout == "paper" else "k (block 3k x 4k cells)"
+    ticks = list(f8["n"][::2])
+    fig = plotting.ratio_panels([
+        {"x": f8["n"], "series": {"R_moth / R_AC": f8["moth_over_AC"]}, "xlabel": xlabel, "xticks": ticks,
+         "ylabel": "ratio of expected average rewards",
+         "title": "(a) R_moth / R_AC (AC refined in the experimental forest)"},
+        {"x": f8["n"], "series": {"R_moth / R_best": f8["moth_over_best"]}, "xlabel": xlabel, "xticks": ticks,
+         "title": "(b) R_moth / R_best (best AC policy of each forest)"},
+    ], suptitle="Fig 8: the moth policy in periodic artificial forests (exact stationary rewards)")
+    plotting.save(fig, out / f"fig8_artificial_forests{suffix}.png")
 
 
 def _fig9(moth, thetas, std, weights, out: Path) -> None:
@@ -137,18 +131,15 @@ def _fig9(moth, thetas, std, weights, out: Path) -> None:
     f9["moth_over_AC"] = f9["R_moth"] / f9["R_AC"]
     write_table(f9, out / "fig9_reward_parameters.csv")
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, key in zip(axes, ("alpha", "beta")):
-        s = f9[f9["vary"] == key]
-        ax.plot(s[key], s["moth_over_AC"], "o-")
-        ax.axhline(1.0, color="0.5", lw=0.8)
-        ax.set_xlabel(key)
-        ax.set_title(f"({'a' if key == 'alpha' else 'b'}) vary {key} "
-                     f"({'beta' if key == 'alpha' else 'alpha'} = 1)", fontsize=10)
-    axes[0].set_ylabel("R_moth / R_AC")
-    fig.suptitle("Fig 9: 16 x 12 m forest, reward parameters varied (exact stationary rewards)")
-    fig.tight_layout()
-    save_figure(fig, out / "fig9_reward_parameters.png")
+    panels = []
+    for key, other in (("alpha", "beta"), ("beta", "alpha")):
+        sub = f9[f9["vary"] == key]
+        panels.append({"x": sub[key], "series": {"R_moth / R_AC": sub["moth_over_AC"]}, "xlabel": key,
+                       "title": f"({'a' if key == 'alpha' else 'b'}) vary {key} ({other} = 1)"})
+    panels[0]["ylabel"] = "R_moth / R_AC"
+    fig = plotting.ratio_panels(panels, suptitle="Fig 9: 16 x 12 m forest, reward parameters varied "
+                                                 "(exact stationary rewards)")
+    plotting.save(fig, out / "fig9_reward_parameters.png")
 
 
 if __name__ == "__main__":

@@ -16,7 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from mothfit.design import load_design
-from mothfit.path import PAPER_GRID, cross_validate, plot_fig3, plot_fig4
+from mothfit import plotting
+from mothfit.cv import cross_validate
+from mothfit.path import PAPER_GRID, fit_lambda
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "moth_navigation" / "raw"
 FIG_DIR = Path(__file__).resolve().parents[1] / "docs" / "figures"
@@ -35,8 +37,12 @@ def main(argv=None):
     for cv in ("split:0.8", "kfold:5", "moth"):
         res[cv] = cross_validate(d.F, d.y, PAPER_GRID, cv=cv, seed=0, moth=d.moth, trial=d.trial, n_jobs=2)
     main_cv = res["split:0.8"]
-    plot_fig3(main_cv, FIG_DIR / "fig3_nll", title="Fig 3: mean NLL vs lambda (6 moths, 80/20)")
-    plot_fig4(main_cv, d.names, FIG_DIR / "fig4_theta", title="Fig 4: theta vs lambda (training path)")
+    fig = plotting.nll_path(main_cv.lambdas, main_cv.mean_train_nll, main_cv.mean_val_nll, main_cv.best_lambda,
+                            title="Fig 3: mean NLL vs lambda (6 moths, 80/20)")
+    plotting.save(fig, FIG_DIR / "fig3_nll", formats=("png", "pdf"))
+    fig = plotting.coef_path(main_cv.path.lambdas, main_cv.path.coefs, d.names, main_cv.best_lambda,
+                             title="Fig 4: theta vs lambda (training path)")
+    plotting.save(fig, FIG_DIR / "fig4_theta", formats=("png", "pdf"))
     print(f"{'':<10}" + "".join(f"{n:>10}" for n in d.names) + f"{'lambda':>10}")
     print(f"{'paper':<10}" + "".join(f"{PAPER_THETA[n]:>10.4f}" for n in d.names) + f"{PAPER_LAMBDA:>10.4g}")
     for cv, r in res.items():
@@ -47,8 +53,6 @@ def main(argv=None):
         print(f"  validation NLL at chosen {r.mean_val_nll[r.best_index]:.6f}, "
               f"at lambda=0.0053-ish grid point {r.mean_val_nll[np.argmin(abs(r.lambdas - PAPER_LAMBDA))]:.6f}")
     # weights at the paper's lambda, all samples
-    from mothfit.path import fit_lambda
-
     r = fit_lambda(d.F, d.y, PAPER_LAMBDA)
     print(f"{'lam=.0053':<10}" + "".join(f"{t:>10.4f}" for t in r.theta) + f"{PAPER_LAMBDA:>10.4g}")
 

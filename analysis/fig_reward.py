@@ -10,15 +10,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from mothfit._io import save_figure  # noqa: E402
-from mothfit.data import load_dataset, real_data_dir  # noqa: E402
-from mothfit.reward import RewardConfig, reward_map, reward_polynomial  # noqa: E402
+from mothfit import plotting
+from mothfit.data import load_dataset, real_data_dir
+from mothfit.reward import RewardConfig, reward_map, reward_polynomial
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -32,23 +28,12 @@ def main(argv=None) -> int:
     ds = load_dataset(args.data)
     cfg = RewardConfig()
     R = reward_map(ds.forest, ds.grid, cfg)
-    g = ds.grid
-    cx, cy = (g.x_min + g.x_max) / 2, (g.y_min + g.y_max) / 2
-    extent = (g.x_min - cx, g.x_max - cx, g.y_min - cy, g.y_max - cy)
-
-    fig, ax = plt.subplots(figsize=(6.4, 5.6))
-    im = ax.imshow(R.T, origin="lower", extent=extent, cmap="viridis", vmin=-0.1, vmax=1.0,
-                   interpolation="nearest")
-    fig.colorbar(im, ax=ax, label="one-step reward (normalized)")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title("Fig 5(a): one-step reward, experimental forest")
-    fig.tight_layout()
-    save_figure(fig, out / "fig5a_reward_map.png", dpi=150)
+    fig = plotting.reward_map(R, ds.grid, title="Fig 5(a): one-step reward, experimental forest")
+    plotting.save(fig, out / "fig5a_reward_map.png")
 
     f = reward_polynomial(cfg)
     s = np.linspace(0, cfg.gamma * 1.05, 1000)
-    fig, ax = plt.subplots(figsize=(5.6, 3.8))
+    fig, ax = plotting.figure(width=5.6, height=3.8)
     ax.plot(s, f(s), color="k")
     ax.plot(s, reward_polynomial(RewardConfig(f_zero="paper"))(s), color="tab:red", ls="--",
             lw=1, label="paper's f(0) = -0.1")
@@ -58,10 +43,9 @@ def main(argv=None) -> int:
         ax.axvline(x, color="0.8", lw=0.5)
     ax.set_xlabel("distance / tree radius")
     ax.set_ylabel("f(s)")
-    ax.set_title("Fig 5(b): f, alpha = beta = 1, P = 43.5", fontsize=10)
-    ax.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    save_figure(fig, out / "fig5b_reward_f.png", dpi=150)
+    ax.set_title("Fig 5(b): f, alpha = beta = 1, P = 43.5")
+    ax.legend(loc="upper left")
+    plotting.save(fig, out / "fig5b_reward_f.png")
     print(f"wrote {out / 'fig5a_reward_map.png'} and {out / 'fig5b_reward_f.png'}")
     return 0
 

@@ -2,9 +2,9 @@
 
 The MDP state is x = (cell, heading bin, previous action u'); its features phi(x, u) for
 every action come from the state-space table (OSD, OF) and the action terms (History,
-Energy), standardized as in the fit (:class:`mothfit.evaluate.PolicyFeatures`).  With the
-compatible features psi(x, u) = phi(x, u) - sum_v mu(v | x) phi(x, v) (Eq. 8), iteration
-k = 1, 2, ... of one run is:
+Energy), standardized as in the fit (:class:`mothfit.policy_features.PolicyFeatures`).
+With the compatible features psi(x, u) = phi(x, u) - sum_v mu(v | x) phi(x, v) (Eq. 8),
+iteration k = 1, 2, ... of one run is:
 
 1. move: (d, w') ~ P[w_k, u_k, :, :] of the kernel, periodic boundary, u'_{k+1} = u_k;
    the reward g_k = R(cell moved into);
@@ -45,27 +45,17 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-from joblib import Parallel, delayed
+from joblib import Parallel, delayed, effective_n_jobs
 
-from ._io import InputError
-from .evaluate import PolicyFeatures, _raw_feature
+from ._io import InputError, check_memory
 from .grid import N_ACTIONS, N_HEADINGS
 from .kernel import MOVE_DX, MOVE_DY, transition_kernel
+from .policy_features import PolicyFeatures, _raw_feature
 
 __all__ = [
-    "RHO",
-    "C_ACTOR",
-    "ETA_FIRST",
-    "D_BOUND",
-    "STEPS_EXPERIMENTAL",
-    "STEPS_ARTIFICIAL",
-    "START_PREV_ACTION",
-    "ACTOR_RULES",
-    "ActorCriticConfig",
-    "RunResult",
-    "run_actor_critic",
-    "run_many",
-    "run_seed_sequence",
+    "RHO", "C_ACTOR", "ETA_FIRST", "D_BOUND", "STEPS_EXPERIMENTAL", "STEPS_ARTIFICIAL",
+    "START_PREV_ACTION", "ACTOR_RULES", "ActorCriticConfig", "RunResult", "run_actor_critic",
+    "run_many", "run_seed_sequence", "run_nbytes",
 ]
 
 #: rho, the discount of the eligibility trace z (Algorithm 1).
@@ -361,9 +351,24 @@ def run_seed_sequence(seed: int, run: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(int(seed), spawn_key=(int(run),))
 
 
+def run_nbytes(config: ActorCriticConfig, p: int, n_runs: int = 1, n_workers: int = 1) -> int:
+    """Bytes of the per-run buffers: ``2 steps + 1`` uniforms and the trace of each run in
+    progress (``n_workers`` at a time), the trace, theta, critic, A and b of each finished one."""
+    kept = (config.steps // config.record_every + 3 * p + p * p) * 8
+    return int(min(n_workers, n_runs) * (2 * config.steps + 1) * 8 + n_runs * kept)
+
+
+def _check_run_memory(config: ActorCriticConfig, p: int, n_runs: int, n_workers: int, max_memory) -> None:
+    check_memory(run_nbytes(config, int(p), int(n_runs), int(n_workers)),
+                 f"the actor-critic buffers ({n_runs} runs of {config.steps} steps, a_k recorded "
+                 f"every {config.record_every})", "fewer --runs, fewer --steps or a larger record interval",
+                 max_memory)
+
+
 def run_actor_critic(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float,
                      config: ActorCriticConfig = ActorCriticConfig(), seed: int = 0, run: int = 0,
-                     kernel: np.ndarray | None = None, _cdf: np.ndarray | None = None) -> RunResult:
+                     kernel: np.ndarray | None = None, _cdf: np.ndarray | None = None,
+                     max_memory: int | str | None = None, _checked: bool = False) -> RunResult:
     """One run of Algorithm 1 from theta0.
 
     Parameters
@@ -380,6 +385,9 @@ def run_actor_critic(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float,
     seed, run : int
         The run draws from ``Generator(PCG64(SeedSequence(seed, spawn_key=(run,))))``: its
         start cell and heading, then two uniforms per step.
+    max_memory : int or str, optional
+        Limit on the run's buffers (:func:`run_nbytes`; bytes or a size like ``"4GB"``),
+        default the memory available; checked before they are allocated.
     """
     if (pf.heading_index < 0).any():
         raise InputError("the actor-critic needs a feature table over all 72 heading bins")
@@ -388,6 +396,8 @@ def run_actor_critic(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float,
         raise InputError(f"reward map shape {R.shape} differs from the grid {pf.grid.shape}")
     theta0 = np.asarray(theta0, dtype=float).ravel()
     pf.coef(theta0)  # checks the length
+    if not _checked:
+        _check_run_memory(config, theta0.size, 1, 1, max_memory)
     cdf = _move_cdf(transition_kernel() if kernel is None else kernel) if _cdf is None else _cdf
     rng = np.random.Generator(np.random.PCG64(run_seed_sequence(seed, run)))
     cx = int(rng.integers(pf.grid.n_x))
@@ -407,17 +417,23 @@ def run_actor_critic(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float,
 
 def run_many(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float, n_runs: int,
              config: ActorCriticConfig = ActorCriticConfig(), seed: int = 0, n_jobs: int = -1,
-             kernel: np.ndarray | None = None, progress_desc: str | None = None) -> list[RunResult]:
+             kernel: np.ndarray | None = None, progress_desc: str | None = None,
+             max_memory: int | str | None = None) -> list[RunResult]:
     """``n_runs`` independent runs (seeds ``SeedSequence(seed).spawn(n_runs)``) on threads.
 
-    Results are in run order and do not depend on ``n_jobs``.
+    Results are in run order and do not depend on ``n_jobs``.  The runs' buffers
+    (:func:`run_nbytes`) are checked against ``max_memory`` (default the memory available)
+    before the first run starts.
     """
     if n_runs < 1:
         raise InputError(f"The 'runs' parameter must be an int >= 1. Got {n_runs!r} instead.")
+    _check_run_memory(config, np.asarray(theta0).size, n_runs, effective_n_jobs(n_jobs), max_memory)
     cdf = _move_cdf(transition_kernel() if kernel is None else kernel)
     # compile (or load from cache) once before the threads start
-    run_actor_critic(pf, theta0, reward, a0, ActorCriticConfig(steps=1), seed, 0, _cdf=cdf)
-    jobs = (delayed(run_actor_critic)(pf, theta0, reward, a0, config, seed, i, _cdf=cdf)
+    run_actor_critic(pf, theta0, reward, a0, ActorCriticConfig(steps=1), seed, 0, _cdf=cdf,
+                     _checked=True)
+    jobs = (delayed(run_actor_critic)(pf, theta0, reward, a0, config, seed, i, _cdf=cdf,
+                                      _checked=True)
             for i in range(n_runs))
     par = Parallel(n_jobs=n_jobs, prefer="threads", return_as="generator")
     out = []

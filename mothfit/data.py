@@ -66,6 +66,11 @@ _NAN_COLUMNS: tuple[str, ...] = ("x", "y", "heading", "control", "fog_max", "tor
 _MOTH_FILE = re.compile(r"^moth-(\d+)-speed-2\.mat$")
 
 
+#: The embedded synthetic data set, ``data/synthetic`` of the repository: every tool's data
+#: folder when ``--data`` is not given (made by :mod:`mothfit.synthetic`).
+DEFAULT_DATA_DIR: Path = Path(__file__).resolve().parent.parent / "data" / "synthetic"
+
+
 def real_data_dir() -> Path:
     """Where the published data sits beside a checkout: ``../shared/moth_navigation/raw``."""
     return Path(__file__).resolve().parents[2] / "shared" / "moth_navigation" / "raw"

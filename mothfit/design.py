@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ._io import InputError
-from .data import load_dataset
+from .data import DEFAULT_DATA_DIR, load_dataset
 from .features import Standardization, check_names, sample_features
 from .grid import Grid
 from .samples import SampleConfig, samples_from_dataset
@@ -96,7 +96,7 @@ def load_design(
     ----------
     data_dir : path, optional
         Folder with ``forest.mat`` and ``moth-N-speed-2.mat``; None = the embedded synthetic
-        data set (:data:`mothfit.synthetic.DEFAULT_DATA_DIR`).
+        data set (:data:`mothfit.data.DEFAULT_DATA_DIR`).
     features : sequence of str, optional
         Feature names or set names (:data:`mothfit.features.FEATURE_SETS`: ``"table1"``,
         ``"paper"``), expanded in order; default the paper's Table 1 set.
@@ -119,7 +119,6 @@ def load_design(
     """
     names = check_names(features)
     if data_dir is None:
-        from .synthetic import DEFAULT_DATA_DIR
 
         data_dir = DEFAULT_DATA_DIR
     data_dir = Path(data_dir).resolve()

@@ -181,7 +181,7 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
         Feature names of theta (``theta.json``'s ``features``).
     standardization : Standardization
     weights : array_like of shape (19,)
-        Previous-action distribution of Eq. (11) (``evaluate.action_frequencies``).
+        Previous-action distribution of Eq. (11) (``chain.action_frequencies``).
     reward_config : RewardConfig, optional
         The reward of Eqs. (9)-(10); alpha = beta = 1 by default.
     best_of : (runs, steps, top), optional
@@ -196,8 +196,9 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
     ForestComparison
     """
     from .actor_critic import ActorCriticConfig, run_many
-    from .evaluate import PolicyFeatures, evaluate_policy
+    from .evaluate import evaluate_policy
     from .features import state_space_table
+    from .policy_features import PolicyFeatures
     from .reward import RewardConfig, reward_map
 
     reward_config = RewardConfig() if reward_config is None else reward_config

@@ -1,73 +1,45 @@
 """Refine the moth policy with the LSTD actor-critic and evaluate both (Table 1, Figs 5-6).
 
-Usage::
+The library of ``python -m mothfit.refine`` (whose command line is :mod:`mothfit.cli.refine`).
+The pipeline (paper, "Refining the moth control policy"):
 
-    python -m mothfit.refine --theta theta.json --runs 1000 --steps 100000 --top 10 --out DIR
-                             [--data DIR] [--seed S] [--n-jobs N] [--actor code|paper]
-                             [--alpha A] [--beta B] [--f-zero code|paper]
+1. :func:`check_theta`: the refiner can compute the theta's features (names it supports, in
+   order) and the stored standardization is the one the feature library fits on that data
+   set (when it is the data set the theta was fitted on); otherwise InputError;
+2. :func:`refine_policy`: from the data set's samples the action frequencies and occupancy
+   of Eq. (11); the state-space feature table of the forest at fog 6.6 (all 72 heading bins)
+   and the reward map (Eqs. 9-10); the moth policy evaluated exactly on the reduced chain of
+   Eq. (11) (its average reward of Eq. 3 is a_0); ``runs`` independent runs of Algorithm 1
+   (threads, seeds ``SeedSequence(seed).spawn(runs)``); the ``top`` runs with the highest
+   final average-reward estimate evaluated exactly, and the best of them kept and evaluated
+   again with the published damped iteration.  It returns a :class:`Refinement`.
 
-Pipeline (paper, "Refining the moth control policy"):
-
-1. read ``theta.json`` (:mod:`mothfit.theta`) and the data set it names (or ``--data``):
-   its forest, grid and samples (the samples give the action frequencies and occupancy of
-   Eq. 11);
-2. check that the refiner can compute the theta's features (names it supports, in order)
-   and that the stored standardization is the one the feature library fits on that data
-   set (when it is the data set the theta was fitted on); otherwise exit 2 with a message;
-3. build the state-space feature table of the forest at fog 6.6 (all 72 heading bins) and
-   the reward map (Eqs. 9-10);
-4. evaluate the moth policy exactly (Eq. 11): its average reward is a_0;
-5. ``--runs`` independent runs of Algorithm 1 of ``--steps`` steps (threads, seeds
-   ``SeedSequence(seed).spawn(runs)``), the ``--top`` runs with the highest final
-   average-reward estimate evaluated exactly, the best kept.
-
-Outputs in ``--out``:
-
-``theta.json``        the refined theta, same schema and standardization; ``solver`` is
-                      ``"lstd-actor-critic"`` and ``certificates.refinement`` records the
-                      provenance (source file, seeds, configuration, rewards)
-``runs.csv``          one row per run: run, seed, estimate, seconds, n_singular, theta_<name>
-``evaluation.json``   exact and damped average reward of the starting and refined policy,
-                      the top runs' exact rewards, forest, reward and actor-critic parameters
-``estimates.png``     the average-reward estimate a_k over steps of the top runs
-``stationary.npz``    reward map and stationary distributions (for ``analysis/fig_stationary.py``)
-
-Progress goes to stderr; the summary to stdout.
+The command line writes theta.json, runs.csv (:meth:`Refinement.runs_frame`),
+evaluation.json, estimates.png and stationary.npz from it.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import pandas as pd
 
-from . import __version__
-from ._io import InputError, atomic_path, progress, run_cli, save_figure, write_json, write_table
-from .actor_critic import ActorCriticConfig, run_many
-from .data import load_dataset
-from .evaluate import (
-    FOG_EVAL,
-    PolicyFeatures,
-    action_frequencies,
-    empirical_occupancy,
-    evaluate_policy,
-)
+from ._io import InputError, progress
+from .actor_critic import ActorCriticConfig, RunResult, run_many
+from .chain import action_frequencies, empirical_occupancy
+from .evaluate import FOG_EVAL, Evaluation, evaluate_policy
+from .policy_features import PolicyFeatures
 from .reward import RewardConfig, reward_map
-from .theta import ThetaFile, load_theta, save_theta
+from .theta import ThetaFile
 
-__all__ = ["STD_RTOL", "check_theta", "main"]
+__all__ = ["STD_RTOL", "check_theta", "recorded_data_dir", "Refinement", "refine_policy"]
 
 #: Relative tolerance when comparing a stored standardization with the recomputed one.
 STD_RTOL: float = 1e-6
-
-
-def _log(msg: str) -> None:
-    print(f"refine: {msg}", file=sys.stderr, flush=True)
 
 
 def check_theta(tf: ThetaFile, src: str, data_dir: Path | None = None, fingerprint: str | None = None):
@@ -104,7 +76,7 @@ def check_theta(tf: ThetaFile, src: str, data_dir: Path | None = None, fingerpri
     return std
 
 
-def _recorded_data_dir(tf: ThetaFile, src: Path) -> Path:
+def recorded_data_dir(tf: ThetaFile, src: Path) -> Path:
     """The data set theta was fitted on, as recorded in theta.json.
 
     A theta fitted on the embedded synthetic data set on another machine (or in another
@@ -124,168 +96,158 @@ def _recorded_data_dir(tf: ThetaFile, src: Path) -> Path:
                      f"pass --data DIR")
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m mothfit.refine", description=__doc__.splitlines()[0])
-    p.add_argument("--theta", required=True, metavar="FILE", help="theta.json of the moth policy")
-    p.add_argument("--runs", type=int, default=1000, help="actor-critic runs (default 1000)")
-    p.add_argument("--steps", type=int, default=100_000, help="steps per run (default 100000)")
-    p.add_argument("--top", type=int, default=10, help="runs evaluated exactly (default 10)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--data", default=None, metavar="DIR",
-                   help="forest and samples (default: the data set recorded in theta.json)")
-    p.add_argument("--seed", type=int, default=0, help="root seed of the runs (default 0)")
-    p.add_argument("--n-jobs", type=int, default=-1, help="parallel threads (default all cores)")
-    p.add_argument("--actor", choices=("code", "paper"), default="code",
-                   help="actor update rule (default: the published code's)")
-    p.add_argument("--alpha", type=float, default=RewardConfig.alpha, help="reward alpha (default 1)")
-    p.add_argument("--beta", type=float, default=RewardConfig.beta, help="reward beta (default 1)")
-    p.add_argument("--f-zero", choices=("code", "paper"), default="code",
-                   help="f(0) = -1 (code, default) or -0.1 (paper)")
-    return p
+@dataclass(frozen=True)
+class Refinement:
+    """The result of :func:`refine_policy`.
+
+    Attributes
+    ----------
+    features : tuple of str
+        Feature names of theta.
+    theta0 : ndarray of shape (p,)
+        The moth policy the runs start from.
+    moth, refined : Evaluation
+        Exact and damped evaluation (Eqs. 3 and 11) of the moth policy and of the best run.
+    runs : tuple of RunResult
+        Every actor-critic run, in run order.
+    top : tuple of (float, RunResult)
+        The exact average reward and the run of each of the top runs, in the order of their
+        final estimates (highest first).
+    best : RunResult
+        The top run with the highest exact average reward.
+    reward : ndarray of shape (n_x, n_y)
+        The one-step reward map.
+    config : ActorCriticConfig
+    reward_config : RewardConfig
+    seed : int
+        Root seed of the runs.
+    n_samples : int
+        Samples of the data set (they give the weights and the occupancy of Eq. 11).
+    table_nbytes : int
+        Bytes of the state-space feature table.
+    seconds : dict
+        Wall-clock seconds of the table (``"table"``) and of the runs (``"runs"``).
+    """
+
+    features: tuple
+    theta0: np.ndarray = field(repr=False)
+    moth: Evaluation
+    refined: Evaluation
+    runs: tuple = field(repr=False)
+    top: tuple = field(repr=False)
+    best: RunResult = field(repr=False)
+    reward: np.ndarray = field(repr=False)
+    config: ActorCriticConfig
+    reward_config: RewardConfig
+    seed: int
+    n_samples: int
+    table_nbytes: int
+    seconds: dict
+
+    def runs_frame(self) -> pd.DataFrame:
+        """One row per run (runs.csv): run, seed, estimate, seconds, n_singular,
+        theta_<name>..., top, exact (the top runs' exact reward, else NaN), best."""
+        runs = self.runs
+        rows = pd.DataFrame({"run": [r.run for r in runs], "seed": self.seed,
+                             "estimate": [r.estimate for r in runs],
+                             "seconds": [r.seconds for r in runs],
+                             "n_singular": [r.n_singular for r in runs]})
+        for j, n in enumerate(self.features):
+            rows[f"theta_{n}"] = [float(r.theta[j]) for r in runs]
+        rows["top"] = rows["run"].isin([r.run for _, r in self.top])
+        rows["exact"] = np.nan
+        for e, r in self.top:
+            rows.loc[rows["run"] == r.run, "exact"] = e
+        rows["best"] = rows["run"] == self.best.run
+        return rows
 
 
-def _plot_estimates(top, steps_per_point: int, path: Path, a0: float) -> None:
-    import matplotlib
+def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: int, top: int,
+                  config: ActorCriticConfig = ActorCriticConfig(),
+                  reward_config: RewardConfig = RewardConfig(), seed: int = 0, n_jobs: int = -1,
+                  max_memory: int | str | None = None,
+                  log: Callable[[str], None] | None = None) -> Refinement:
+    """Refine ``theta0`` by the actor-critic in the forest of ``ds`` and evaluate both exactly.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Parameters
+    ----------
+    ds : Dataset
+        ``mothfit.data.load_dataset(...)``: its forest, grid and samples.
+    features : sequence of str
+        Feature names of theta (:class:`PolicyFeatures` must support them).
+    theta0 : array_like of shape (p,)
+        The moth policy.
+    standardization : Standardization
+        The fit's standardization of ``features`` (:func:`check_theta`).
+    runs, top : int
+        Actor-critic runs, and how many of them (highest final estimate) are evaluated exactly.
+    config : ActorCriticConfig
+    reward_config : RewardConfig
+    seed, n_jobs : int
+        Root seed and threads of the runs.
+    max_memory : int or str, optional
+        Limit on the feature table and the runs' buffers (default the memory available).
+    log : callable, optional
+        Receives progress messages (and progress lines are printed on stderr); silent if None.
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for r in top:
-        k = steps_per_point * np.arange(1, r.trace.size + 1)
-        ax.plot(k, r.trace, lw=1, label=f"run {r.run}")
-    ax.axhline(a0, color="k", ls="--", lw=1, label="moth policy (exact)")
-    ax.set_xlabel("step k")
-    ax.set_ylabel("average-reward estimate a_k")
-    ax.set_title("Actor-critic: average-reward estimate of the top runs", fontsize=10)
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    save_figure(fig, path, dpi=130)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    for name in ("runs", "steps", "top"):
-        if getattr(args, name) < 1:
-            raise InputError(f"--{name} must be an int >= 1. Got {getattr(args, name)} instead.")
-    if args.top > args.runs:
-        raise InputError(f"--top ({args.top}) exceeds --runs ({args.runs})")
-    t_start = time.perf_counter()
-    theta_path = Path(args.theta)
-    tf = load_theta(theta_path)
-    PolicyFeatures.check_names(tf.features, str(theta_path))  # refuse before any heavy work
-    data_dir = args.data or _recorded_data_dir(tf, theta_path)
-    ds = load_dataset(data_dir)
-    std = check_theta(tf, str(theta_path), Path(ds.data_dir), ds.fingerprint)
-    reward_cfg = RewardConfig(alpha=args.alpha, beta=args.beta, f_zero=args.f_zero)
-    ac_cfg = ActorCriticConfig(steps=args.steps, actor=args.actor,
-                               record_every=max(1, args.steps // 200))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-
+    Raises
+    ------
+    InputError
+        Bad ``runs`` / ``top``, features or standardization the refiner cannot use, memory
+        beyond ``max_memory``, or every run diverged.
+    """
     from .features import state_space_table
     from .samples import samples_from_dataset
 
+    for name, v in (("runs", runs), ("top", top)):
+        if not (isinstance(v, (int, np.integer)) and v >= 1):
+            raise InputError(f"The '{name}' parameter of refine_policy must be an int >= 1. Got {v!r} instead.")
+    if top > runs:
+        raise InputError(f"top ({top}) exceeds runs ({runs})")
+    say = log if log is not None else (lambda msg: None)
+    features = tuple(str(n) for n in features)
+    theta0 = np.asarray(theta0, dtype=float).ravel()
     samples = samples_from_dataset(ds)
     weights = action_frequencies(samples["action"].to_numpy())
     occupancy = empirical_occupancy(samples["cell_x"].to_numpy(), samples["cell_y"].to_numpy(), ds.grid)
-    _log(f"data {ds.data_dir} ({len(ds.forest)} trees, grid {ds.grid.n_x} x {ds.grid.n_y}, "
-         f"{len(samples)} samples)")
+    say(f"data {ds.data_dir} ({len(ds.forest)} trees, grid {ds.grid.n_x} x {ds.grid.n_y}, "
+        f"{len(samples)} samples)")
     t0 = time.perf_counter()
-    _log("building the state-space feature table (fog 6.6, 72 headings) ...")
-    table = state_space_table(ds.forest, ds.grid, fog=FOG_EVAL)
+    say("building the state-space feature table (fog 6.6, 72 headings) ...")
+    table = state_space_table(ds.forest, ds.grid, fog=FOG_EVAL, max_memory=max_memory)
     t_table = time.perf_counter() - t0
-    _log(f"table {table.nbytes / 2**30:.2f} GiB in {t_table:.1f} s")
-    pf = PolicyFeatures.compile(table, tf.features, std)
-    R = reward_map(ds.forest, ds.grid, reward_cfg)
-    theta0 = tf.theta_array
+    say(f"table {table.nbytes / 2**30:.2f} GiB in {t_table:.1f} s")
+    pf = PolicyFeatures.compile(table, features, standardization)
+    R = reward_map(ds.forest, ds.grid, reward_config)
     ev0 = evaluate_policy(pf, theta0, R, weights, start=occupancy)
-    _log(f"moth policy: exact {ev0.exact:.6f}, damped {ev0.damped:.6f} "
-         f"({sum(ev0.seconds.values()):.1f} s)")
+    say(f"moth policy: exact {ev0.exact:.6f}, damped {ev0.damped:.6f} "
+        f"({sum(ev0.seconds.values()):.1f} s)")
 
     t0 = time.perf_counter()
-    runs = run_many(pf, theta0, R, ev0.exact, args.runs, ac_cfg, seed=args.seed, n_jobs=args.n_jobs,
-                    progress_desc="refine: actor-critic runs")
+    results = run_many(pf, theta0, R, ev0.exact, runs, config, seed=seed, n_jobs=n_jobs,
+                       progress_desc="refine: actor-critic runs" if log is not None else None,
+                       max_memory=max_memory)
     t_runs = time.perf_counter() - t0
-    rows = pd.DataFrame({"run": [r.run for r in runs], "seed": args.seed,
-                         "estimate": [r.estimate for r in runs],
-                         "seconds": [r.seconds for r in runs],
-                         "n_singular": [r.n_singular for r in runs]})
-    for j, n in enumerate(tf.features):
-        rows[f"theta_{n}"] = [float(r.theta[j]) for r in runs]
-    finite = [r for r in runs if np.isfinite(r.estimate) and np.isfinite(r.theta).all()]
-    top = sorted(finite, key=lambda r: -r.estimate)[: args.top]
-    if not top:
+    finite = [r for r in results if np.isfinite(r.estimate) and np.isfinite(r.theta).all()]
+    best_runs = sorted(finite, key=lambda r: -r.estimate)[:top]
+    if not best_runs:
         raise InputError("every actor-critic run diverged (non-finite theta)")
+    if log is not None:
+        best_runs_iter = progress(best_runs, desc="refine: exact evaluation of the top runs")
+    else:
+        best_runs_iter = best_runs
     top_eval = []
-    for r in progress(top, desc="refine: exact evaluation of the top runs"):
+    for r in best_runs_iter:
         e = evaluate_policy(pf, r.theta, R, weights, start=occupancy, damped=False)
         top_eval.append((e.exact, r))
-    best_exact, best = max(top_eval, key=lambda t: t[0])
+    _, best = max(top_eval, key=lambda t: t[0])
     ev1 = evaluate_policy(pf, best.theta, R, weights, start=occupancy)
-    rows["top"] = rows["run"].isin([r.run for r in top])
-    rows["exact"] = np.nan
-    for e, r in top_eval:
-        rows.loc[rows["run"] == r.run, "exact"] = e
-    rows["best"] = rows["run"] == best.run
-    write_table(rows, out / "runs.csv")
-
-    provenance = {
-        "source_theta": str(theta_path.resolve()),
-        "source_solver": tf.solver,
-        "source_theta_values": list(tf.theta),
-        "method": "LSTD actor-critic (paper Algorithm 1), best of the top runs by exact Eq. (11) reward",
-        "runs": args.runs, "steps": args.steps, "top": args.top, "seed": args.seed,
-        "best_run": best.run,
-        "best_seed_sequence": {"entropy": args.seed, "spawn_key": [best.run]},
-        "actor_critic": ac_cfg.to_dict(), "reward": reward_cfg.to_dict(), "fog": FOG_EVAL,
-        "reward_exact": {"moth": ev0.exact, "refined": ev1.exact},
-        "reward_damped": {"moth": ev0.damped, "refined": ev1.damped},
-    }
-    certs = {"refinement": provenance, "source_certificates": tf.certificates}
-    data = dict(tf.data)
-    data.update({"refine_dir": ds.data_dir, "refine_fingerprint": ds.fingerprint})
-    refined = ThetaFile(features=tuple(tf.features), theta=tuple(float(t) for t in best.theta),
-                        lam=tf.lam, standardization=tf.standardization, solver="lstd-actor-critic",
-                        certificates=certs, data=data, mothfit_version=__version__)
-    save_theta(refined, out / "theta.json")
-
-    l1 = lambda t: np.abs(t) / np.abs(t).sum() if np.abs(t).sum() > 0 else np.zeros_like(t)  # noqa: E731
-    evaluation = {
-        "moth": {**ev0.to_dict(), "theta": list(theta0), "percentages": list(l1(theta0))},
-        "refined": {**ev1.to_dict(), "theta": list(best.theta), "percentages": list(l1(best.theta)),
-                    "run": best.run, "estimate": best.estimate},
-        "improvement_exact": ev1.exact / ev0.exact - 1.0 if ev0.exact != 0 else None,
-        "features": list(tf.features),
-        "top_runs": [{"run": r.run, "estimate": r.estimate, "exact": e} for e, r in top_eval],
-        "stationary_method": "sparse direct LU (SuperLU, MMD_AT_PLUS_A) of (T' - I) pi = 0, pi_0 fixed",
-        "damped_method": "1000 steps of p <- 0.01 p + 0.99 T'p from 0.99 occupancy + 0.01 uniform",
-        "headings": "every 9th bin (0, 9, ..., 63); previous actions by symmetrized empirical frequencies",
-        "forest": {"data_dir": ds.data_dir, "fingerprint": ds.fingerprint, "n_trees": len(ds.forest),
-                   "grid": ds.grid.to_dict(), "fog": FOG_EVAL},
-        "reward": reward_cfg.to_dict(),
-        "actor_critic": ac_cfg.to_dict(),
-        "runs": args.runs, "seed": args.seed,
-        "seconds": {"table": t_table, "runs": t_runs,
-                    "per_run_mean": float(np.mean([r.seconds for r in runs])),
-                    "total": time.perf_counter() - t_start},
-        "mothfit_version": __version__,
-    }
-    write_json(evaluation, out / "evaluation.json")
-    _plot_estimates(top, ac_cfg.record_every, out / "estimates.png", ev0.exact)
-    with atomic_path(out / "stationary.npz") as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, reward=R, pi_moth=ev0.pi, pi_refined=ev1.pi,
-                                damped_moth=ev0.p_damped, damped_refined=ev1.p_damped)
-
-    print(f"moth policy:    exact {ev0.exact:.4f}  damped {ev0.damped:.4f}")
-    print(f"refined policy: exact {ev1.exact:.4f}  damped {ev1.damped:.4f}  (run {best.run}, "
-          f"{100 * (ev1.exact / ev0.exact - 1):+.1f}% exact)")
-    for n, a, b in zip(tf.features, theta0, best.theta):
-        print(f"  {n:10s} {a:10.4f} {b:12.4f}")
-    print(f"wrote {out / 'theta.json'}, runs.csv, evaluation.json, estimates.png, stationary.npz")
-    return 0
+    return Refinement(features, theta0, ev0, ev1, tuple(results), tuple(top_eval), best, R,
+                      config, reward_config, int(seed), len(samples), int(table.nbytes),
+                      {"table": t_table, "runs": t_runs})
 
 
-if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+if __name__ == "__main__":  # python -m mothfit.refine: the command line lives in mothfit.cli.refine
+    from mothfit.cli.refine import run
+
+    raise SystemExit(run())

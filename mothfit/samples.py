@@ -34,20 +34,16 @@ n_rows       number of 60 Hz rows merged
 
 from __future__ import annotations
 
-import argparse
-import sys
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import pandas as pd
 
-from ._io import InputError, run_cli, write_table
-from .data import Dataset, load_dataset
+from ._io import InputError
+from .data import Dataset
 from .grid import Grid, action_of_control, heading_bin
 
-__all__ = ["SAMPLE_COLUMNS", "SampleConfig", "make_samples", "samples_from_dataset", "main"]
+__all__ = ["SAMPLE_COLUMNS", "SampleConfig", "make_samples", "samples_from_dataset"]
 
 SAMPLE_COLUMNS: tuple[str, ...] = (
     "moth", "trial", "fog", "cell_x", "cell_y", "heading_bin", "action", "prev_action",
@@ -150,38 +146,7 @@ def samples_from_dataset(dataset: Dataset, config: SampleConfig = SampleConfig()
     return make_samples(dataset.rows, dataset.grid, config)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m mothfit.samples --data DIR --out FILE``: write the sample table."""
-    ap = argparse.ArgumentParser(
-        prog="python -m mothfit.samples",
-        description="Turn 60 Hz moth trajectories into MDP state-action samples (csv or parquet).",
-    )
-    ap.add_argument("--data", type=Path, default=None,
-                    help="data folder with forest.mat and moth-N-speed-2.mat "
-                         "(default: the embedded synthetic data set)")
-    ap.add_argument("--out", type=Path, required=True, help="output table, .csv or .parquet")
-    ap.add_argument("--per-trial", action="store_true",
-                    help="do not merge runs or chain previous actions across trial boundaries")
-    args = ap.parse_args(argv)
-    if args.out.suffix.lower() not in (".csv", ".parquet"):
-        raise InputError(f"--out {args.out}: expected a .csv or .parquet file name")
-    data_dir = args.data
-    if data_dir is None:
-        from .synthetic import DEFAULT_DATA_DIR
+if __name__ == "__main__":  # python -m mothfit.samples: the command line lives in mothfit.cli.samples
+    from mothfit.cli.samples import run
 
-        data_dir = DEFAULT_DATA_DIR
-    ds = load_dataset(data_dir)
-    samples = samples_from_dataset(ds, SampleConfig(cross_trials=not args.per_trial))
-    write_table(samples, args.out)
-    n_prev = int((samples["prev_action"] >= 0).sum())
-    print(f"data: {ds.data_dir}")
-    print(f"grid: {ds.grid.n_x} x {ds.grid.n_y} cells of {ds.grid.width_x:.4f} x {ds.grid.width_y:.4f} m")
-    print(f"raw rows: {ds.n_raw}")
-    print(f"NaN rows dropped: {ds.n_dropped}")
-    print(f"samples: {len(samples)} ({n_prev} with a previous action)")
-    print(f"written: {args.out}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(run_cli(main))
+    raise SystemExit(run())

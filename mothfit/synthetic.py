@@ -26,18 +26,15 @@ re-quantizes to the simulated state and action and consecutive rows never share 
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
-import sys
 from pathlib import Path
-from typing import Sequence
-
 import numpy as np
 import pandas as pd
 import scipy.io
 
-from ._io import InputError, atomic_path, run_cli
+from ._io import atomic_path
+from .data import DEFAULT_DATA_DIR
 from .features import Standardization, check_names, states_features
 from .grid import ACTION_CENTRES, DT, N_ACTIONS, N_HEADINGS, Grid, heading_centre
 from .kernel import step_agents, transition_kernel
@@ -49,11 +46,8 @@ __all__ = [
     "SyntheticConfig",
     "generate",
     "write_dataset",
-    "main",
 ]
 
-#: The embedded synthetic data set: ``data/synthetic`` of the repository.
-DEFAULT_DATA_DIR: Path = Path(__file__).resolve().parent.parent / "data" / "synthetic"
 #: Seed of every random draw of the generator.
 SEED: int = 20260613
 #: The paper's Table 1 moth policy (standardized scale): the generating theta.
@@ -231,25 +225,7 @@ def write_dataset(out_dir: str | Path = DEFAULT_DATA_DIR, cfg: type[SyntheticCon
     return g
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m mothfit.synthetic [--out DIR]``: regenerate the synthetic data set."""
-    ap = argparse.ArgumentParser(prog="python -m mothfit.synthetic",
-                                 description="Regenerate the synthetic default data set (seeded, bit for bit).")
-    ap.add_argument("--out", type=Path, default=DEFAULT_DATA_DIR,
-                    help=f"output folder (default {DEFAULT_DATA_DIR})")
-    ap.add_argument("--seed", type=int, default=SEED,
-                    help=f"seed of the forest and the flights (default {SEED}: the committed set)")
-    args = ap.parse_args(argv)
-    if args.out.exists() and not args.out.is_dir():
-        raise InputError(f"--out {args.out}: not a folder")
-    g = write_dataset(args.out, seed=args.seed)
-    doc = g["theta_json"]
-    print(f"written: {args.out}")
-    print(f"grid: {g['grid'].n_x} x {g['grid'].n_y} cells; trees: {doc['n_trees']}; rows: {doc['n_rows']}; "
-          f"samples with a previous action: {doc['n_samples_with_previous_action']}")
-    print("theta (generating): " + ", ".join(f"{k}={v:+.4f}" for k, v in doc["theta"].items()))
-    return 0
+if __name__ == "__main__":  # python -m mothfit.synthetic: the command line lives in mothfit.cli.synthetic
+    from mothfit.cli.synthetic import run
 
-
-if __name__ == "__main__":
-    sys.exit(run_cli(main))
+    raise SystemExit(run())

@@ -38,3 +38,12 @@ def real_samples(real_dataset):
     from mothfit.samples import samples_from_dataset
 
     return samples_from_dataset(real_dataset)
+
+
+# Property-based tests: the same examples on every run (derandomized), no deadline (speed is
+# measured by analysis/bench_*.py, never asserted in a test).
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("mothfit", derandomize=True, deadline=None, max_examples=60,
+                          print_blob=True)
+settings.load_profile("mothfit")

@@ -1,8 +1,8 @@
 """A plain per-state implementation of the features, written straight from the definitions.
 
 ``reference-conventions.md`` section 5, one state at a time, in the heading's own frame,
-with Python loops and no shared code with ``mothfit.visibility`` beyond the grid and the
-transition kernel. It is the oracle of the tests and the baseline of
+with Python loops and no shared code with ``mothfit.visibility`` (or its kernels) beyond the
+grid and the transition kernel. It is the oracle of the tests and the baseline of
 ``analysis/bench_features.py``; it is slow on purpose (clarity over speed).
 
 Two geometries: the code's (``"code"``, the default: field of view [w - pi/2, w + pi/2],

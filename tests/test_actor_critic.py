@@ -4,13 +4,11 @@ import numpy as np
 import pytest
 
 from mothfit._io import InputError
-from mothfit.actor_critic import ActorCriticConfig, run_actor_critic, run_many
-from mothfit.evaluate import (
-    PolicyFeatures,
-    action_frequencies,
-    evaluate_policy,
-    full_chain_average_reward,
-)
+from mothfit.actor_critic import ActorCriticConfig, run_actor_critic, run_many, run_nbytes
+from mothfit.chain import action_frequencies
+from mothfit.evaluate import evaluate_policy
+from mothfit.full_chain import full_chain_average_reward
+from mothfit.policy_features import PolicyFeatures
 from mothfit.features import DEFAULT_FEATURES, state_space_table
 from mothfit.reward import RewardConfig, reward_map
 
@@ -94,3 +92,15 @@ def test_bad_config_refused(world):
     pf, R, J0 = world
     with pytest.raises(InputError, match="entries"):
         run_actor_critic(pf, MOTH[:3], R, J0, ActorCriticConfig(steps=10))
+
+
+def test_run_buffers_checked_before_the_runs(world):
+    pf, R, J0 = world
+    cfg = ActorCriticConfig(steps=100_000, record_every=10)
+    # 2 workers' uniforms (2 x 1.6 MB) and 50 traces of 10,000 estimates (4 MB), plus theta, A, ...
+    assert run_nbytes(cfg, 6, 50, 2) == 2 * 200_001 * 8 + 50 * (10_000 + 18 + 36) * 8
+    with pytest.raises(InputError, match=r"actor-critic buffers \(50 runs of 100000 steps.*\) needs "
+                                         r"7\.\d+ MB, more than --max-memory \(5 MB\); fewer --runs"):
+        run_many(pf, MOTH, R, J0, 50, cfg, n_jobs=2, max_memory="5MB")
+    with pytest.raises(InputError, match="--max-memory"):
+        run_actor_critic(pf, MOTH, R, J0, cfg, max_memory="1MB")

@@ -1,21 +1,17 @@
 """The reduced chain of Eq. (11), its stationary distribution and the full MDP chain."""
 
+import tracemalloc
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
 from mothfit._io import InputError
-from mothfit.evaluate import (
-    PolicyFeatures,
-    action_frequencies,
-    damped_iteration,
-    eval_headings,
-    evaluate_policy,
-    full_chain,
-    full_chain_average_reward,
-    reduced_chain,
-    stationary_distribution,
-)
+from mothfit.chain import action_frequencies, eval_headings, reduced_chain
+from mothfit.evaluate import evaluate_policy
+from mothfit.full_chain import full_chain, full_chain_average_reward, full_chain_nbytes
+from mothfit.policy_features import PolicyFeatures
+from mothfit.stationary import damped_iteration, stationary_distribution
 from mothfit.features import DEFAULT_FEATURES, state_space_table
 from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel
 from mothfit.policy import policy
@@ -112,3 +108,40 @@ def test_unknown_feature_and_mismatched_standardization_refused(world):
         PolicyFeatures.compile(table, ("OSD", "Sparkle"), STD.select(["OSD", "OF"]))
     with pytest.raises(InputError, match="standardization is for features"):
         PolicyFeatures.compile(table, DEFAULT_FEATURES, STD.select(list(DEFAULT_FEATURES[::-1])))
+
+
+def test_evaluate_reexports_the_names_of_its_modules():
+    """``from mothfit.evaluate import ...`` keeps working for every name it exported."""
+    import mothfit.evaluate as ev
+    from mothfit import chain, full_chain as fc, policy_features, stationary
+
+    for mod in (policy_features, chain, stationary, fc):
+        for name in mod.__all__:
+            assert name in ev.__all__ and getattr(ev, name) is getattr(mod, name), name
+    assert {"Evaluation", "evaluate_policy", "FOG_EVAL", "KIND_OSD", "EVAL_HEADING_STEP", "DAMPING",
+            "N_DAMPED", "UNIFORM_MIX", "empirical_occupancy"} <= set(ev.__all__)
+    assert all(hasattr(ev, name) for name in ev.__all__)
+
+
+def test_full_chain_checks_its_memory_first(world):
+    grid, table, pf, R, w = world
+    with pytest.raises(InputError, match=r"^the full chain \(.*\) needs [0-9.]+ MB, more than "
+                                         r"--max-memory \(1 kB\); the full chain is for small grids"):
+        full_chain(pf, MOTH, max_memory="1kB")
+    with pytest.raises(InputError, match=r"its stationary solve\) needs [0-9.]+ MB, more than --max-memory"):
+        full_chain_average_reward(pf, MOTH, R, max_memory=1000)
+
+
+def test_full_chain_memory_estimate_is_close_to_the_peak(world):
+    grid, table, pf, R, w = world
+    if table.headings is not None:
+        pytest.skip("the full chain needs all 72 headings")
+    P = transition_kernel()
+    tracemalloc.start()
+    try:
+        T = full_chain(pf, MOTH, P, max_memory="1TB")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert T.nnz == grid.n_cells * 19 * np.count_nonzero(P)
+    assert 0.95 * peak <= full_chain_nbytes(grid.n_cells, np.count_nonzero(P)) <= 1.25 * peak

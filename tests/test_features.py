@@ -63,7 +63,7 @@ def test_feature_sets_expand():
 
 
 def test_path_cli_expands_feature_sets():
-    from mothfit import path
+    from mothfit.cli import path
 
     args = path._parser().parse_args(["--features", "paper"])
     d = path._load(args.data, args.features)
@@ -270,13 +270,34 @@ def test_table_float32_keeps_thresholds(small_forest):
         fe.state_space_table(forest, grid, headings=[72])
 
 
+def test_table_memory_checked_first(small_forest):
+    from mothfit._io import format_size
+
+    grid, forest = small_forest
+    need = fe.table_nbytes(grid)
+    assert need == 2 * 30 * 24 * 72 * 19 * 4 + 30 * 24 * 72 * 8
+    with pytest.raises(InputError) as err:
+        fe.state_space_table(forest, grid, max_memory=10_000)
+    msg = str(err.value)
+    assert format_size(need) in msg and "--max-memory" in msg and "30 x 24 cells, 72 headings" in msg
+    with pytest.raises(InputError, match="--max-memory"):
+        fe.state_space_table(forest, grid, headings=[1, 2], max_memory="1kB")
+    # the estimate is the table plus the float64 circle of the (bordered) grid
+    for wrap, dtype, off in ((True, np.float32, 0), (False, np.float64, 1)):
+        T = fe.state_space_table(forest, grid, 6.6, headings=[3, 9], wrap=wrap, dtype=dtype,
+                                 max_memory=fe.table_nbytes(grid, 2, dtype, wrap))
+        circle = np.empty((grid.n_x + 2 * off, grid.n_y + 2 * off, 72))
+        assert fe.table_nbytes(grid, 2, dtype, wrap) == T.nbytes + circle.nbytes
+
+
 # --------------------------------------------------------------------------- audit CLI
 def test_cli_out_and_audit(tmp_path, capsys):
     from mothfit._io import run_cli
+    from mothfit.cli.features import main
     from mothfit.design import load_design
 
     out = tmp_path / "feats.csv"
-    assert fe.main(["--out", str(out), "--audit", str(tmp_path / "audit"), "--features", "OSD,OF,History"]) == 0
+    assert main(["--out", str(out), "--audit", str(tmp_path / "audit"), "--features", "OSD,OF,History"]) == 0
     t = pd.read_csv(out)
     d = load_design(None, ["OSD", "OF", "History"])
     assert list(t.columns) == ["sample", "action", "OSD", "OF", "History"]
@@ -289,7 +310,23 @@ def test_cli_out_and_audit(tmp_path, capsys):
     assert (tmp_path / "audit" / "features_correlation.csv").is_file()
     assert (tmp_path / "audit" / "features_distribution.png").stat().st_size > 0
     assert (tmp_path / "audit" / "features_by_action.png").stat().st_size > 0
-    assert run_cli(fe.main, ["--out", str(tmp_path / "x.txt")]) == 2
-    assert run_cli(fe.main, ["--features", "OSD,Nope", "--out", str(out)]) == 2
-    assert run_cli(fe.main, []) == 2
+    assert run_cli(main, ["--out", str(tmp_path / "x.txt")]) == 2
+    assert run_cli(main, ["--features", "OSD,Nope", "--out", str(out)]) == 2
+    assert run_cli(main, []) == 2
     assert "valid names" in capsys.readouterr().err
+
+
+def test_cli_checks_outputs_before_loading_data(tmp_path, capsys, monkeypatch):
+    from mothfit._io import run_cli
+    from mothfit.cli import features as cli
+
+    def no_data(*args, **kwargs):
+        raise AssertionError("data loaded before the outputs were checked")
+
+    monkeypatch.setattr(cli, "load_design", no_data)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    assert run_cli(cli.main, ["--out", str(blocker / "x.csv")]) == 2
+    assert run_cli(cli.main, ["--audit", str(blocker)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and ": error: --out" in err[0] and ": error: --audit" in err[1]

@@ -52,9 +52,10 @@ def test_bad_parameters():
 def test_compare_in_forest_evaluates_and_refines():
     from forest_cases import MOTH, STD
 
-    from mothfit.evaluate import PolicyFeatures, evaluate_policy
+    from mothfit.evaluate import evaluate_policy
     from mothfit.features import DEFAULT_FEATURES, state_space_table
     from mothfit.forests import compare_in_forest
+    from mothfit.policy_features import PolicyFeatures
     from mothfit.reward import reward_map
 
     af = artificial_forest(1)

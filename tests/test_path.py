@@ -6,11 +6,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import mothfit.path as mpath
+import mothfit.cli.path as mpath
 from mothfit._io import InputError, run_cli
+from mothfit.audit import bootstrap, standard_errors
+from mothfit.cv import cross_validate, make_folds
 from mothfit.datafit import ConditionalLogit
-from mothfit.path import (PAPER_GRID, bootstrap, cross_validate, fit_lambda, fit_path, make_folds,
-                          parse_lambdas, standard_errors)
+from mothfit.path import PAPER_GRID, fit_lambda, fit_path, parse_lambdas
 from mothfit.testing import make_logit_problem
 from mothfit.theta import load_theta
 

@@ -5,9 +5,10 @@ import json
 import numpy as np
 from scipy.stats import chi2
 
+from mothfit.audit import standard_errors
 from mothfit.datafit import ConditionalLogit
 from mothfit.design import load_design
-from mothfit.path import fit_lambda, standard_errors
+from mothfit.path import fit_lambda
 from mothfit.synthetic import DEFAULT_DATA_DIR
 
 

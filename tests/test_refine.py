@@ -1,4 +1,4 @@
-"""The refine CLI on the embedded synthetic data set (small runs)."""
+"""The refine CLI and library on the embedded synthetic data set (small runs)."""
 
 import json
 
@@ -9,7 +9,7 @@ import pytest
 from mothfit._io import run_cli
 from mothfit.data import load_dataset
 from mothfit.design import load_design
-from mothfit.refine import main
+from mothfit.cli.refine import main
 from mothfit.synthetic import DEFAULT_DATA_DIR
 from mothfit.theta import ThetaFile, load_theta, save_theta
 
@@ -112,11 +112,64 @@ def test_bad_arguments_refused(theta_file, tmp_path, capsys):
 def test_recorded_data_folder_is_found_by_fingerprint(theta_file, tmp_path):
     """A theta fitted on the embedded data set in another checkout still finds its data."""
     from mothfit._io import InputError
-    from mothfit.refine import _recorded_data_dir
+    from mothfit.refine import recorded_data_dir
 
     path, tf = theta_file
     moved = ThetaFile(**{**tf.__dict__, "data": {**tf.data, "dir": "/elsewhere/data/synthetic"}})
-    assert _recorded_data_dir(moved, path) == DEFAULT_DATA_DIR
+    assert recorded_data_dir(moved, path) == DEFAULT_DATA_DIR
     lost = ThetaFile(**{**tf.__dict__, "data": {"dir": "/elsewhere/x", "fingerprint": "0" * 16}})
     with pytest.raises(InputError, match=r"/elsewhere/x\) is not here; pass --data DIR"):
-        _recorded_data_dir(lost, path)
+        recorded_data_dir(lost, path)
+
+
+def test_too_large_table_refused_before_any_work(theta_file, tmp_path, capsys):
+    """--max-memory below the state-space table: one line, nothing written but the folder."""
+    path, tf = theta_file
+    out = tmp_path / "out"
+    assert run_cli(main, ["--theta", str(path), "--runs", "2", "--steps", "10", "--top", "1",
+                          "--out", str(out), "--max-memory", "1MB"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert "the state-space table (100 x 100 cells, 72 headings) needs" in err[0]
+    assert "more than --max-memory (1 MB)" in err[0]
+    assert out.is_dir() and list(out.iterdir()) == []
+
+
+def test_out_under_a_file_refused_before_the_data_is_read(theta_file, tmp_path, capsys):
+    path, tf = theta_file
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    # --data names no folder: reading the data first would fail with another message
+    assert run_cli(main, ["--theta", str(path), "--runs", "2", "--steps", "10", "--top", "1",
+                          "--data", str(tmp_path / "no_data"), "--out", str(blocker / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert f"--out {blocker / 'out'}" in err[0] and "no_data" not in err[0]
+
+
+def test_refine_policy_is_the_work_of_the_command_line(theta_file):
+    """The library function behind the CLI: its result holds what the CLI writes."""
+    from mothfit.actor_critic import ActorCriticConfig
+    from mothfit.features import Standardization
+    from mothfit.refine import Refinement, refine_policy
+
+    path, tf = theta_file
+    ds = load_dataset(DEFAULT_DATA_DIR)
+    std = Standardization.from_dict(tf.standardization)
+    res = refine_policy(ds, tf.features, tf.theta_array, std, runs=4, top=2,
+                        config=ActorCriticConfig(steps=2000, record_every=10), seed=4, n_jobs=1)
+    assert isinstance(res, Refinement)
+    assert len(res.runs) == 4 and len(res.top) == 2
+    assert [r.run for r in res.runs] == [0, 1, 2, 3]
+    estimates = [r.estimate for _, r in res.top]
+    assert estimates == sorted(estimates, reverse=True)
+    assert res.refined.exact == pytest.approx(max(e for e, _ in res.top), rel=1e-12)
+    assert res.best.run in {r.run for _, r in res.top}
+    np.testing.assert_array_equal(res.theta0, tf.theta_array)
+    assert res.moth.residual < 1e-10 and res.reward.shape == ds.grid.shape
+    assert res.n_samples > 0 and res.table_nbytes > 0 and set(res.seconds) == {"table", "runs"}
+    rows = res.runs_frame()
+    assert list(rows.columns) == (["run", "seed", "estimate", "seconds", "n_singular"]
+                                  + [f"theta_{n}" for n in tf.features] + ["top", "exact", "best"])
+    assert rows["top"].sum() == 2 and rows["best"].sum() == 1 and rows["exact"].notna().sum() == 2
+    assert (rows["seed"] == 4).all()

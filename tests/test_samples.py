@@ -5,7 +5,8 @@ import pandas as pd
 import pytest
 
 from mothfit.grid import Grid, heading_bin
-from mothfit.samples import SAMPLE_COLUMNS, SampleConfig, main, make_samples, samples_from_dataset
+from mothfit.cli.samples import main
+from mothfit.samples import SAMPLE_COLUMNS, SampleConfig, make_samples, samples_from_dataset
 
 # Action histogram of the 38,214 samples of the 6 available moths (published conventions),
 # measured with this module; actions 0..18.

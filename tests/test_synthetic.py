@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mothfit import synthetic as sy
+from mothfit.cli.synthetic import main as synthetic_main
 from mothfit.data import load_dataset
 from mothfit.design import load_design
 from mothfit.features import states_features
@@ -87,7 +88,7 @@ def test_generating_theta_is_recoverable():
 
 
 def test_regeneration_is_bit_for_bit(tmp_path):
-    sy.main(["--out", str(tmp_path)])
+    assert synthetic_main(["--out", str(tmp_path)]) == 0
     for p in sorted(sy.DEFAULT_DATA_DIR.iterdir()):
         if p.suffix in (".mat", ".json"):
             assert (tmp_path / p.name).read_bytes() == p.read_bytes(), p.name

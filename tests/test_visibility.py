@@ -10,6 +10,7 @@ import pytest
 
 import feature_oracle as oracle
 from mothfit import visibility as vis
+from mothfit import visibility_kernels as vk
 from mothfit._io import InputError
 from mothfit.features import state_features, states_features
 from mothfit.grid import Grid
@@ -194,11 +195,11 @@ def test_window_sums_equal_direct_sums():
     out = np.empty(72)
     scratch = [np.empty(72) for _ in range(3)]
     for s in (0, 1, 17, 35, 36, 71):
-        vis._window_sq(cn, c, s, out, *scratch)
+        vk._window_sq(cn, c, s, out, *scratch)
         for k in range(72):
             m = (k - 18 + np.arange(36)) % 72
             assert out[k] == pytest.approx(np.sum((cn[(m + s) % 72] - c[m]) ** 2), rel=1e-13, abs=0)
-    vis._window_sq(c, c, 0, out, *scratch)
+    vk._window_sq(c, c, 0, out, *scratch)
     assert not out.any()  # identical views: exactly zero, no cancellation
 
 

@@ -1,0 +1,152 @@
+"""Auditing a fit: standard errors, the trial bootstrap, and the agreement of the solvers.
+
+* :func:`standard_errors`: the unpenalized fit (lam = 0) and its standard errors from the
+  observed information;
+* :func:`bootstrap`: refits at one lambda on resamples of whole trials (selection
+  frequency and percentile intervals, :class:`BootstrapResult`);
+* :func:`solver_agreement`: the largest theta and relative objective differences between
+  solvers' fits at one lambda, against the stated tolerances.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._io import InputError
+from .datafit import ConditionalLogit
+from .path import FAST_TOL, _check_lambdas, _datafit
+from .penalty import L1
+from .solvers import make_solver
+
+__all__ = [
+    "THETA_TOL_EXACT", "THETA_TOL_BFGS", "OBJECTIVE_RTOL", "BOOTSTRAP_PERCENTILES",
+    "BootstrapResult", "standard_errors", "bootstrap", "solver_agreement",
+]
+
+#: Agreement required of the refit at the chosen lambda (the CLI exits 1 beyond these):
+#: largest |theta_fast - theta_clarabel|,
+THETA_TOL_EXACT = 1e-5
+#: largest |theta_bfgs - theta_clarabel| (BFGS does not land on exact zeros),
+THETA_TOL_BFGS = 1e-3
+#: and the largest relative objective difference between any two solvers.
+OBJECTIVE_RTOL = 1e-7
+#: Percentiles of the bootstrap interval.
+BOOTSTRAP_PERCENTILES = (2.5, 97.5)
+
+
+def standard_errors(F, y=None) -> tuple[np.ndarray, np.ndarray]:
+    """Unpenalized fit (lam = 0) and its standard errors from the observed information.
+
+    The observed information of the total log-likelihood is n H(theta_hat), H the Hessian
+    of the mean NLL, so Cov(theta_hat) ~ H^{-1} / n.
+
+    Returns
+    -------
+    theta_hat, se : ndarray of shape (n_features,)
+    """
+    df = _datafit(F, y, "standard_errors")
+    res = make_solver("fast", tol=FAST_TOL).solve(df, L1(0.0))
+    H = df.hessian(res.theta)
+    try:
+        cov = np.linalg.inv(H) / df.n_samples
+        se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    except np.linalg.LinAlgError:
+        se = np.full(df.n_features, np.nan)
+    return np.array(res.theta), se
+
+
+@dataclass(frozen=True)
+class BootstrapResult:
+    """Bootstrap of the fit at one lambda, resampling whole groups (trials).
+
+    Attributes
+    ----------
+    lam : float
+    thetas : ndarray of shape (n_boot, n_features)
+    frequency : ndarray of shape (n_features,)  fraction of replicates with theta_j != 0
+    lo, hi : ndarray of shape (n_features,)     percentile interval (BOOTSTRAP_PERCENTILES)
+    n_groups : int
+    seed : int
+    """
+
+    lam: float
+    thetas: np.ndarray
+    frequency: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    n_groups: int
+    seed: int
+
+
+def _boot_chunk(F, y, group_index, n_groups, lam, theta0, seeds):
+    out = []
+    slv = make_solver("fast", tol=FAST_TOL)
+    for ss in seeds:
+        rng = np.random.default_rng(ss)
+        counts = np.bincount(rng.integers(0, n_groups, n_groups), minlength=n_groups)
+        w = counts[group_index].astype(np.float64)
+        df = ConditionalLogit(F, y, w)
+        out.append(np.array(slv.solve(df, L1(lam), theta0).theta))
+    return out
+
+
+def bootstrap(F, y=None, groups=None, lam: float = 0.0, n_boot: int = 100, seed: int = 0,
+              n_jobs: int = 1, theta0=None, verbose: bool = False) -> BootstrapResult:
+    """Refit at ``lam`` on ``n_boot`` resamples of whole groups (trials) with replacement.
+
+    Samples of one trial are correlated, so resampling samples would understate the
+    variability; each replicate draws the groups with replacement and weights every sample
+    by its group's count (no copy of F). Seeded (``numpy.random.SeedSequence(seed)``),
+    replicates split over ``n_jobs`` processes.
+    """
+    df = _datafit(F, y, "bootstrap")
+    if not isinstance(n_boot, (int, np.integer)) or n_boot < 1:
+        raise InputError(f"The 'n_boot' parameter of bootstrap must be an int >= 1. Got {n_boot!r} instead.")
+    lam = float(_check_lambdas([lam], "bootstrap")[0])
+    if groups is None:
+        groups = np.arange(df.n_samples)
+    uniq, group_index = np.unique(np.asarray(groups), return_inverse=True)
+    seeds = np.random.SeedSequence(seed).spawn(int(n_boot))
+    n_chunks = max(1, min(int(n_jobs), int(n_boot)))
+    chunks = [seeds[c::n_chunks] for c in range(n_chunks)]
+    if n_chunks > 1:
+        from joblib import Parallel, delayed
+
+        parts = Parallel(n_jobs=n_chunks)(
+            delayed(_boot_chunk)(df.F, df.y, group_index, uniq.size, lam, theta0, ch) for ch in chunks)
+    else:
+        parts = [_boot_chunk(df.F, df.y, group_index, uniq.size, lam, theta0, chunks[0])]
+    # undo the round-robin dealing so replicate b is seeds[b] whatever n_jobs
+    thetas = np.empty((int(n_boot), df.n_features))
+    for c, part in enumerate(parts):
+        thetas[c::n_chunks] = np.array(part)
+    lo, hi = np.percentile(thetas, BOOTSTRAP_PERCENTILES, axis=0)
+    return BootstrapResult(lam=lam, thetas=thetas, frequency=(thetas != 0).mean(axis=0), lo=lo, hi=hi,
+                           n_groups=int(uniq.size), seed=seed)
+
+
+def solver_agreement(results: dict) -> dict:
+    """Largest theta difference and relative objective gap between solver results.
+
+    ``results`` maps solver name to SolverResult; the reference is Clarabel when present.
+    Returns a dict with per-pair ``max_abs_theta_diff`` and ``objective_rel_diff``, and
+    ``ok`` according to THETA_TOL_EXACT, THETA_TOL_BFGS and OBJECTIVE_RTOL.
+    """
+    names = list(results)
+    ref = "clarabel" if "clarabel" in results else names[0]
+    pairs = {}
+    ok = True
+    for a in names:
+        if a == ref:
+            continue
+        ra, rr = results[a], results[ref]
+        dth = float(np.max(np.abs(np.asarray(ra.theta) - np.asarray(rr.theta))))
+        dobj = float(abs(ra.objective - rr.objective) / max(1.0, abs(rr.objective)))
+        tol = THETA_TOL_BFGS if a == "bfgs" else THETA_TOL_EXACT
+        good = dth <= tol and dobj <= OBJECTIVE_RTOL
+        ok &= good
+        pairs[f"{a}-{ref}"] = {"max_abs_theta_diff": dth, "objective_rel_diff": dobj,
+                               "theta_tol": tol, "objective_rtol": OBJECTIVE_RTOL, "ok": bool(good)}
+    return {"reference": ref, "pairs": pairs, "ok": bool(ok)}

@@ -1,0 +1,191 @@
+"""The reduced Markov chain over cells of paper Eq. (11), and the empirical weights it needs.
+
+The state (x, y, w) of the MDP is reduced to the cell (x, y) by averaging over headings and
+previous actions (paper Eq. 11, ``reference-conventions.md`` section 9)::
+
+    P(d | c) = 1/8 sum_{w in W8} sum_{u'} f_sym(u') sum_u mu(u | c, w, u'; theta) P(d | w, u)   (11)
+
+where W8 are the heading bins 0, 9, ..., 63 (every 9th bin, :func:`eval_headings`), f_sym =
+(f + reverse(f)) / 2 the symmetrized empirical action frequencies (f from the samples'
+``action`` column, :func:`action_frequencies`), mu the Boltzmann policy of Eq. (2) (its
+scores compiled by ``mothfit.policy_features``) and P(d | w, u) = sum_{w'} P[w, u, d, w'] the
+kernel's move probabilities (``mothfit.kernel``).  The move d in (E, N, W, S) goes to the
+neighbour cell with a periodic boundary.  The chain (:func:`reduced_chain`) is a
+``scipy.sparse`` CSR matrix T of n_cells x n_cells with 4 entries per row, cells numbered
+``c = cell_x * n_y + cell_y`` (the numbering of :func:`empirical_occupancy` too).
+
+Its stationary distribution is found by ``mothfit.stationary``; the expected average reward
+of Eq. (3) by ``mothfit.evaluate``.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+from ._io import InputError
+from .grid import Grid, N_ACTIONS, N_HEADINGS
+from .kernel import MOVE_DX, MOVE_DY, transition_kernel
+from .policy_features import PolicyFeatures, _history_terms, _raw_feature
+
+__all__ = [
+    "EVAL_HEADING_STEP",
+    "eval_headings",
+    "action_frequencies",
+    "empirical_occupancy",
+    "reduced_chain",
+]
+
+#: Heading bins of Eq. (11): every 9th bin (0, 9, ..., 63; the code's 1, 10, ..., 64).
+EVAL_HEADING_STEP: int = 9
+
+
+def eval_headings(step: int = EVAL_HEADING_STEP) -> np.ndarray:
+    """Heading bins averaged over in Eq. (11): ``0, step, 2 step, ...`` below 72."""
+    return np.arange(0, N_HEADINGS, step, dtype=np.int64)
+
+
+# --------------------------------------------------------------------------------------------
+# empirical inputs
+
+
+def action_frequencies(actions, symmetric: bool = True) -> np.ndarray:
+    """Empirical action frequencies f (19,), symmetrized ``(f + reverse(f)) / 2`` (section 9).
+
+    Parameters
+    ----------
+    actions : array_like of int
+        The samples' ``action`` column (0..18).
+    symmetric : bool
+        Return the symmetrized frequencies (the default, as Eq. 11 uses them).
+    """
+    a = np.asarray(actions).ravel()
+    if a.size == 0:
+        raise InputError("action_frequencies: no actions")
+    if a.min() < 0 or a.max() >= N_ACTIONS:
+        raise InputError(f"action_frequencies: actions must lie in 0..{N_ACTIONS - 1}")
+    f = np.bincount(a.astype(np.int64), minlength=N_ACTIONS) / a.size
+    return (f + f[::-1]) / 2.0 if symmetric else f
+
+
+def empirical_occupancy(cell_x, cell_y, grid: Grid) -> np.ndarray:
+    """Fraction of samples in each cell, flattened as ``cell_x * n_y + cell_y``."""
+    c = np.asarray(cell_x, dtype=np.int64) * grid.n_y + np.asarray(cell_y, dtype=np.int64)
+    if c.size == 0:
+        raise InputError("empirical_occupancy: no samples")
+    return np.bincount(c, minlength=grid.n_cells) / c.size
+
+
+# --------------------------------------------------------------------------------------------
+# the chain
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _move_probabilities(osd, of, hidx, headings, kinds, thr, coef, energy, weights, H, G, K, out):
+    """P(d | c) of Eq. (11) for every cell; out has shape (n_x * n_y, 4).
+
+    The score of action u after u' is ``base[u] + H[u', u]`` (H: the History terms), so
+    ``exp(score) = E[u] G[u', u]`` with E = exp(base - max base), G = exp(H - row max):
+    19 exponentials per (cell, heading) instead of 361.  Where the factored normalizer
+    underflows (score ranges past ~700) the log-sum-exp form is used instead.
+    """
+    n_x, n_y = osd.shape[0], osd.shape[1]
+    n_a = osd.shape[3]
+    p = kinds.shape[0]
+    nh = headings.shape[0]
+    for c in numba.prange(n_x * n_y):
+        cx = c // n_y
+        cy = c - cx * n_y
+        base = np.zeros(n_a)
+        E = np.empty(n_a)
+        s = np.empty(n_a)
+        mbar = np.empty(n_a)
+        acc = np.zeros(4)
+        for i in range(nh):
+            h = hidx[headings[i]]
+            m = -np.inf
+            for u in range(n_a):  # the part of the score that does not depend on u'
+                b = 0.0
+                for f in range(p):
+                    if kinds[f] != 3:
+                        b += coef[f] * _raw_feature(kinds[f], thr[f], osd[cx, cy, h, u],
+                                                    of[cx, cy, h, u], u, 0, energy)
+                base[u] = b
+                if b > m:
+                    m = b
+                mbar[u] = 0.0
+            for u in range(n_a):
+                E[u] = np.exp(base[u] - m)
+            for up in range(n_a):
+                w = weights[up]
+                if w == 0.0:
+                    continue
+                z = 0.0
+                for u in range(n_a):
+                    s[u] = E[u] * G[up, u]
+                    z += s[u]
+                if not z > 1e-200:  # underflow: exact log-sum-exp
+                    mm = -np.inf
+                    for u in range(n_a):
+                        s[u] = base[u] + H[up, u]
+                        if s[u] > mm:
+                            mm = s[u]
+                    z = 0.0
+                    for u in range(n_a):
+                        s[u] = np.exp(s[u] - mm)
+                        z += s[u]
+                for u in range(n_a):
+                    mbar[u] += w * s[u] / z
+            for u in range(n_a):
+                for d in range(4):
+                    acc[d] += mbar[u] * K[i, u, d]
+        tot = acc[0] + acc[1] + acc[2] + acc[3]
+        for d in range(4):
+            out[c, d] = acc[d] / tot
+
+
+def _neighbours(grid: Grid) -> np.ndarray:
+    c = np.arange(grid.n_cells)
+    cx, cy = np.divmod(c, grid.n_y)
+    return ((cx[:, None] + MOVE_DX) % grid.n_x) * grid.n_y + (cy[:, None] + MOVE_DY) % grid.n_y
+
+
+def reduced_chain(pf: PolicyFeatures, theta, weights, kernel: np.ndarray | None = None,
+                  headings: np.ndarray | None = None) -> sp.csr_matrix:
+    """The transition matrix of the reduced chain over cells, Eq. (11).
+
+    Parameters
+    ----------
+    pf : PolicyFeatures
+        Features bound to the table (which must hold ``headings``).
+    theta : array_like of shape (p,)
+    weights : array_like of shape (19,)
+        Distribution of the previous action (the symmetrized empirical frequencies).
+    kernel : ndarray, optional
+        ``transition_kernel()`` by default.
+    headings : ndarray of int, optional
+        Heading bins averaged over; :func:`eval_headings` by default.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix of shape (n_cells, n_cells)
+        Row-stochastic, 4 stored entries per row (E, N, W, S neighbours, periodic).
+    """
+    P = transition_kernel() if kernel is None else kernel
+    hs = eval_headings() if headings is None else np.asarray(headings, dtype=np.int64)
+    if (pf.heading_index[hs] < 0).any():
+        raise InputError(f"feature table lacks some of the heading bins {hs.tolist()}")
+    w = np.asarray(weights, dtype=float).ravel()
+    if w.size != N_ACTIONS or (w < 0).any() or not np.isclose(w.sum(), 1.0):
+        raise InputError("weights must be 19 non-negative numbers summing to one")
+    K = np.ascontiguousarray(P[hs].sum(axis=3))  # (n_h, 19, 4): P(d | w, u)
+    g = pf.grid
+    out = np.empty((g.n_cells, 4))
+    coef = pf.coef(theta)
+    H, G = _history_terms(pf, coef)
+    _move_probabilities(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds,
+                        coef, pf.energy, w, H, G, K, out)
+    n = g.n_cells
+    return sp.csr_matrix((out.ravel(), _neighbours(g).ravel(), np.arange(0, 4 * n + 1, 4)),
+                         shape=(n, n))

@@ -1,0 +1,212 @@
+"""The command line of the regularization path: ``python -m mothfit.path``.
+
+Parses the arguments, checks the output folder before any data is read, then runs the path
+and the cross-validation (:mod:`mothfit.cv`), the refit at the chosen lambda by all three
+solvers and its audit (:mod:`mothfit.audit`), and writes path.csv, theta.json,
+selection.csv (with ``--bootstrap``) and Figs 3-4 (:mod:`mothfit.plotting`)::
+
+    python -m mothfit.path --lambdas                 # paper grid logspace(-4, 1, 40)
+    python -m mothfit.path --lambdas 1e-4 1e-2 0.1   # a list
+    python -m mothfit.path --lambdas 1e-4:10:40      # a log grid lo:hi:n
+      [--data DIR] [--features NAMES...] [--solver fast|clarabel|bfgs] [--cv split:0.8 |
+       kfold:K | moth | trial] [--seed S] [--out DIR] [--bootstrap B] [--n-jobs J]
+
+Exit status 0, 1 when the solvers disagree beyond the stated tolerances, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from typing import Sequence
+
+import numpy as np
+
+from .. import __version__, plotting
+from .._io import InputError, prepare_output_dir, run_cli, write_table
+from ..audit import BOOTSTRAP_PERCENTILES, bootstrap, solver_agreement, standard_errors
+from ..cv import DEFAULT_CV, cross_validate
+from ..design import load_design
+from ..path import DEFAULT_OUT, _datafit, parse_lambdas
+from ..penalty import L1
+from ..solvers import SOLVERS, ConvergenceWarning, make_solver
+from ..theta import ThetaFile, save_theta
+
+__all__ = ["main", "run"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m mothfit.path",
+        description="Sparse logistic regression of the moth policy along a lambda path "
+                    "(paper Eq. 7, mean NLL), lambda chosen by cross-validation.")
+    p.add_argument("--lambdas", nargs="*", metavar="LAM", default=None,
+                   help="no value: the paper grid logspace(-4, 1, 40); a list; or lo:hi:n (log grid)")
+    p.add_argument("--data", default=None, metavar="DIR",
+                   help="moth data directory (default: the embedded synthetic data set)")
+    p.add_argument("--features", nargs="+", default=None, metavar="NAME",
+                   help="feature names (default: Table 1's OSD, OSD(0), OSD(0.5), OF, History, Energy)")
+    p.add_argument("--solver", choices=sorted(SOLVERS), default="fast",
+                   help="solver of the path (default fast); the refit is solved by all three")
+    p.add_argument("--cv", default=DEFAULT_CV,
+                   help="split:F (default split:0.8), kfold:K, moth or trial (leave one group out)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the split and the bootstrap")
+    p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
+    p.add_argument("--bootstrap", type=int, default=0, metavar="B",
+                   help="B bootstrap replicates resampling whole trials (selection frequency, intervals)")
+    p.add_argument("--n-jobs", type=int, default=2, help="parallel processes (default 2)")
+    return p
+
+
+def _load(data, features):
+    """The design (F, y, names, groups, standardization) of a data folder and feature list."""
+    return load_design(data, features)
+
+
+def _table(names, theta, se=None, boot=None) -> str:
+    l1 = float(np.abs(theta).sum())
+    head = f"{'feature':<12}{'theta':>10}{'percent':>9}"
+    if se is not None:
+        head += f"{'theta(lam=0)':>14}{'se':>9}"
+    if boot is not None:
+        head += f"{'selected':>10}{'boot lo':>10}{'boot hi':>10}"
+    lines = [head]
+    for j, name in enumerate(names):
+        pct = 100 * abs(theta[j]) / l1 if l1 > 0 else 0.0
+        row = f"{name:<12}{theta[j]:>10.4f}{pct:>8.1f}%"
+        if se is not None:
+            row += f"{se[0][j]:>14.4f}{se[1][j]:>9.4f}"
+        if boot is not None:
+            row += f"{boot.frequency[j]:>10.2f}{boot.lo[j]:>10.4f}{boot.hi[j]:>10.4f}"
+        lines.append(row)
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the path, the cross-validation, the three-solver refit; write the outputs.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0, or 1 when the solvers disagree beyond the stated tolerances.
+
+    Raises
+    ------
+    InputError
+        On bad arguments, an output folder that cannot be written, or bad data.
+    """
+    args = _parser().parse_args(argv)
+    lambdas = parse_lambdas(args.lambdas)
+    if args.bootstrap < 0:
+        raise InputError(f"--bootstrap must be an int >= 0. Got {args.bootstrap} instead.")
+    if args.n_jobs < 1:
+        raise InputError(f"--n-jobs must be an int >= 1. Got {args.n_jobs} instead.")
+    out = prepare_output_dir(args.out)  # before any data is read
+    t_start = time.perf_counter()
+    print(f"loading data ({args.data or 'embedded synthetic data set'}) ...", file=sys.stderr, flush=True)
+    design = _load(args.data, args.features)
+    names = tuple(design.names)
+    df = _datafit(design.F, design.y, "the data set")
+    print(f"{df.n_samples} samples x {df.n_actions} actions x {df.n_features} features; "
+          f"{lambdas.size} lambdas; solver {args.solver}; cv {args.cv}", file=sys.stderr, flush=True)
+    folds_groups = {"moth": design.moth, "trial": design.trial}
+    cvres = cross_validate(df, lambdas=lambdas, cv=args.cv, seed=args.seed, solver=args.solver,
+                           n_jobs=args.n_jobs, verbose=True, **folds_groups)
+    lam = cvres.best_lambda
+    k = cvres.best_index
+    print(f"path and cv: {cvres.seconds:.2f} s; refit at lambda={lam:.6g} with all three solvers ...",
+          file=sys.stderr, flush=True)
+    # the refit at the chosen lambda, by all three solvers
+    refits = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", ConvergenceWarning)
+        refits["fast"] = cvres.refit
+        refits["bfgs"] = make_solver("bfgs").solve(df, L1(lam))
+        refits["clarabel"] = make_solver("clarabel").solve(df, L1(lam))
+    agree = solver_agreement(refits)
+    final = refits["clarabel"]
+    se = standard_errors(df)
+    boot = None
+    if args.bootstrap:
+        print(f"bootstrap: {args.bootstrap} replicates resampling whole trials ...", file=sys.stderr, flush=True)
+        boot = bootstrap(df, groups=design.trial, lam=lam, n_boot=args.bootstrap, seed=args.seed,
+                         n_jobs=args.n_jobs, theta0=np.array(refits["fast"].theta))
+
+    # ---- outputs ------------------------------------------------------------------------
+    import pandas as pd
+
+    P = cvres.path
+    table = {"lambda": P.lambdas}
+    for j, name in enumerate(names):
+        table[f"theta_{name}"] = P.coefs[j]
+    table.update(train_nll=cvres.mean_train_nll, val_nll=cvres.mean_val_nll, path_nll=P.train_nll,
+                 nonzeros=(P.coefs != 0).sum(axis=0), solver=P.solver, gap=P.gaps, kkt=P.kkt,
+                 seconds=P.seconds, chosen=np.arange(P.lambdas.size) == k)
+    write_table(pd.DataFrame(table), out / "path.csv")
+    certs = {
+        "kkt": final.kkt, "gap": final.gap, "status": final.status,
+        "solvers": {n: {"objective": r.objective, "kkt": r.kkt, "gap": r.gap, "seconds": r.seconds,
+                        "n_iter": r.n_iter, "status": r.status, "theta": list(r.theta)}
+                    for n, r in refits.items()},
+        "agreement": agree,
+        "cv": {"spec": args.cv, "seed": args.seed, "n_folds": len(cvres.folds),
+               "best_val_nll": float(cvres.mean_val_nll[k])},
+        "standard_errors": {"theta_unpenalized": list(se[0]), "se": list(se[1])},
+    }
+    std = design.standardization
+    std_dict = std.to_dict() if hasattr(std, "to_dict") else dict(std or {})
+    tf = ThetaFile(features=names, theta=tuple(float(t) for t in final.theta), lam=lam,
+                   standardization=std_dict, solver="clarabel", certificates=certs,
+                   data={"dir": str(design.data_dir), "fingerprint": str(design.fingerprint),
+                         "n_samples": int(df.n_samples)},
+                   mothfit_version=__version__)
+    save_theta(tf, out / "theta.json")
+    if boot is not None:
+        sel = pd.DataFrame({"feature": names, "theta": np.array(final.theta), "frequency": boot.frequency,
+                            "lo": boot.lo, "hi": boot.hi, "theta_unpenalized": se[0], "se": se[1],
+                            "n_boot": boot.thetas.shape[0], "n_trials": boot.n_groups,
+                            "resampling": "trials"})
+        write_table(sel, out / "selection.csv")
+    fig3 = plotting.nll_path(cvres.lambdas, cvres.mean_train_nll, cvres.mean_val_nll, lam,
+                             title=f"Sparse logistic regression ({cvres.cv})")
+    plotting.save(fig3, out / "fig3", formats=("png", "pdf"))
+    fig4 = plotting.coef_path(P.lambdas, P.coefs, names, lam, title="Regularization path")
+    plotting.save(fig4, out / "fig4", formats=("png", "pdf"))
+
+    # ---- stdout -------------------------------------------------------------------------
+    print(f"data: {design.data_dir} ({df.n_samples} samples, fingerprint {design.fingerprint})")
+    print(f"cv {args.cv} (seed {args.seed}, {len(cvres.folds)} fold(s)); path solver {args.solver}")
+    print(f"chosen lambda = {lam:.6g} (validation mean NLL {cvres.mean_val_nll[k]:.6f}; "
+          f"lambda_max = {P.lambda_max:.4g})")
+    print(_table(names, np.array(final.theta), se=se, boot=boot))
+    if boot is not None:
+        print(f"(bootstrap: {boot.thetas.shape[0]} replicates resampling whole trials "
+              f"({boot.n_groups} trials), {BOOTSTRAP_PERCENTILES[0]}-{BOOTSTRAP_PERCENTILES[1]} percentile)")
+    print("theta reported: Clarabel's. Solver agreement at the chosen lambda:")
+    for n, r in refits.items():
+        print(f"  {n:<9} objective {r.objective:.12f}  kkt {r.kkt:.2e}  gap {r.gap:.2e}  "
+              f"{r.seconds:.3f} s  {r.status}")
+    for pair, d in agree["pairs"].items():
+        print(f"  {pair:<15} max |dtheta| {d['max_abs_theta_diff']:.2e} (tol {d['theta_tol']:.0e})  "
+              f"objective rel diff {d['objective_rel_diff']:.2e} (tol {d['objective_rtol']:.0e})  "
+              f"{'ok' if d['ok'] else 'DISAGREE'}")
+    print("  (kkt is the largest subdifferential distance; interior-point (clarabel) and "
+          "subgradient (bfgs) solutions put ~1e-10 where the exact solver has zeros, which "
+          "inflates their kkt: their duality gap is the certificate)")
+    print(f"outputs in {out}/ ({time.perf_counter() - t_start:.1f} s)")
+    if not agree["ok"]:
+        print("error: the solvers disagree beyond the stated tolerance", file=sys.stderr)
+        return 1
+    return 0
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    """``main`` with an :class:`~mothfit._io.InputError` as one line on stderr and exit 2."""
+    return run_cli(main, argv)

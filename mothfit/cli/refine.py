@@ -1,0 +1,183 @@
+"""The command line of the refinement: ``python -m mothfit.refine``.
+
+Usage::
+
+    python -m mothfit.refine --theta theta.json --runs 1000 --steps 100000 --top 10 --out DIR
+                             [--data DIR] [--seed S] [--n-jobs N] [--actor code|paper]
+                             [--alpha A] [--beta B] [--f-zero code|paper] [--max-memory SIZE]
+
+Checks the arguments and the output folder before anything is read; reads ``theta.json``
+(:mod:`mothfit.theta`) and the data set it names (or ``--data``); checks the theta
+(:func:`mothfit.refine.check_theta`) and the memory of the state-space feature table
+before it is built; then runs :func:`mothfit.refine.refine_policy` (paper Algorithm 1 and
+the exact evaluation of Eq. 11) and writes in ``--out``:
+
+``theta.json``        the refined theta, same schema and standardization; ``solver`` is
+                      ``"lstd-actor-critic"`` and ``certificates.refinement`` records the
+                      provenance (source file, seeds, configuration, rewards)
+``runs.csv``          one row per run: run, seed, estimate, seconds, n_singular, theta_<name>
+``evaluation.json``   exact and damped average reward of the starting and refined policy,
+                      the top runs' exact rewards, forest, reward and actor-critic parameters
+``estimates.png``     the average-reward estimate a_k over steps of the top runs
+``stationary.npz``    reward map and stationary distributions (for ``analysis/fig_stationary.py``)
+
+Progress goes to stderr; the summary to stdout. Exit status 0, or 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from joblib import effective_n_jobs
+
+from .. import __version__, plotting
+from .._io import (
+    InputError,
+    add_max_memory_option,
+    atomic_path,
+    check_memory,
+    prepare_output_dir,
+    run_cli,
+    write_json,
+    write_table,
+)
+from ..actor_critic import ActorCriticConfig, run_nbytes
+from ..data import load_dataset
+from ..evaluate import FOG_EVAL
+from ..features import table_nbytes
+from ..policy_features import PolicyFeatures
+from ..refine import check_theta, recorded_data_dir, refine_policy
+from ..reward import RewardConfig
+from ..theta import ThetaFile, load_theta, save_theta
+
+__all__ = ["main", "run"]
+
+
+def _log(msg: str) -> None:
+    print(f"refine: {msg}", file=sys.stderr, flush=True)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m mothfit.refine",
+        description="Refine the moth policy with the LSTD actor-critic and evaluate both "
+                    "(Table 1, Figs 5-6).")
+    p.add_argument("--theta", required=True, metavar="FILE", help="theta.json of the moth policy")
+    p.add_argument("--runs", type=int, default=1000, help="actor-critic runs (default 1000)")
+    p.add_argument("--steps", type=int, default=100_000, help="steps per run (default 100000)")
+    p.add_argument("--top", type=int, default=10, help="runs evaluated exactly (default 10)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--data", default=None, metavar="DIR",
+                   help="forest and samples (default: the data set recorded in theta.json)")
+    p.add_argument("--seed", type=int, default=0, help="root seed of the runs (default 0)")
+    p.add_argument("--n-jobs", type=int, default=-1, help="parallel threads (default all cores)")
+    p.add_argument("--actor", choices=("code", "paper"), default="code",
+                   help="actor update rule (default: the published code's)")
+    p.add_argument("--alpha", type=float, default=RewardConfig.alpha, help="reward alpha (default 1)")
+    p.add_argument("--beta", type=float, default=RewardConfig.beta, help="reward beta (default 1)")
+    p.add_argument("--f-zero", choices=("code", "paper"), default="code",
+                   help="f(0) = -1 (code, default) or -0.1 (paper)")
+    add_max_memory_option(p)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Refine ``--theta`` and write the five outputs into ``--out``."""
+    args = _parser().parse_args(argv)
+    for name in ("runs", "steps", "top"):
+        if getattr(args, name) < 1:
+            raise InputError(f"--{name} must be an int >= 1. Got {getattr(args, name)} instead.")
+    if args.top > args.runs:
+        raise InputError(f"--top ({args.top}) exceeds --runs ({args.runs})")
+    out = prepare_output_dir(args.out)
+    t_start = time.perf_counter()
+    theta_path = Path(args.theta)
+    tf = load_theta(theta_path)
+    PolicyFeatures.check_names(tf.features, str(theta_path))  # refuse before any heavy work
+    data_dir = args.data or recorded_data_dir(tf, theta_path)
+    ds = load_dataset(data_dir)
+    g = ds.grid
+    check_memory(table_nbytes(g), f"the state-space table ({g.n_x} x {g.n_y} cells, 72 headings)",
+                 "use a smaller forest (--data)", max_memory=args.max_memory)
+    std = check_theta(tf, str(theta_path), Path(ds.data_dir), ds.fingerprint)
+    reward_cfg = RewardConfig(alpha=args.alpha, beta=args.beta, f_zero=args.f_zero)
+    ac_cfg = ActorCriticConfig(steps=args.steps, actor=args.actor,
+                               record_every=max(1, args.steps // 200))
+    check_memory(run_nbytes(ac_cfg, len(tf.features), args.runs, effective_n_jobs(args.n_jobs)),
+                 f"the actor-critic buffers ({args.runs} runs of {args.steps} steps)",
+                 "fewer --runs or fewer --steps", max_memory=args.max_memory)
+
+    res = refine_policy(ds, tf.features, tf.theta_array, std, args.runs, args.top, ac_cfg,
+                        reward_cfg, seed=args.seed, n_jobs=args.n_jobs,
+                        max_memory=args.max_memory, log=_log)
+    ev0, ev1, best, theta0 = res.moth, res.refined, res.best, res.theta0
+    write_table(res.runs_frame(), out / "runs.csv")
+
+    provenance = {
+        "source_theta": str(theta_path.resolve()),
+        "source_solver": tf.solver,
+        "source_theta_values": list(tf.theta),
+        "method": "LSTD actor-critic (paper Algorithm 1), best of the top runs by exact Eq. (11) reward",
+        "runs": args.runs, "steps": args.steps, "top": args.top, "seed": args.seed,
+        "best_run": best.run,
+        "best_seed_sequence": {"entropy": args.seed, "spawn_key": [best.run]},
+        "actor_critic": ac_cfg.to_dict(), "reward": reward_cfg.to_dict(), "fog": FOG_EVAL,
+        "reward_exact": {"moth": ev0.exact, "refined": ev1.exact},
+        "reward_damped": {"moth": ev0.damped, "refined": ev1.damped},
+    }
+    certs = {"refinement": provenance, "source_certificates": tf.certificates}
+    data = dict(tf.data)
+    data.update({"refine_dir": ds.data_dir, "refine_fingerprint": ds.fingerprint})
+    refined = ThetaFile(features=tuple(tf.features), theta=tuple(float(t) for t in best.theta),
+                        lam=tf.lam, standardization=tf.standardization, solver="lstd-actor-critic",
+                        certificates=certs, data=data, mothfit_version=__version__)
+    save_theta(refined, out / "theta.json")
+
+    l1 = lambda t: np.abs(t) / np.abs(t).sum() if np.abs(t).sum() > 0 else np.zeros_like(t)  # noqa: E731
+    evaluation = {
+        "moth": {**ev0.to_dict(), "theta": list(theta0), "percentages": list(l1(theta0))},
+        "refined": {**ev1.to_dict(), "theta": list(best.theta), "percentages": list(l1(best.theta)),
+                    "run": best.run, "estimate": best.estimate},
+        "improvement_exact": ev1.exact / ev0.exact - 1.0 if ev0.exact != 0 else None,
+        "features": list(tf.features),
+        "top_runs": [{"run": r.run, "estimate": r.estimate, "exact": e} for e, r in res.top],
+        "stationary_method": "sparse direct LU (SuperLU, MMD_AT_PLUS_A) of (T' - I) pi = 0, pi_0 fixed",
+        "damped_method": "1000 steps of p <- 0.01 p + 0.99 T'p from 0.99 occupancy + 0.01 uniform",
+        "headings": "every 9th bin (0, 9, ..., 63); previous actions by symmetrized empirical frequencies",
+        "forest": {"data_dir": ds.data_dir, "fingerprint": ds.fingerprint, "n_trees": len(ds.forest),
+                   "grid": ds.grid.to_dict(), "fog": FOG_EVAL},
+        "reward": reward_cfg.to_dict(),
+        "actor_critic": ac_cfg.to_dict(),
+        "runs": args.runs, "seed": args.seed,
+        "seconds": {"table": res.seconds["table"], "runs": res.seconds["runs"],
+                    "per_run_mean": float(np.mean([r.seconds for r in res.runs])),
+                    "total": time.perf_counter() - t_start},
+        "mothfit_version": __version__,
+    }
+    write_json(evaluation, out / "evaluation.json")
+    top = [r for _, r in res.top]
+    fig = plotting.estimates([r.trace for r in top], [f"run {r.run}" for r in top],
+                             ac_cfg.record_every, reference=ev0.exact)
+    plotting.save(fig, out / "estimates.png")
+    with atomic_path(out / "stationary.npz") as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, reward=res.reward, pi_moth=ev0.pi, pi_refined=ev1.pi,
+                                damped_moth=ev0.p_damped, damped_refined=ev1.p_damped)
+
+    print(f"moth policy:    exact {ev0.exact:.4f}  damped {ev0.damped:.4f}")
+    print(f"refined policy: exact {ev1.exact:.4f}  damped {ev1.damped:.4f}  (run {best.run}, "
+          f"{100 * (ev1.exact / ev0.exact - 1):+.1f}% exact)")
+    for n, a, b in zip(tf.features, theta0, best.theta):
+        print(f"  {n:10s} {a:10.4f} {b:12.4f}")
+    print(f"wrote {out / 'theta.json'}, runs.csv, evaluation.json, estimates.png, stationary.npz")
+    return 0
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    """:func:`main` with bad input turned into one line on stderr and exit status 2."""
+    return run_cli(main, argv)

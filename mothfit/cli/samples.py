@@ -1,0 +1,51 @@
+"""``python -m mothfit.samples``: write the state-action samples of a data folder."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Sequence
+
+from .._io import prepare_output_file, run_cli, write_table
+from ..data import DEFAULT_DATA_DIR, load_dataset
+from ..samples import SampleConfig, samples_from_dataset
+
+__all__ = ["main", "run"]
+
+_SUFFIXES = (".csv", ".parquet")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="python -m mothfit.samples",
+        description="Turn 60 Hz moth trajectories into MDP state-action samples (csv or parquet).",
+    )
+    ap.add_argument("--data", type=Path, default=None,
+                    help="data folder with forest.mat and moth-N-speed-2.mat "
+                         "(default: the embedded synthetic data set)")
+    ap.add_argument("--out", type=Path, required=True, help="output table, .csv or .parquet")
+    ap.add_argument("--per-trial", action="store_true",
+                    help="do not merge runs or chain previous actions across trial boundaries")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Write the sample table (columns: :data:`mothfit.samples.SAMPLE_COLUMNS`)."""
+    args = _parser().parse_args(argv)
+    prepare_output_file(args.out, "--out", _SUFFIXES)
+    ds = load_dataset(args.data if args.data is not None else DEFAULT_DATA_DIR)
+    samples = samples_from_dataset(ds, SampleConfig(cross_trials=not args.per_trial))
+    write_table(samples, args.out)
+    n_prev = int((samples["prev_action"] >= 0).sum())
+    print(f"data: {ds.data_dir}")
+    print(f"grid: {ds.grid.n_x} x {ds.grid.n_y} cells of {ds.grid.width_x:.4f} x {ds.grid.width_y:.4f} m")
+    print(f"raw rows: {ds.n_raw}")
+    print(f"NaN rows dropped: {ds.n_dropped}")
+    print(f"samples: {len(samples)} ({n_prev} with a previous action)")
+    print(f"written: {args.out}")
+    return 0
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    """:func:`main` with bad input turned into one line on stderr and exit status 2."""
+    return run_cli(main, argv)

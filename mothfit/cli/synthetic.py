@@ -1,0 +1,41 @@
+"""``python -m mothfit.synthetic``: regenerate the embedded synthetic data set (seeded)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Sequence
+
+from .._io import prepare_output_dir, run_cli
+from ..data import DEFAULT_DATA_DIR
+from ..synthetic import SEED, write_dataset
+
+__all__ = ["main", "run"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m mothfit.synthetic",
+                                 description="Regenerate the synthetic default data set (seeded, bit for bit).")
+    ap.add_argument("--out", type=Path, default=DEFAULT_DATA_DIR,
+                    help=f"output folder (default {DEFAULT_DATA_DIR})")
+    ap.add_argument("--seed", type=int, default=SEED,
+                    help=f"seed of the forest and the flights (default {SEED}: the committed set)")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Write forest.mat, moth-N-speed-2.mat and theta_true.json into ``--out``."""
+    args = _parser().parse_args(argv)
+    prepare_output_dir(args.out)
+    g = write_dataset(args.out, seed=args.seed)
+    doc = g["theta_json"]
+    print(f"written: {args.out}")
+    print(f"grid: {g['grid'].n_x} x {g['grid'].n_y} cells; trees: {doc['n_trees']}; rows: {doc['n_rows']}; "
+          f"samples with a previous action: {doc['n_samples_with_previous_action']}")
+    print("theta (generating): " + ", ".join(f"{k}={v:+.4f}" for k, v in doc["theta"].items()))
+    return 0
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    """:func:`main` with bad input turned into one line on stderr and exit status 2."""
+    return run_cli(main, argv)
