@@ -3,6 +3,10 @@
 Each ``analysis/bench_*.py`` calls :func:`update_section` with its name and a markdown body;
 the section between ``<!-- bench:NAME -->`` and ``<!-- /bench:NAME -->`` is replaced (or
 appended), so scripts never overwrite each other's results.
+
+The marked-section mechanism itself (:func:`replace_section`, :func:`write_section`,
+:func:`read_section`, for any marker prefix) is shared with docs/reproduction.md, whose
+sections (``<!-- repro:NAME -->``) ``analysis/_reprodoc.py`` writes.
 """
 
 from __future__ import annotations
@@ -43,14 +47,44 @@ def machine() -> str:
             f"numpy {np.__version__}")
 
 
-def update_section(name: str, body: str, doc: Path = DOC) -> Path:
-    """Replace the section ``name`` of docs/benchmarks.md with ``body`` (markdown)."""
+def _pattern(prefix: str, name: str) -> re.Pattern:
+    return re.compile(rf"<!-- {re.escape(prefix)}:{re.escape(name)} -->\n?(.*?)\n?"
+                      rf"<!-- /{re.escape(prefix)}:{re.escape(name)} -->", re.S)
+
+
+def replace_section(text: str, prefix: str, name: str, body: str) -> str:
+    """``text`` with the section ``<!-- PREFIX:NAME -->`` ... ``<!-- /PREFIX:NAME -->`` set to
+    ``body`` (stripped); appended at the end when the markers are absent."""
+    block = f"<!-- {prefix}:{name} -->\n{body.strip()}\n<!-- /{prefix}:{name} -->"
+    pattern = _pattern(prefix, name)
+    if pattern.search(text):
+        return pattern.sub(lambda _: block, text, count=1)
+    return text.rstrip() + "\n\n" + block + "\n"
+
+
+def read_section(text: str, prefix: str, name: str) -> str | None:
+    """The body of the section ``PREFIX:NAME`` of ``text`` (stripped), or None if absent."""
+    m = _pattern(prefix, name).search(text)
+    return None if m is None else m.group(1).strip()
+
+
+def section_names(text: str, prefix: str) -> list[str]:
+    """Names of the ``PREFIX:NAME`` sections of ``text``, in order."""
+    return re.findall(rf"<!-- {re.escape(prefix)}:([\w.-]+) -->", text)
+
+
+def write_section(doc: Path, prefix: str, name: str, body: str, header: str = "") -> Path:
+    """Replace the section ``PREFIX:NAME`` of the file ``doc`` with ``body`` (atomic rename);
+    a missing file starts as ``header``."""
+    doc = Path(doc)
     doc.parent.mkdir(parents=True, exist_ok=True)
-    text = doc.read_text() if doc.exists() else HEADER
-    block = f"<!-- bench:{name} -->\n{body.strip()}\n<!-- /bench:{name} -->"
-    pattern = re.compile(rf"<!-- bench:{re.escape(name)} -->.*?<!-- /bench:{re.escape(name)} -->", re.S)
-    text = pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
-    tmp = doc.with_suffix(".md.tmp")
-    tmp.write_text(text)
+    text = doc.read_text() if doc.exists() else header
+    tmp = doc.with_suffix(doc.suffix + ".tmp")
+    tmp.write_text(replace_section(text, prefix, name, body))
     os.replace(tmp, doc)
     return doc
+
+
+def update_section(name: str, body: str, doc: Path = DOC) -> Path:
+    """Replace the section ``name`` of docs/benchmarks.md with ``body`` (markdown)."""
+    return write_section(doc, "bench", name, body, HEADER)

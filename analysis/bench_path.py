@@ -25,6 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
+from mothfit.data import real_data_dir  # noqa: E402
 from mothfit.cv import cross_validate  # noqa: E402
 from mothfit.datafit import ConditionalLogit  # noqa: E402
 from mothfit.design import load_design  # noqa: E402
@@ -32,7 +33,6 @@ from mothfit.path import PAPER_GRID, fit_path  # noqa: E402
 from mothfit.penalty import L1  # noqa: E402
 from mothfit.solvers import ConvergenceWarning, make_solver  # noqa: E402
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "moth_navigation" / "raw"
 REPEATS = 3
 SUBSAMPLE = 3000
 SUB_LAMBDAS = (1e-2, 5.3e-3, 1e-3, 1e-4)
@@ -46,7 +46,7 @@ def timed(fn):
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--data", default=str(REAL))
+    ap.add_argument("--data", default=str(real_data_dir()))
     ap.add_argument("--clarabel-lambdas", type=int, default=2)
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", ConvergenceWarning)

@@ -13,9 +13,17 @@ Usage::
 
     python analysis/fig_artificial_forests.py --moth out/real/theta.json \
         --refined out/real/refine/theta.json [--n 2:20] [--runs 400] [--steps 5000] [--top 10]
+        [--layout paper|code] [--figs 8,9] [--data DIR]
 
-Writes ``docs/figures/fig8_artificial_forests.{png,csv}`` and
-``docs/figures/fig9_reward_parameters.{png,csv}``; progress on stderr.
+Writes ``docs/figures/fig8_artificial_forests.{png,csv,json}`` (``_code`` suffix with
+``--layout code``) and ``docs/figures/fig9_reward_parameters.{png,csv,json}`` (always the
+paper's layout, n = 4): the csv holds one row per forest, the json the run's settings, the
+two policies' weights and the time taken. Then the sections ``fig8`` / ``fig8_code`` and
+``fig9`` of docs/reproduction.md, rendered from those files by ``analysis/_reprodoc.py``.
+``R_mean_cells`` is the mean one-step reward over the forest's cells. ``--data`` (the samples
+giving the previous-action weights of Eq. 11) defaults to the published data beside the
+checkout (``mothfit.data.real_data_dir()``, ``$MOTHFIT_REAL_DATA`` when set) and must be the
+data set the moth theta was fitted on. Progress on stderr.
 """
 
 from __future__ import annotations
@@ -27,13 +35,16 @@ from pathlib import Path
 
 import pandas as pd
 
+import _reprodoc
 from mothfit import plotting
-from mothfit._io import write_table
+from mothfit._io import write_json, write_table
+from mothfit.data import real_data_dir
 from mothfit.design import load_design
 from mothfit.evaluate import action_frequencies
 from mothfit.features import Standardization
 from mothfit.forests import artificial_forest, compare_in_forest
-from mothfit.reward import RewardConfig
+from mothfit.grid import FOG_SIM
+from mothfit.reward import RewardConfig, reward_map
 from mothfit.theta import load_theta
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -64,12 +75,18 @@ def main(argv=None) -> int:
     ap.add_argument("--layout", choices=("paper", "code"), default="paper",
                     help="artificial forests of Fig 8: the paper's 4n x 3n m blocks (default) or "
                          "the code's 3k x 4k-cell blocks (files get a _code suffix)")
+    ap.add_argument("--data", default=str(real_data_dir()), help="the published data (default: beside the checkout)")
+    ap.add_argument("--doc", default=str(_reprodoc.DOC), help="the document whose sections are written")
     args = ap.parse_args(argv)
     moth, refined = load_theta(args.moth), load_theta(args.refined)
     if tuple(moth.features) != tuple(refined.features):
         raise SystemExit(f"{args.refined}: features {refined.features} differ from {args.moth}")
     std = Standardization.from_dict(moth.standardization)
-    weights = action_frequencies(load_design(moth.data["dir"]).y)
+    design = load_design(args.data)
+    if design.fingerprint != moth.data.get("fingerprint"):
+        raise SystemExit(f"--data {args.data} is not the data set {args.moth} was fitted on "
+                         f"({design.fingerprint} vs {moth.data.get('fingerprint')})")
+    weights = action_frequencies(design.y)
     thetas = {"moth": moth.theta_array, "AC": refined.theta_array}
     out = Path(args.out)
 
@@ -78,7 +95,7 @@ def main(argv=None) -> int:
     if "8" in figs:
         _fig8(args, moth, thetas, std, weights, out, t0)
     if "9" in figs:
-        _fig9(moth, thetas, std, weights, out)
+        _fig9(args, moth, thetas, std, weights, out)
     _log(f"wrote figures {sorted(figs)} to {out} ({time.perf_counter() - t0:.0f} s)")
     return 0
 
@@ -93,6 +110,7 @@ def _fig8(args, moth, thetas, std, weights, out: Path, t0: float) -> None:
         w, h = af.block_size
         rows.append({"n": n, "block_m": f"{w:.2f} x {h:.2f}", "density": af.density,
                      "cells": af.grid.n_cells,
+                     "R_mean_cells": float(reward_map(af.forest, af.grid, RewardConfig()).mean()),
                      **{f"R_{k}": v for k, v in c.exact.items()},
                      **{f"R_{k}_damped": v for k, v in c.damped.items()},
                      **{f"best_{name}": float(v) for name, v in zip(moth.features, c.best_theta)}})
@@ -103,6 +121,10 @@ def _fig8(args, moth, thetas, std, weights, out: Path, t0: float) -> None:
     f8["moth_over_AC"] = f8["R_moth"] / f8["R_AC"]
     f8["moth_over_best"] = f8["R_moth"] / f8["R_best"]
     write_table(f8, out / f"fig8_artificial_forests{suffix}.csv")
+    write_json({**_run_info(args, moth, thetas), "layout": args.layout, "n": [int(f8["n"].min()), int(f8["n"].max())],
+                "runs": args.runs, "steps": args.steps, "top": args.top, "seed": args.seed,
+                "tree_radius": artificial_forest(2, layout=args.layout).tree[2],
+                "seconds": time.perf_counter() - t0}, out / f"fig8_artificial_forests{suffix}.json")
     xlabel = "n (block 4n x 3n m)" if args.layout == "paper" else "k (block 3k x 4k cells)"
     ticks = list(f8["n"][::2])
     fig = plotting.ratio_panels([
@@ -113,10 +135,20 @@ def _fig8(args, moth, thetas, std, weights, out: Path, t0: float) -> None:
          "title": "(b) R_moth / R_best (best AC policy of each forest)"},
     ], suptitle="Fig 8: the moth policy in periodic artificial forests (exact stationary rewards)")
     plotting.save(fig, out / f"fig8_artificial_forests{suffix}.png")
+    _reprodoc.write("fig8" if args.layout == "paper" else "fig8_code", out, Path(args.doc))
 
 
-def _fig9(moth, thetas, std, weights, out: Path) -> None:
+def _run_info(args, moth, thetas) -> dict:
+    """What the json beside a figure's csv records of the run (no absolute path)."""
+    return {"features": list(moth.features), "fog": FOG_SIM, "reward": {"alpha": RewardConfig().alpha,
+                                                                         "beta": RewardConfig().beta},
+            "moth": {"path": _reprodoc.rel(args.moth), "theta": [float(v) for v in thetas["moth"]]},
+            "refined": {"path": _reprodoc.rel(args.refined), "theta": [float(v) for v in thetas["AC"]]}}
+
+
+def _fig9(args, moth, thetas, std, weights, out: Path) -> None:
     rows = []
+    t0 = time.perf_counter()
     af = artificial_forest(4)
     for label, configs in (("alpha", [RewardConfig(alpha=a) for a in ALPHAS]),
                            ("beta", [RewardConfig(beta=b) for b in BETAS])):
@@ -124,12 +156,16 @@ def _fig9(moth, thetas, std, weights, out: Path) -> None:
             c = compare_in_forest(af, thetas, moth.features, std, weights, reward_config=cfg)
             rows.append({"vary": label, "alpha": cfg.alpha, "beta": cfg.beta,
                          "R_moth": c.exact["moth"], "R_AC": c.exact["AC"],
+                         "R_mean_cells": float(reward_map(af.forest, af.grid, cfg).mean()),
                          "R_moth_damped": c.damped["moth"], "R_AC_damped": c.damped["AC"]})
             _log(f"fig 9: alpha {cfg.alpha}, beta {cfg.beta}: R_moth/R_AC = "
                  f"{rows[-1]['R_moth'] / rows[-1]['R_AC']:.3f}")
     f9 = pd.DataFrame(rows)
     f9["moth_over_AC"] = f9["R_moth"] / f9["R_AC"]
     write_table(f9, out / "fig9_reward_parameters.csv")
+    w, h = af.block_size
+    write_json({**_run_info(args, moth, thetas), "layout": af.layout, "n": af.n, "block_m": f"{w:g} x {h:g}",
+                "density": af.density, "seconds": time.perf_counter() - t0}, out / "fig9_reward_parameters.json")
 
     panels = []
     for key, other in (("alpha", "beta"), ("beta", "alpha")):
@@ -140,6 +176,7 @@ def _fig9(moth, thetas, std, weights, out: Path) -> None:
     fig = plotting.ratio_panels(panels, suptitle="Fig 9: 16 x 12 m forest, reward parameters varied "
                                                  "(exact stationary rewards)")
     plotting.save(fig, out / "fig9_reward_parameters.png")
+    _reprodoc.write("fig9", out, Path(args.doc))
 
 
 if __name__ == "__main__":

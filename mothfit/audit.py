@@ -1,15 +1,18 @@
 """Auditing a fit: standard errors, the trial bootstrap, and the agreement of the solvers.
 
 * :func:`standard_errors`: the unpenalized fit (lam = 0) and its standard errors from the
-  observed information;
+  observed information (a :class:`SingularInformationWarning` names the aliased features
+  when the information is singular);
 * :func:`bootstrap`: refits at one lambda on resamples of whole trials (selection
   frequency and percentile intervals, :class:`BootstrapResult`);
+* :func:`refit_all_solvers`: the fit at one lambda by all three solvers;
 * :func:`solver_agreement`: the largest theta and relative objective differences between
   solvers' fits at one lambda, against the stated tolerances.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +25,8 @@ from .solvers import make_solver
 
 __all__ = [
     "THETA_TOL_EXACT", "THETA_TOL_BFGS", "OBJECTIVE_RTOL", "BOOTSTRAP_PERCENTILES",
-    "BootstrapResult", "standard_errors", "bootstrap", "solver_agreement",
+    "SingularInformationWarning", "BootstrapResult", "standard_errors", "bootstrap",
+    "refit_all_solvers", "solver_agreement",
 ]
 
 #: Agreement required of the refit at the chosen lambda (the CLI exits 1 beyond these):
@@ -36,24 +40,57 @@ OBJECTIVE_RTOL = 1e-7
 BOOTSTRAP_PERCENTILES = (2.5, 97.5)
 
 
-def standard_errors(F, y=None) -> tuple[np.ndarray, np.ndarray]:
+#: A feature is aliased when its component in the null space of the information exceeds this.
+ALIAS_TOL = 1e-6
+
+
+class SingularInformationWarning(UserWarning):
+    """The observed information is singular: some coefficients are not identifiable."""
+
+
+def standard_errors(F, y=None, names=None) -> tuple[np.ndarray, np.ndarray]:
     """Unpenalized fit (lam = 0) and its standard errors from the observed information.
 
     The observed information of the total log-likelihood is n H(theta_hat), H the Hessian
     of the mean NLL, so Cov(theta_hat) ~ H^{-1} / n.
+
+    When H is singular (``numpy.linalg.matrix_rank``, its default tolerance: e.g. two equal
+    feature columns, or a feature constant over the actions) the features with a component
+    in its null space are aliased: their coefficients are not identifiable and their
+    standard errors are NaN; the others come from the pseudo-inverse (a coordinate
+    orthogonal to the null space is estimable). A :class:`SingularInformationWarning`
+    names the rank and the aliased features (``names``, default ``feature j``).
 
     Returns
     -------
     theta_hat, se : ndarray of shape (n_features,)
     """
     df = _datafit(F, y, "standard_errors")
+    p = df.n_features
+    names = [f"feature {j}" for j in range(p)] if names is None else [str(n) for n in names]
+    if len(names) != p:
+        raise InputError(f"The 'names' parameter of standard_errors must name {p} features. Got {len(names)}.")
     res = make_solver("fast", tol=FAST_TOL).solve(df, L1(0.0))
     H = df.hessian(res.theta)
-    try:
-        cov = np.linalg.inv(H) / df.n_samples
-        se = np.sqrt(np.clip(np.diag(cov), 0, None))
-    except np.linalg.LinAlgError:
-        se = np.full(df.n_features, np.nan)
+    rank = int(np.linalg.matrix_rank(H, hermitian=True))
+    if rank == p:
+        try:
+            cov = np.linalg.inv(H) / df.n_samples
+            return np.array(res.theta), np.sqrt(np.clip(np.diag(cov), 0, None))
+        except np.linalg.LinAlgError:
+            pass
+    w, V = np.linalg.eigh(H)
+    keep = np.argsort(w)[::-1][:rank]          # the rank largest eigenvalues span the range
+    null = np.delete(V, keep, axis=1)
+    aliased = np.linalg.norm(null, axis=1) > ALIAS_TOL
+    pinv = (V[:, keep] / w[keep]) @ V[:, keep].T
+    se = np.sqrt(np.clip(np.diag(pinv) / df.n_samples, 0, None))
+    se[aliased] = np.nan
+    warnings.warn(
+        f"standard_errors: the observed information is singular (rank {rank} of {p}); "
+        f"aliased (not identifiable) features: {', '.join(n for n, a in zip(names, aliased) if a)}; "
+        f"their standard errors are NaN",
+        SingularInformationWarning, stacklevel=2)
     return np.array(res.theta), se
 
 
@@ -125,6 +162,25 @@ def bootstrap(F, y=None, groups=None, lam: float = 0.0, n_boot: int = 100, seed:
     lo, hi = np.percentile(thetas, BOOTSTRAP_PERCENTILES, axis=0)
     return BootstrapResult(lam=lam, thetas=thetas, frequency=(thetas != 0).mean(axis=0), lo=lo, hi=hi,
                            n_groups=int(uniq.size), seed=seed)
+
+
+def refit_all_solvers(F, y=None, lam: float = 0.0, fast=None) -> dict:
+    """The fit at ``lam`` by all three solvers, as the command line audits it.
+
+    ``fast`` is the fast solver's result when already at hand (the cross-validation's
+    refit); otherwise it is solved here. BFGS starts at theta = 0 (the paper's S1 Text),
+    Clarabel takes no start. Returns ``{"fast": ..., "bfgs": ..., "clarabel": ...}``
+    (SolverResults), the input of :func:`solver_agreement`.
+    """
+    df = _datafit(F, y, "refit_all_solvers")
+    lam = float(_check_lambdas([lam], "refit_all_solvers")[0])
+    if fast is None:
+        fast = make_solver("fast", tol=FAST_TOL).solve(df, L1(lam))
+    elif fast.lam != lam:
+        raise InputError(f"refit_all_solvers: the fast result is at lambda={fast.lam:.6g}, not {lam:.6g}.")
+    return {"fast": fast,
+            "bfgs": make_solver("bfgs").solve(df, L1(lam)),
+            "clarabel": make_solver("clarabel").solve(df, L1(lam))}
 
 
 def solver_agreement(results: dict) -> dict:

@@ -28,6 +28,7 @@ torque     yaw_torque
 from __future__ import annotations
 
 import hashlib
+import os
 import re
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -72,7 +73,15 @@ DEFAULT_DATA_DIR: Path = Path(__file__).resolve().parent.parent / "data" / "synt
 
 
 def real_data_dir() -> Path:
-    """Where the published data sits beside a checkout: ``../shared/moth_navigation/raw``."""
+    """The folder of the published moth data, the default ``--data`` of ``analysis/``.
+
+    ``$MOTHFIT_REAL_DATA`` when that environment variable is set and not empty; otherwise
+    where the data sits beside a checkout, ``../shared/moth_navigation/raw`` relative to
+    the repository's root.  The folder is not checked here (a reader refuses a missing one).
+    """
+    env = os.environ.get("MOTHFIT_REAL_DATA")
+    if env:
+        return Path(env).expanduser()
     return Path(__file__).resolve().parents[2] / "shared" / "moth_navigation" / "raw"
 
 

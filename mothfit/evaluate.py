@@ -41,7 +41,15 @@ from .policy_features import (
     KIND_OSD_THRESHOLD,
     PolicyFeatures,
 )
-from .stationary import DAMPING, N_DAMPED, UNIFORM_MIX, damped_iteration, stationary_distribution
+from .stationary import (
+    DAMPING,
+    N_DAMPED,
+    UNIFORM_MIX,
+    StationarySolve,
+    damped_iteration,
+    stationary_distribution,
+    stationary_solve,
+)
 
 __all__ = [
     "EVAL_HEADING_STEP",
@@ -59,6 +67,8 @@ __all__ = [
     "action_frequencies",
     "empirical_occupancy",
     "reduced_chain",
+    "StationarySolve",
+    "stationary_solve",
     "stationary_distribution",
     "damped_iteration",
     "Evaluation",

@@ -17,6 +17,7 @@ Two layouts (``reference-conventions.md`` section 10):
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -158,13 +159,19 @@ class ForestComparison:
         with the exact stationary distribution, and after the published damped iteration
         started from the uniform distribution (section 9).
     best_theta : ndarray or None
-        The best policy found by actor-critic runs in this forest (when asked for).
+        The best policy found by actor-critic runs in this forest (when asked for): the top
+        run with the highest exact reward, or the start policy if none reaches it.
+    n_runs, n_diverged : int
+        Actor-critic runs made, and those of them that diverged (non-finite estimate or
+        theta; excluded, with a RuntimeWarning); 0 when no runs were asked for.
     """
 
     forest: ArtificialForest
     exact: dict
     damped: dict
     best_theta: np.ndarray | None = field(default=None, repr=False)
+    n_runs: int = 0
+    n_diverged: int = 0
 
 
 def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization, weights,
@@ -187,7 +194,8 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
     best_of : (runs, steps, top), optional
         Also run the actor-critic in this forest from the FIRST policy (the code: 400 runs of
         5000 steps), evaluate the ``top`` runs by final estimate exactly and report the best
-        as policy ``"best"`` (``R_best`` of Fig. 8b).
+        as policy ``"best"`` (``R_best`` of Fig. 8b); the start policy is a candidate too.
+        Runs that diverged are excluded and counted (a RuntimeWarning says how many).
     seed, n_jobs : int
         Seed and parallelism of the actor-critic runs.
 
@@ -199,6 +207,7 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
     from .evaluate import evaluate_policy
     from .features import state_space_table
     from .policy_features import PolicyFeatures
+    from .refine import diverged_runs
     from .reward import RewardConfig, reward_map
 
     reward_config = RewardConfig() if reward_config is None else reward_config
@@ -209,16 +218,22 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
     for key, th in thetas.items():
         ev = evaluate_policy(pf, np.asarray(th, float), R, weights)
         exact[key], damped[key] = ev.exact, ev.damped
-    best = None
+    best, n_runs, n_bad = None, 0, 0
     if best_of is not None:
         n_runs, steps, top = best_of
         first = next(iter(thetas))
         runs = run_many(pf, np.asarray(thetas[first], float), R, exact[first], n_runs,
                         ActorCriticConfig(steps=steps), seed=seed, n_jobs=n_jobs)
-        finite = [r for r in runs if np.isfinite(r.estimate) and np.isfinite(r.theta).all()]
+        bad = set(diverged_runs(runs))
+        n_bad = len(bad)
+        if bad:
+            warnings.warn(f"compare_in_forest (n = {af.n}): {n_bad} of {len(runs)} actor-critic runs "
+                          "diverged (non-finite theta); they are excluded", RuntimeWarning,
+                          stacklevel=2)
+        finite = [r for i, r in enumerate(runs) if i not in bad]
         cands = sorted(finite, key=lambda r: -r.estimate)[:top]
         scored = [(evaluate_policy(pf, r.theta, R, weights, damped=False).exact, r) for r in cands]
-        best_exact, best_run = max(scored, key=lambda t: t[0])
+        best_exact, best_run = max(scored, key=lambda t: t[0]) if scored else (-np.inf, None)
         # the start policy is a candidate too: refinement never reports a worse "best"
         if best_exact >= exact[first]:
             best = np.asarray(best_run.theta, float)
@@ -227,4 +242,4 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
         else:
             best = np.asarray(thetas[first], float)
             exact["best"], damped["best"] = exact[first], damped[first]
-    return ForestComparison(af, exact, damped, best)
+    return ForestComparison(af, exact, damped, best, int(n_runs), n_bad)

@@ -13,6 +13,9 @@ chain can be built and solved exactly, which the tests of Algorithm 1 use as the
 
 Both check the memory they need first (:func:`full_chain_nbytes`,
 ``mothfit._io.check_memory``), so that a grid too large fails in a second with one line.
+The GMRES solve keeps BLAS on one thread (``threadpoolctl``): OpenBLAS's threaded
+inner products (vectors over 10,000 entries) spin-wait when the cores are busy, and on a
+loaded 2-core machine made the 62 inner products of a 15-cell solve take 13 s instead of 0.2 s.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
+from threadpoolctl import threadpool_limits
 
 from ._io import InputError, check_memory
 from .chain import _neighbours
@@ -155,8 +159,9 @@ def full_chain_average_reward(pf: PolicyFeatures, theta, reward: np.ndarray,
     TT = T.T.tocsr()
     u = np.full(n, 1.0 / n)
     op = sla.LinearOperator((n, n), matvec=lambda x: x - TT @ x + u * x.sum(), dtype=float)
-    x, info = sla.gmres(op, u, x0=u.copy(), rtol=1e-14, atol=0.0, restart=_GMRES_RESTART,
-                        maxiter=50)
+    with threadpool_limits(limits=1, user_api="blas"):
+        x, info = sla.gmres(op, u, x0=u.copy(), rtol=1e-14, atol=0.0, restart=_GMRES_RESTART,
+                            maxiter=50)
     pi = np.maximum(x, 0.0)
     pi /= pi.sum()
     it = 0

@@ -11,8 +11,12 @@ The pipeline (paper, "Refining the moth control policy"):
    and the reward map (Eqs. 9-10); the moth policy evaluated exactly on the reduced chain of
    Eq. (11) (its average reward of Eq. 3 is a_0); ``runs`` independent runs of Algorithm 1
    (threads, seeds ``SeedSequence(seed).spawn(runs)``); the ``top`` runs with the highest
-   final average-reward estimate evaluated exactly, and the best of them kept and evaluated
-   again with the published damped iteration.  It returns a :class:`Refinement`.
+   final average-reward estimate evaluated exactly, and the best of them evaluated again
+   with the published damped iteration.  Runs that diverged (non-finite estimate or theta)
+   are excluded, counted (:attr:`Refinement.n_diverged`) and reported by a RuntimeWarning.
+   The best run is kept only if its exact Eq. (11) reward is at least the moth policy's;
+   otherwise the moth theta is kept (:attr:`Refinement.kept` is ``"moth"``, with a
+   RuntimeWarning).  It returns a :class:`Refinement`.
 
 The command line writes theta.json, runs.csv (:meth:`Refinement.runs_frame`),
 evaluation.json, estimates.png and stationary.npz from it.
@@ -21,6 +25,7 @@ evaluation.json, estimates.png and stationary.npz from it.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -36,7 +41,8 @@ from .policy_features import PolicyFeatures
 from .reward import RewardConfig, reward_map
 from .theta import ThetaFile
 
-__all__ = ["STD_RTOL", "check_theta", "recorded_data_dir", "Refinement", "refine_policy"]
+__all__ = ["STD_RTOL", "check_theta", "recorded_data_dir", "Refinement", "refine_policy",
+           "diverged_runs"]
 
 #: Relative tolerance when comparing a stored standardization with the recomputed one.
 STD_RTOL: float = 1e-6
@@ -96,6 +102,12 @@ def recorded_data_dir(tf: ThetaFile, src: Path) -> Path:
                      f"pass --data DIR")
 
 
+def diverged_runs(runs: Sequence[RunResult]) -> list[int]:
+    """Indices (in ``runs``) of the runs whose final estimate or theta is not finite."""
+    return [i for i, r in enumerate(runs)
+            if not (np.isfinite(r.estimate) and np.isfinite(r.theta).all())]
+
+
 @dataclass(frozen=True)
 class Refinement:
     """The result of :func:`refine_policy`.
@@ -109,7 +121,7 @@ class Refinement:
     moth, refined : Evaluation
         Exact and damped evaluation (Eqs. 3 and 11) of the moth policy and of the best run.
     runs : tuple of RunResult
-        Every actor-critic run, in run order.
+        Every actor-critic run, in run order (the diverged ones included).
     top : tuple of (float, RunResult)
         The exact average reward and the run of each of the top runs, in the order of their
         final estimates (highest first).
@@ -127,6 +139,11 @@ class Refinement:
         Bytes of the state-space feature table.
     seconds : dict
         Wall-clock seconds of the table (``"table"``) and of the runs (``"runs"``).
+    n_diverged : int
+        Runs whose final estimate or theta is not finite; excluded from the top runs.
+    kept : {"refined", "moth"}
+        ``"refined"`` if the best run's exact reward is >= the moth policy's, else ``"moth"``
+        (then :attr:`theta` is the moth theta).
     """
 
     features: tuple
@@ -143,15 +160,24 @@ class Refinement:
     n_samples: int
     table_nbytes: int
     seconds: dict
+    n_diverged: int = 0
+    kept: str = "refined"
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The theta kept: the best run's, or the moth theta if that run is worse."""
+        return self.best.theta if self.kept == "refined" else self.theta0
 
     def runs_frame(self) -> pd.DataFrame:
-        """One row per run (runs.csv): run, seed, estimate, seconds, n_singular,
+        """One row per run (runs.csv): run, seed, estimate, seconds, n_singular, diverged,
         theta_<name>..., top, exact (the top runs' exact reward, else NaN), best."""
         runs = self.runs
+        bad = set(diverged_runs(runs))
         rows = pd.DataFrame({"run": [r.run for r in runs], "seed": self.seed,
                              "estimate": [r.estimate for r in runs],
                              "seconds": [r.seconds for r in runs],
-                             "n_singular": [r.n_singular for r in runs]})
+                             "n_singular": [r.n_singular for r in runs],
+                             "diverged": [i in bad for i in range(len(runs))]})
         for j, n in enumerate(self.features):
             rows[f"theta_{n}"] = [float(r.theta[j]) for r in runs]
         rows["top"] = rows["run"].isin([r.run for _, r in self.top])
@@ -195,6 +221,12 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
     InputError
         Bad ``runs`` / ``top``, features or standardization the refiner cannot use, memory
         beyond ``max_memory``, or every run diverged.
+
+    Warns
+    -----
+    RuntimeWarning
+        Some runs diverged (they are excluded); or no run reached the moth policy's exact
+        reward (the moth theta is kept).
     """
     from .features import state_space_table
     from .samples import samples_from_dataset
@@ -228,10 +260,14 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
                        progress_desc="refine: actor-critic runs" if log is not None else None,
                        max_memory=max_memory)
     t_runs = time.perf_counter() - t0
-    finite = [r for r in results if np.isfinite(r.estimate) and np.isfinite(r.theta).all()]
+    bad = set(diverged_runs(results))
+    if len(bad) == len(results):
+        raise InputError(f"every one of the {len(results)} actor-critic runs diverged (non-finite theta)")
+    if bad:
+        warnings.warn(f"{len(bad)} of {len(results)} runs diverged (non-finite theta); they are "
+                      "excluded", RuntimeWarning, stacklevel=2)
+    finite = [r for i, r in enumerate(results) if i not in bad]
     best_runs = sorted(finite, key=lambda r: -r.estimate)[:top]
-    if not best_runs:
-        raise InputError("every actor-critic run diverged (non-finite theta)")
     if log is not None:
         best_runs_iter = progress(best_runs, desc="refine: exact evaluation of the top runs")
     else:
@@ -242,9 +278,14 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
         top_eval.append((e.exact, r))
     _, best = max(top_eval, key=lambda t: t[0])
     ev1 = evaluate_policy(pf, best.theta, R, weights, start=occupancy)
+    kept = "refined" if ev1.exact >= ev0.exact else "moth"
+    if kept == "moth":
+        warnings.warn(f"no refined run reaches the moth policy's exact reward (best run {best.run}: "
+                      f"{ev1.exact:.6f} < moth {ev0.exact:.6f}); the moth theta is kept",
+                      RuntimeWarning, stacklevel=2)
     return Refinement(features, theta0, ev0, ev1, tuple(results), tuple(top_eval), best, R,
                       config, reward_config, int(seed), len(samples), int(table.nbytes),
-                      {"table": t_table, "runs": t_runs})
+                      {"table": t_table, "runs": t_runs}, len(bad), kept)
 
 
 if __name__ == "__main__":  # python -m mothfit.refine: the command line lives in mothfit.cli.refine

@@ -19,6 +19,8 @@ no policy:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
@@ -27,6 +29,8 @@ __all__ = [
     "DAMPING",
     "N_DAMPED",
     "UNIFORM_MIX",
+    "StationarySolve",
+    "stationary_solve",
     "stationary_distribution",
     "damped_iteration",
 ]
@@ -39,22 +43,47 @@ N_DAMPED: int = 1000
 UNIFORM_MIX: float = 0.01
 
 
-def stationary_distribution(T: sp.spmatrix) -> tuple[np.ndarray, float]:
+@dataclass(frozen=True)
+class StationarySolve:
+    """The stationary distribution of a chain and the factorization that found it.
+
+    Attributes
+    ----------
+    pi : ndarray of shape (n,)
+        ``pi T = pi``, summing to one.
+    residual : float
+        ``||pi T - pi||_1``.
+    lu : scipy.sparse.linalg.SuperLU or None
+        LU of ``(T' - I)`` without its first row and column (None for n = 1); reused by
+        :meth:`poisson` for the adjoint system.
+    """
+
+    pi: np.ndarray
+    residual: float
+    lu: object
+
+    def poisson(self, g: np.ndarray) -> np.ndarray:
+        """The solution h of ``(I - T) h = g`` with ``h_0 = 0``, for g with ``pi . g = 0``.
+
+        ``(I - T)`` without its first row and column is ``-B'`` for the factorized
+        ``B = (T' - I)[1:, 1:]``, so one transposed solve with the same LU gives h.
+        """
+        g = np.asarray(g, dtype=float).ravel()
+        h = np.zeros(g.size)
+        if self.lu is not None:
+            h[1:] = self.lu.solve(-g[1:], trans="T")
+        return h
+
+
+def stationary_solve(T: sp.spmatrix) -> StationarySolve:
     """Exact stationary distribution pi = pi T of an irreducible chain (sparse direct solve).
 
     Solves ``(T' - I) pi = 0`` with pi_0 = 1 by removing the first equation and unknown
-    (SuperLU, ``MMD_AT_PLUS_A`` ordering), then normalizes.
-
-    Returns
-    -------
-    pi : ndarray of shape (n,)
-        Sums to one.
-    residual : float
-        ``||pi T - pi||_1``.
+    (SuperLU, ``MMD_AT_PLUS_A`` ordering), then normalizes; the factorization is kept.
     """
     n = T.shape[0]
     if n == 1:
-        return np.ones(1), 0.0
+        return StationarySolve(np.ones(1), 0.0, None)
     A = (sp.csr_matrix(T).T - sp.identity(n, format="csr")).tocsc()
     B = A[1:, 1:].tocsc()
     rhs = -A[1:, 0].toarray().ravel()
@@ -64,7 +93,24 @@ def stationary_distribution(T: sp.spmatrix) -> tuple[np.ndarray, float]:
     pi = np.maximum(pi, 0.0)
     pi /= pi.sum()
     residual = float(np.abs(T.T @ pi - pi).sum())
-    return pi, residual
+    return StationarySolve(pi, residual, lu)
+
+
+def stationary_distribution(T: sp.spmatrix) -> tuple[np.ndarray, float]:
+    """Exact stationary distribution pi = pi T of an irreducible chain (sparse direct solve).
+
+    Solves ``(T' - I) pi = 0`` with pi_0 = 1 by removing the first equation and unknown
+    (SuperLU, ``MMD_AT_PLUS_A`` ordering), then normalizes (:func:`stationary_solve`).
+
+    Returns
+    -------
+    pi : ndarray of shape (n,)
+        Sums to one.
+    residual : float
+        ``||pi T - pi||_1``.
+    """
+    sol = stationary_solve(T)
+    return sol.pi, sol.residual
 
 
 def damped_iteration(T: sp.spmatrix, p0, n_steps: int = N_DAMPED, damping: float = DAMPING) -> np.ndarray:

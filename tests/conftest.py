@@ -1,8 +1,12 @@
-"""Shared fixtures: the published data beside the checkout (skipped when absent)."""
+"""Shared fixtures: the published data beside the checkout (skipped when absent).
+
+Every test that reads the published data takes one of the fixtures below and carries the
+``realdata`` marker (``tests/test_markers.py`` checks both go together); when the data is
+absent those tests skip, and the session's summary says how many and where it looked.
+"""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -11,8 +15,30 @@ from mothfit.data import real_data_dir as _default_real_dir
 
 
 def _real_dir() -> Path:
-    env = os.environ.get("MOTHFIT_REAL_DATA")
-    return Path(env) if env else _default_real_dir()
+    """``../shared/moth_navigation/raw`` beside the checkout, or ``$MOTHFIT_REAL_DATA``."""
+    return _default_real_dir()
+
+
+#: The fixtures that read the published data.
+REAL_FIXTURES = frozenset({"real_data_dir", "real_dataset", "real_samples"})
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    """One line on the real-data tests: how many ran or skipped, and where the data was sought."""
+    items = getattr(terminalreporter, "_session", None)
+    items = getattr(items, "items", []) if items is not None else []
+    real = {it.nodeid for it in items if it.get_closest_marker("realdata") is not None}
+    if not real:
+        return
+    skipped = {r.nodeid for r in terminalreporter.stats.get("skipped", []) if r.nodeid in real}
+    where = _real_dir()
+    if skipped and not (where / "forest.mat").is_file():
+        terminalreporter.write_line(
+            f"real data: {len(skipped)} of {len(real)} realdata tests SKIPPED: no forest.mat in {where} "
+            "(set MOTHFIT_REAL_DATA to the folder of the published data)", yellow=True)
+    else:
+        terminalreporter.write_line(
+            f"real data: {where}; {len(real) - len(skipped)} of {len(real)} realdata tests ran")
 
 
 @pytest.fixture(scope="session")

@@ -74,6 +74,7 @@ def test_roundtrip_small_folder(tmp_path, rng, layout):
     assert ds.fingerprint == fingerprint(tmp_path) and len(ds.fingerprint) == 16
 
 
+@pytest.mark.realdata
 def test_real_data_counts(real_dataset):
     ds = real_dataset
     assert ds.n_raw == 213_371
@@ -153,6 +154,7 @@ def test_wrong_shape_and_non_numeric(tmp_path, rng):
         load_moth(tmp_path / "moth-4-speed-2.mat")
 
 
+@pytest.mark.realdata
 def test_loaded_frames_are_copies(real_dataset, real_data_dir):
     again = load_dataset(real_data_dir)
     again.rows.loc[0, "x"] = 1e9

@@ -10,6 +10,7 @@ from mothfit.design import load_design
 from mothfit.features import DEFAULT_FEATURES, Standardization
 
 
+@pytest.mark.realdata
 def test_real_data_counts_and_layout(real_data_dir, real_samples):
     d = load_design(real_data_dir)
     assert d.n_samples == 38213 and d.n_samples_total == 38214
@@ -34,6 +35,7 @@ def test_real_data_counts_and_layout(real_data_dir, real_samples):
     assert d.fingerprint and d.data_dir == str(real_data_dir.resolve())
 
 
+@pytest.mark.realdata
 def test_real_data_per_trial_counts(real_data_dir):
     d = load_design(real_data_dir, ["History"], cross_trials=False)
     assert d.n_samples == d.n_samples_total - 29  # every one of the 29 trials starts afresh

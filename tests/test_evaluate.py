@@ -1,4 +1,12 @@
-"""The reduced chain of Eq. (11), its stationary distribution and the full MDP chain."""
+"""The reduced chain of Eq. (11), its stationary distribution and the full MDP chain.
+
+The worlds are periodic tiles of 1 m cells with one tree (``forest_cases.varied_forest``),
+5 x 3 ("odd") and 4 x 4 ("even": both sides even, so the 4-neighbour walk on the torus is
+bipartite and no plain power method converges on it), each with its feature table over all 72
+headings, so the full chain runs on both.  The reward runs from 0 to 1 across cells, and the
+policies compared score clearly differently (values in :func:`test_reduced_chain_ranks_
+policies_like_the_full_chain`).
+"""
 
 import tracemalloc
 
@@ -17,21 +25,37 @@ from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel
 from mothfit.policy import policy
 from mothfit.reward import RewardConfig, reward_map
 
-from forest_cases import MOTH, STD, periodic_forest
+from forest_cases import AWAY, MOTH, STD, TOWARD, varied_forest
+
+#: The policies compared, in the order of their average reward in both worlds.
+POLICIES = {"away": AWAY, "zero": np.zeros(6), "moth": MOTH, "toward": TOWARD}
+#: |reduced - full| allowed for the steering policies (measured at most 0.017; see below).
+TOL_REDUCED = 0.02
 
 
-
-
-
-@pytest.fixture(scope="module", params=[(7, 5), (6, 4)], ids=["odd", "even"])
+@pytest.fixture(scope="module", params=[(5, 3), (4, 4)], ids=["odd", "even"])
 def world(request):
-    nx, ny = request.param
-    grid, forest, base = periodic_forest(nx, ny)
-    table = state_space_table(forest, grid, headings=eval_headings() if nx == 6 else None)
+    grid, forest, base = varied_forest(*request.param)
+    table = state_space_table(forest, grid)  # all 72 headings: the full chain needs them
     pf = PolicyFeatures.compile(table, DEFAULT_FEATURES, STD)
     R = reward_map(base, grid, RewardConfig(periodic=True))
     w = action_frequencies(np.random.default_rng(0).integers(3, 17, 500))
     return grid, table, pf, R, w
+
+
+@pytest.fixture(scope="module")
+def rewards(world):
+    """Average reward of each policy: reduced chain (Eq. 11) and full chain (the MDP)."""
+    grid, table, pf, R, w = world
+    reduced = {k: evaluate_policy(pf, th, R, w, damped=False).exact for k, th in POLICIES.items()}
+    full = {k: full_chain_average_reward(pf, th, R) for k, th in POLICIES.items()}
+    return reduced, full
+
+
+def test_the_reward_varies_across_cells(world):
+    grid, table, pf, R, w = world
+    assert R.min() < 0.01 and R.max() == pytest.approx(1.0)
+    assert (R < 0.05).mean() >= 0.4 and (R > 0.5).sum() >= 4
 
 
 def test_action_frequencies_symmetric():
@@ -84,22 +108,83 @@ def test_damped_iteration_is_the_published_recursion(world):
     for _ in range(25):
         p = 0.01 * p + 0.99 * Td.T @ p
     np.testing.assert_allclose(damped_iteration(T, p0, n_steps=25), p, atol=1e-15)
-    ev = evaluate_policy(pf, MOTH, R, w)
-    assert ev.exact == pytest.approx(float(R.ravel() @ ev.pi.ravel()))
-    assert np.isfinite(ev.damped) and -0.1 <= ev.exact <= 1
 
 
-def test_full_chain_stochastic_and_close_to_reduced(world):
+def test_evaluation_is_the_stationary_reward_and_the_damped_one(world):
+    """evaluate_policy against a dense computation of its two numbers, for a policy that
+    steers: the exact value from the null vector of T' - I (SVD), the damped one by the
+    published 1000 steps, from uniform and from 0.99 occupancy + 0.01 uniform."""
     grid, table, pf, R, w = world
-    if table.headings is not None:
-        pytest.skip("the full chain needs all 72 headings")
-    T = full_chain(pf, MOTH)
+    Td = reduced_chain(pf, TOWARD, w).toarray()
+    null = np.linalg.svd(Td.T - np.eye(grid.n_cells))[2][-1]
+    pi = null / null.sum()
+    occ = np.random.default_rng(1).random(grid.n_cells)
+    starts = {None: np.full(grid.n_cells, 1.0 / grid.n_cells),
+              "occ": 0.99 * occ / occ.sum() + 0.01 / grid.n_cells}
+    for key, p in starts.items():
+        ev = evaluate_policy(pf, TOWARD, R, w, start=None if key is None else occ.reshape(grid.shape))
+        assert ev.exact == pytest.approx(float(R.ravel() @ pi), abs=1e-12)
+        np.testing.assert_allclose(ev.pi.ravel(), pi, atol=1e-12)
+        for _ in range(1000):
+            p = 0.01 * p + 0.99 * Td.T @ p
+        assert ev.damped == pytest.approx(float(R.ravel() @ p), abs=1e-12)
+    # this policy is far from uniform: its reward is not the map's mean
+    assert ev.exact - R.mean() > 0.05
+
+
+def test_zero_policy_reduced_equals_full_equals_mean_reward(world, rewards):
+    """Where the reduced chain is exact: a policy that ignores the state moves every cell
+    alike, so both chains' cell marginals are uniform (the kernel is symmetric)."""
+    grid, table, pf, R, w = world
+    reduced, full = rewards
+    assert reduced["zero"] == pytest.approx(R.mean(), abs=1e-12)
+    assert full["zero"][0] == pytest.approx(R.mean(), abs=1e-12)
+
+
+def test_reduced_chain_ranks_policies_like_the_full_chain(world, rewards):
+    """The reduced chain approximates the cell marginal of the full chain's stationary
+    distribution: it replaces the heading in each cell by 8 equally weighted bins and the
+    previous action by the empirical frequencies, so it misses the heading persistence that a
+    steering policy builds up (it is exact for theta = 0, above).
+
+    Measured (reduced / full):
+
+    ======  =============  =============  =============  =============
+    world   away           zero           moth           toward
+    ======  =============  =============  =============  =============
+    odd     0.292 / 0.275  0.359 / 0.359  0.365 / 0.367  0.441 / 0.457
+    even    0.290 / 0.276  0.337 / 0.337  0.342 / 0.343  0.404 / 0.417
+    ======  =============  =============  =============  =============
+
+    Spread: away, moth and toward are >= 0.052 apart in either chain (0.073-0.092 odd,
+    0.052-0.074 even); |reduced - full| is at most 0.017 (toward and away; 0.002 for the
+    moth), so the tolerance 0.02 is under half the smallest gap: a chain that evaluated
+    another policy, or the same policy for every theta, fails.  Zero and moth are closer
+    (0.0045-0.0076) and are told apart by the ranking, which is the same in both chains.
+    """
+    grid, table, pf, R, w = world
+    reduced, full = rewards
+    order = list(POLICIES)
+    J = {k: full[k][0] for k in order}
+    assert sorted(order, key=reduced.get) == order
+    assert sorted(order, key=J.get) == order
+    steering = ("away", "moth", "toward")
+    for chain in (reduced, J):
+        assert min(chain[b] - chain[a] for a, b in zip(steering, steering[1:])) > 0.05
+    for k in steering:
+        assert abs(reduced[k] - J[k]) < TOL_REDUCED, k
+
+
+def test_full_chain_is_stochastic_and_its_pi_stationary(world, rewards):
+    grid, table, pf, R, w = world
+    T = full_chain(pf, TOWARD)
     np.testing.assert_allclose(np.asarray(T.sum(axis=1)).ravel(), 1.0, atol=1e-12)
-    J, pi, info = full_chain_average_reward(pf, MOTH, R)
+    J, pi, info = rewards[1]["toward"]
     assert info["residual"] < 1e-10
-    assert pi.sum() == pytest.approx(1.0)
-    # the reduced chain approximates the MDP's average reward (it averages headings away)
-    assert abs(J - evaluate_policy(pf, MOTH, R, w, damped=False).exact) < 0.05
+    assert pi.sum() == pytest.approx(1.0) and (pi >= 0).all()
+    flat = pi.ravel()
+    assert np.abs(T.T @ flat - flat).sum() < 1e-10
+    assert J == pytest.approx(float(R.ravel() @ pi.sum(axis=(1, 2))), abs=1e-14)
 
 
 def test_unknown_feature_and_mismatched_standardization_refused(world):
@@ -134,8 +219,6 @@ def test_full_chain_checks_its_memory_first(world):
 
 def test_full_chain_memory_estimate_is_close_to_the_peak(world):
     grid, table, pf, R, w = world
-    if table.headings is not None:
-        pytest.skip("the full chain needs all 72 headings")
     P = transition_kernel()
     tracemalloc.start()
     try:

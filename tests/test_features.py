@@ -144,6 +144,8 @@ def test_paper_osd_equals_oracle_random_forests(seed):
     np.testing.assert_array_equal(both[..., 0], fe.states_features(forest, grid, cx, cy, k, prev, fog, ["OSD"])[..., 0])
 
 
+@pytest.mark.realdata
+@pytest.mark.slow
 def test_fast_equals_oracle_real_forest(real_dataset, real_samples):
     ds = real_dataset
     rng = np.random.default_rng(5)

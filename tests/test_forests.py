@@ -49,24 +49,108 @@ def test_bad_parameters():
         artificial_forest(2, radius=-1.0)
 
 
-def test_compare_in_forest_evaluates_and_refines():
-    from forest_cases import MOTH, STD
+#: Previous-action weights of the comparisons.
+W = np.full(19, 1 / 19)
 
-    from mothfit.evaluate import evaluate_policy
+
+@pytest.fixture(scope="module")
+def forest1():
+    """artificial_forest(1) (18 x 14 cells of 0.23 m, reward -0.08 to 1), its compiled
+    features and reward, built here independently of compare_in_forest."""
+    from forest_cases import STD
+
     from mothfit.features import DEFAULT_FEATURES, state_space_table
-    from mothfit.forests import compare_in_forest
     from mothfit.policy_features import PolicyFeatures
     from mothfit.reward import reward_map
 
     af = artificial_forest(1)
-    w = np.full(19, 1 / 19)
-    other = MOTH * np.array([1, 1, -1, 1, 0.5, 1])
-    c = compare_in_forest(af, {"moth": MOTH, "other": other}, DEFAULT_FEATURES, STD, w,
-                          best_of=(8, 2000, 3), seed=1, n_jobs=1)
     pf = PolicyFeatures.compile(state_space_table(af.forest, af.grid), list(DEFAULT_FEATURES), STD)
-    direct = evaluate_policy(pf, MOTH, reward_map(af.forest, af.grid), w)
-    assert c.exact["moth"] == pytest.approx(direct.exact, rel=1e-12)
-    assert c.damped["moth"] == pytest.approx(direct.damped, rel=1e-12)
-    assert set(c.exact) == {"moth", "other", "best"}
-    assert c.exact["best"] >= c.exact["moth"]  # the start policy is always a candidate
-    assert c.best_theta.shape == MOTH.shape
+    return af, pf, reward_map(af.forest, af.grid)
+
+
+def _compare(af, seed, monkeypatch, alter=None):
+    """compare_in_forest of moth, away and toward with 8 runs of 2000 steps, top 3; returns
+    it and the runs it made (``alter`` may change them on their way back)."""
+    import mothfit.actor_critic as ac
+    from forest_cases import AWAY, MOTH, STD, TOWARD
+
+    from mothfit.features import DEFAULT_FEATURES
+    from mothfit.forests import compare_in_forest
+
+    seen, real = [], ac.run_many
+
+    def spy(*args, **kw):
+        runs = real(*args, **kw)
+        runs = alter(runs) if alter is not None else runs
+        seen.extend(runs)
+        return runs
+
+    monkeypatch.setattr(ac, "run_many", spy)
+    c = compare_in_forest(af, {"moth": MOTH, "away": AWAY, "toward": TOWARD}, DEFAULT_FEATURES,
+                          STD, W, best_of=(8, 2000, 3), seed=seed, n_jobs=1)
+    return c, seen
+
+
+def _independent_best(pf, R, runs, moth_exact):
+    """The best-of-top-3 choice made here: the run's theta, or the moth's if it is worse."""
+    from forest_cases import MOTH
+
+    from mothfit.evaluate import evaluate_policy
+
+    finite = [r for r in runs if np.isfinite(r.estimate) and np.isfinite(r.theta).all()]
+    top = sorted(finite, key=lambda r: -r.estimate)[:3]
+    scored = [(evaluate_policy(pf, r.theta, R, W, damped=False).exact, r.theta) for r in top]
+    e, theta = max(scored, key=lambda t: t[0]) if scored else (-np.inf, None)
+    return (theta, e) if e >= moth_exact else (MOTH, moth_exact)
+
+
+@pytest.mark.parametrize("seed, from_runs", [(0, True), (1, False)], ids=["run-kept", "moth-kept"])
+def test_compare_in_forest_values_are_independent_evaluations(forest1, monkeypatch, seed, from_runs):
+    """Every reward compare_in_forest reports equals evaluate_policy of that theta in the
+    forest, done here; its "best" is the best of the top 3 runs chosen here, or the moth
+    policy when none reaches it.  Seed 0 has a run above the moth (+0.003), seed 1 none
+    (its top 3 are 0.031-0.050 below): both branches.  The policies are far apart (moth
+    0.462, away 0.388, toward 0.224), so a reward filed under the wrong name fails."""
+    from forest_cases import AWAY, MOTH, TOWARD
+
+    from mothfit.evaluate import evaluate_policy
+
+    af, pf, R = forest1
+    c, runs = _compare(af, seed, monkeypatch)
+    assert c.n_runs == 8 and len(runs) == 8 and c.n_diverged == 0
+    for key, th in (("moth", MOTH), ("away", AWAY), ("toward", TOWARD), ("best", c.best_theta)):
+        ev = evaluate_policy(pf, th, R, W)
+        assert c.exact[key] == pytest.approx(ev.exact, rel=1e-12), key
+        assert c.damped[key] == pytest.approx(ev.damped, rel=1e-12), key
+    assert c.exact["moth"] - c.exact["away"] > 0.05 and c.exact["away"] - c.exact["toward"] > 0.1
+    theta, e = _independent_best(pf, R, runs, c.exact["moth"])
+    np.testing.assert_array_equal(c.best_theta, theta)
+    assert c.exact["best"] == pytest.approx(e, rel=1e-12)
+    assert (not np.array_equal(c.best_theta, MOTH)) == from_runs
+
+
+def test_compare_in_forest_counts_and_warns_about_diverged_runs(forest1, monkeypatch):
+    import dataclasses
+
+    from forest_cases import MOTH
+
+    af, pf, R = forest1
+
+    def spoil(runs, which=(0, 2, 5)):
+        return [dataclasses.replace(r, theta=np.full_like(r.theta, np.nan)) if i in which
+                else (dataclasses.replace(r, estimate=np.inf) if i == 6 else r)
+                for i, r in enumerate(runs)]
+
+    with pytest.warns(RuntimeWarning, match=r"4 of 8 actor-critic runs diverged \(non-finite theta\); "
+                                            r"they are excluded"):
+        c, runs = _compare(af, 0, monkeypatch, spoil)
+    assert c.n_diverged == 4 and c.n_runs == 8
+    theta, e = _independent_best(pf, R, runs, c.exact["moth"])
+    np.testing.assert_array_equal(c.best_theta, theta)
+    assert np.isfinite(c.best_theta).all() and np.isfinite(c.exact["best"])
+    # every run diverged: the moth policy is the best there is, and it says so
+    with pytest.warns(RuntimeWarning, match="8 of 8 actor-critic runs diverged"):
+        c, _ = _compare(af, 0, monkeypatch, lambda runs: spoil(runs, range(8)))
+    assert c.n_diverged == 8
+    np.testing.assert_array_equal(c.best_theta, MOTH)
+    assert c.exact["best"] == c.exact["moth"]

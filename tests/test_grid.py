@@ -71,6 +71,7 @@ def test_grid_from_points_ignores_nan():
     assert (g.x_min, g.x_max, g.y_min, g.y_max) == (0.0, 1.0, 0.0, 5.0)
 
 
+@pytest.mark.realdata
 def test_real_grid(real_dataset):
     g = real_dataset.grid
     assert g.shape == (605, 599)

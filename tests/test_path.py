@@ -1,6 +1,7 @@
 """The path, cross-validation, audit and the CLI (on the generator; real data when present)."""
 
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -8,10 +9,13 @@ import pytest
 
 import mothfit.cli.path as mpath
 from mothfit._io import InputError, run_cli
-from mothfit.audit import bootstrap, standard_errors
+from mothfit.audit import (OBJECTIVE_RTOL, THETA_TOL_BFGS, THETA_TOL_EXACT, SingularInformationWarning,
+                           bootstrap, solver_agreement, standard_errors)
 from mothfit.cv import cross_validate, make_folds
 from mothfit.datafit import ConditionalLogit
 from mothfit.path import PAPER_GRID, fit_lambda, fit_path, parse_lambdas
+from mothfit.penalty import L1
+from mothfit.solvers import BFGS, ProxNewton
 from mothfit.testing import make_logit_problem
 from mothfit.theta import load_theta
 
@@ -96,6 +100,7 @@ def test_cross_validate(pr, cv):
     np.testing.assert_allclose(res.refit.theta, direct.theta, atol=1e-9)
 
 
+@pytest.mark.slow  # joblib workers compile the datafit (~25 s on 2 shared cores)
 def test_standard_errors_and_bootstrap(pr):
     theta, se = standard_errors(pr.F, pr.y)
     assert np.all(se > 0) and np.all(np.abs(theta - THETA) < 5 * se)
@@ -133,10 +138,13 @@ def fake_design(monkeypatch):
     return d
 
 
+CLI_GRID = ["--lambdas", "1e-3:1:6"]
+CLI_BOOT = 4
+
+
 def test_cli_writes_all_outputs(tmp_path, fake_design, capsys):
     out = tmp_path / "o"
-    rc = run_cli(mpath.main, ["--lambdas", "1e-3:1:6", "--out", str(out), "--bootstrap", "4",
-                              "--n-jobs", "1"])
+    rc = run_cli(mpath.main, [*CLI_GRID, "--out", str(out), "--bootstrap", str(CLI_BOOT), "--n-jobs", "1"])
     assert rc == 0
     for name in ("path.csv", "theta.json", "selection.csv", "fig3.png", "fig3.pdf", "fig4.png", "fig4.pdf"):
         assert (out / name).is_file(), name
@@ -147,6 +155,158 @@ def test_cli_writes_all_outputs(tmp_path, fake_design, capsys):
     assert tf.certificates["agreement"]["ok"]
     text = capsys.readouterr().out
     assert "chosen lambda" in text and "percent" in text and "resampling whole trials" in text
+
+    # the chosen row: one, of least validation NLL, the lambda cross_validate chooses itself
+    d = fake_design
+    cv = cross_validate(d.F, d.y, parse_lambdas(CLI_GRID[1:]), cv="split:0.8", seed=0,
+                        moth=d.moth, trial=d.trial)
+    assert tab["chosen"].dtype == bool and tab["chosen"].sum() == 1
+    row = tab.loc[tab["chosen"]].iloc[0]
+    assert tab.index[tab["chosen"]][0] == cv.best_index == tab["val_nll"].idxmin()
+    assert row["val_nll"] == tab["val_nll"].min() == cv.mean_val_nll[cv.best_index]
+    np.testing.assert_array_equal(tab["val_nll"], cv.mean_val_nll)
+    assert row["lambda"] == cv.best_lambda == tf.lam
+    # theta.json is Clarabel's refit on ALL samples at that lambda (not the training path's)
+    lam = row["lambda"]
+    cl = fit_lambda(d.F, d.y, lam, solver="clarabel")
+    np.testing.assert_allclose(tf.theta, cl.theta, rtol=0, atol=1e-10)  # Clarabel's, not fast's (~1e-8 apart)
+    fast = fit_lambda(d.F, d.y, lam)
+    assert np.max(np.abs(np.array(tf.theta) - fast.theta)) <= THETA_TOL_EXACT
+    assert tf.certificates["solvers"]["clarabel"]["objective"] == pytest.approx(cl.objective, rel=1e-12)
+    assert tf.certificates["cv"]["best_val_nll"] == cv.mean_val_nll[cv.best_index]
+    # selection.csv: the trial bootstrap at that lambda, same seed, replicate and trial counts
+    sel = pd.read_csv(out / "selection.csv")
+    boot = bootstrap(d.F, d.y, groups=d.trial, lam=lam, n_boot=CLI_BOOT, seed=0, theta0=np.array(cv.refit.theta))
+    assert list(sel["feature"]) == list(d.names)
+    np.testing.assert_array_equal(sel["frequency"], boot.frequency)
+    np.testing.assert_allclose(sel["lo"], boot.lo, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sel["hi"], boot.hi, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sel["theta"], tf.theta, rtol=0, atol=0)
+    assert np.unique(d.trial).size == 10
+    assert (sel["n_boot"] == CLI_BOOT).all() and (sel["n_trials"] == 10).all()
+    assert (sel["resampling"] == "trials").all()
+    theta0, se = standard_errors(d.F, d.y)
+    np.testing.assert_allclose(sel["theta_unpenalized"], theta0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sel["se"], se, rtol=1e-12)
+
+
+def _perturbed_bfgs(monkeypatch, shift):
+    """BFGS answers theta moved by ``shift`` on its first coordinate (certificates recomputed)."""
+    original = BFGS._solve
+
+    def moved(self, datafit, penalty, theta0):
+        theta, n_iter, status, info = original(self, datafit, penalty, theta0)
+        theta = np.array(theta)
+        theta[0] += shift
+        return theta, n_iter, status, info
+
+    monkeypatch.setattr(BFGS, "_solve", moved)
+
+
+def test_solver_agreement_names_the_disagreeing_pair(pr, monkeypatch):
+    df = ConditionalLogit(pr.F[:400], pr.y[:400])
+    lam = 0.01
+    fast = ProxNewton().solve(df, L1(lam))
+    res = {"fast": fast, "bfgs": BFGS().solve(df, L1(lam)), "clarabel": fit_lambda(df, lam=lam, solver="clarabel")}
+    good = solver_agreement(res)
+    assert good["ok"] and good["reference"] == "clarabel" and set(good["pairs"]) == {"fast-clarabel", "bfgs-clarabel"}
+    # theta moved by 10x the tolerance: that pair, and only it, disagrees
+    for name, tol in (("fast", THETA_TOL_EXACT), ("bfgs", THETA_TOL_BFGS)):
+        theta = np.array(res[name].theta)
+        theta[1] += 10 * tol
+        bad = solver_agreement({**res, name: replace(res[name], theta=theta)})
+        assert not bad["ok"]
+        pair = bad["pairs"][f"{name}-clarabel"]
+        assert not pair["ok"] and pair["theta_tol"] == tol
+        assert pair["max_abs_theta_diff"] == pytest.approx(10 * tol, rel=1e-3)
+        other = "bfgs" if name == "fast" else "fast"
+        assert bad["pairs"][f"{other}-clarabel"]["ok"]
+    # the objective alone off by 10x its tolerance
+    off = replace(fast, objective=fast.objective * (1 + 10 * OBJECTIVE_RTOL))
+    bad = solver_agreement({**res, "fast": off})
+    assert not bad["ok"] and not bad["pairs"]["fast-clarabel"]["ok"]
+    assert bad["pairs"]["fast-clarabel"]["objective_rel_diff"] == pytest.approx(10 * OBJECTIVE_RTOL, rel=1e-3)
+
+
+def test_cli_exits_1_on_disagreement_and_still_writes_outputs(tmp_path, fake_design, capsys, monkeypatch):
+    _perturbed_bfgs(monkeypatch, 10 * THETA_TOL_BFGS)
+    out = tmp_path / "o"
+    rc = run_cli(mpath.main, [*CLI_GRID, "--out", str(out), "--n-jobs", "1"])
+    cap = capsys.readouterr()
+    assert rc == 1
+    assert "bfgs-clarabel" in cap.out and "DISAGREE" in cap.out
+    assert cap.out.count("DISAGREE") == 1  # fast-clarabel still agrees
+    err = [ln for ln in cap.err.splitlines() if ln.startswith("error:")]
+    assert len(err) == 1 and "the solvers disagree beyond the stated tolerance" in err[0]
+    assert "bfgs-clarabel" in err[0] and "fast-clarabel" not in err[0]
+    # the outputs are written all the same, and theta.json records the disagreement
+    for name in ("path.csv", "theta.json", "fig3.png", "fig4.png"):
+        assert (out / name).is_file(), name
+    agree = load_theta(out / "theta.json").certificates["agreement"]
+    assert agree["ok"] is False and agree["pairs"]["bfgs-clarabel"]["ok"] is False
+    assert agree["pairs"]["fast-clarabel"]["ok"] is True
+    assert agree["pairs"]["bfgs-clarabel"]["max_abs_theta_diff"] == pytest.approx(10 * THETA_TOL_BFGS, rel=1e-2)
+
+
+def _aliased_problem():
+    """Feature 5 is a copy of feature 2: the information matrix has rank 5 of 6."""
+    p = make_logit_problem(500, THETA[:5], seed=2, groups=10)
+    F = np.concatenate([p.F, p.F[:, :, 2:3]], axis=2)
+    return p, F
+
+
+def _singular_case(case):
+    """(F, y, aliased features, F of the same model without the redundant column, kept columns)."""
+    p, F = _aliased_problem()
+    if case == "copy":  # two identical columns
+        return F, p.y, [2, 5], p.F, [0, 1, 2, 3, 4]
+    if case == "linear combination":  # column 5 = 2 f2 - 0.5 f0
+        G = np.concatenate([p.F, 2 * p.F[:, :, 2:3] - 0.5 * p.F[:, :, 0:1]], axis=2)
+        return G, p.y, [0, 2, 5], p.F, [0, 1, 2, 3, 4]
+    G = p.F.copy()  # a feature constant over the actions: it does not enter the policy
+    G[:, :, 1] = G[:, :1, 1]
+    return G, p.y, [1], p.F[:, :, [0, 2, 3, 4]], [0, 2, 3, 4]
+
+
+@pytest.mark.parametrize("case", ["copy", "linear combination", "constant over actions"])
+def test_singular_information_warns_and_gives_nan(case):
+    F, y, aliased, F_reduced, kept = _singular_case(case)
+    p = F.shape[2]
+    names = tuple(f"x{j}" for j in range(p))
+    with pytest.warns(SingularInformationWarning) as rec:
+        theta, se = standard_errors(F, y, names=names)
+    (w,) = rec
+    assert f"rank {p - 1} of {p}" in str(w.message)
+    assert f"features: {', '.join(names[j] for j in aliased)};" in str(w.message)
+    assert np.isnan(se[aliased]).all()
+    # the identifiable coefficients keep the standard errors of the model without the redundancy
+    free = [j for j in range(p) if j not in aliased]
+    _, se_red = standard_errors(F_reduced, y)
+    np.testing.assert_allclose(se[free], se_red[[kept.index(j) for j in free]], rtol=1e-6)
+    assert np.all(np.isfinite(theta))
+
+
+def test_full_rank_information_does_not_warn():
+    p, _ = _aliased_problem()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SingularInformationWarning)
+        theta, se = standard_errors(p.F, p.y)
+    assert np.all(np.isfinite(se) & (se > 0))
+
+
+def test_cli_prints_the_singular_information_warning(tmp_path, fake_design, capsys, monkeypatch):
+    p, F = _aliased_problem()
+    d = replace(fake_design, F=F, y=p.y)
+    monkeypatch.setattr(mpath, "_load", lambda data, features: d)
+    out = tmp_path / "o"
+    rc = run_cli(mpath.main, ["--lambdas", "0.01", "--out", str(out), "--n-jobs", "1"])
+    err = capsys.readouterr().err
+    assert rc in (0, 1)  # with two equal columns the split of their weight need not agree
+    line = [ln for ln in err.splitlines() if "SingularInformationWarning" in ln]
+    assert len(line) == 1 and line[0].startswith("warning: SingularInformationWarning:")
+    assert "rank 5 of 6" in line[0] and "OSD(0.5), Energy" in line[0]
+    cert = load_theta(out / "theta.json").certificates["standard_errors"]
+    assert np.isnan(cert["se"][2]) and np.isnan(cert["se"][5]) and cert["warnings"] == [line[0][len("warning: "):]]
 
 
 def test_cli_bad_input_exits_2(tmp_path, fake_design, capsys):

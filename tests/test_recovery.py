@@ -12,17 +12,43 @@ from mothfit.path import fit_lambda
 from mothfit.synthetic import DEFAULT_DATA_DIR
 
 
+def _truth(names):
+    doc = json.loads((DEFAULT_DATA_DIR / "theta_true.json").read_text())
+    return np.array([doc["theta_design"][n] for n in names])
+
+
+def _wald(d, theta, point):
+    """(theta - point)' I (theta - point), I = n H(theta) the observed information."""
+    H = ConditionalLogit(d.F, d.y).hessian(theta)
+    return d.n_samples * (theta - point) @ H @ (theta - point)
+
+
 def test_unpenalized_fit_recovers_generating_theta_within_sampling_error():
     d = load_design()
-    doc = json.loads((DEFAULT_DATA_DIR / "theta_true.json").read_text())
-    truth = np.array([doc["theta_design"][n] for n in d.names])
+    truth = _truth(d.names)
     theta, se = standard_errors(d.F, d.y)
-    # each coordinate within 4 standard errors, and jointly: the Wald statistic
-    # (theta - truth)' I (theta - truth), I = n H the observed information, is chi-square(6)
+    # each coordinate within 4 standard errors, and jointly: the Wald statistic is chi-square(6)
     assert np.all(np.abs(theta - truth) < 4 * se)
-    H = ConditionalLogit(d.F, d.y).hessian(theta)
-    wald = d.n_samples * (theta - truth) @ H @ (theta - truth)
-    assert wald < chi2.ppf(0.999, len(truth))
+    assert _wald(d, theta, truth) < chi2.ppf(0.999, len(truth))
+
+
+def test_recovery_check_has_power():
+    """The two checks above would reject a wrong theta: they are not vacuous on 2,999 samples."""
+    d = load_design()
+    truth = _truth(d.names)
+    theta, se = standard_errors(d.F, d.y)
+    bound = chi2.ppf(0.999, len(truth))
+    # the strong features (OF, History, Energy) are many standard errors away from 0 ...
+    strong = np.isin(d.names, ("OF", "History", "Energy"))
+    assert np.all(np.abs(truth[strong]) > 10 * se[strong])
+    # ... so theta = 0, the truth with one strong sign flipped, or shifted by 0.3 (inside the
+    # 0.35 absolute tolerance once used here) on History, all fail the Wald bound
+    flipped, shifted = truth.copy(), truth.copy()
+    flipped[d.names.index("OF")] *= -1
+    shifted[d.names.index("History")] += 0.3
+    for wrong in (np.zeros_like(truth), flipped, shifted):
+        assert _wald(d, theta, wrong) > bound
+        assert np.any(np.abs(theta - wrong) >= 4 * se)
 
 
 def test_penalized_fit_at_small_lambda_is_close_to_the_unpenalized_one():

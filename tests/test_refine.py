@@ -1,6 +1,10 @@
 """The refine CLI and library on the embedded synthetic data set (small runs)."""
 
+import contextlib
+import dataclasses
+import io
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -14,6 +18,8 @@ from mothfit.synthetic import DEFAULT_DATA_DIR
 from mothfit.theta import ThetaFile, load_theta, save_theta
 
 MOTH = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
+#: The small refinement the CLI tests run.
+ARGS = ["--runs", "6", "--steps", "3000", "--top", "3", "--seed", "4"]
 
 
 @pytest.fixture(scope="module")
@@ -28,6 +34,55 @@ def theta_file(tmp_path_factory):
     return path, tf
 
 
+@pytest.fixture(scope="module")
+def world(theta_file):
+    """The synthetic forest evaluated here as the command does, but independently of it:
+    weights and occupancy from the samples, the table at fog 6.6, the default reward."""
+    from mothfit.chain import action_frequencies, empirical_occupancy
+    from mothfit.evaluate import FOG_EVAL
+    from mothfit.features import Standardization, state_space_table
+    from mothfit.policy_features import PolicyFeatures
+    from mothfit.reward import RewardConfig, reward_map
+    from mothfit.samples import samples_from_dataset
+
+    path, tf = theta_file
+    ds = load_dataset(DEFAULT_DATA_DIR)
+    s = samples_from_dataset(ds)
+    table = state_space_table(ds.forest, ds.grid, fog=FOG_EVAL)
+    pf = PolicyFeatures.compile(table, tf.features, Standardization.from_dict(tf.standardization))
+    return SimpleNamespace(ds=ds, table=table, pf=pf, R=reward_map(ds.forest, ds.grid, RewardConfig()),
+                           w=action_frequencies(s["action"].to_numpy()),
+                           occ=empirical_occupancy(s["cell_x"].to_numpy(), s["cell_y"].to_numpy(), ds.grid))
+
+
+def _reuse_table(monkeypatch, world):
+    """Hand the command this module's table instead of building the same one again."""
+    import mothfit.features as features
+
+    def table(forest, grid, fog, **kw):
+        assert grid == world.ds.grid and fog == 6.6 and len(forest) == len(world.ds.forest)
+        return world.table
+
+    monkeypatch.setattr(features, "state_space_table", table)
+
+
+def _run(argv) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = run_cli(main, argv)
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def cli_out(theta_file, tmp_path_factory):
+    """One run of the command (its own table), with its stdout and stderr."""
+    path, tf = theta_file
+    out = tmp_path_factory.mktemp("refine") / "out"
+    code, stdout, stderr = _run(["--theta", str(path), *ARGS, "--out", str(out), "--n-jobs", "2"])
+    assert code == 0, stderr
+    return out, stdout, stderr
+
+
 def _variant(tf, path, **kw):
     d = tf.to_dict()
     d.update(kw)
@@ -35,37 +90,131 @@ def _variant(tf, path, **kw):
     return path
 
 
-def test_cli_writes_outputs(theta_file, tmp_path, capsys):
+@pytest.mark.slow
+def test_cli_writes_outputs(theta_file, cli_out, tmp_path):
     path, tf = theta_file
-    out = tmp_path / "out"
-    assert run_cli(main, ["--theta", str(path), "--runs", "6", "--steps", "3000", "--top", "3",
-                          "--out", str(out), "--seed", "4", "--n-jobs", "2"]) == 0
+    out, stdout, stderr = cli_out
     refined = load_theta(out / "theta.json")
     assert refined.features == tf.features and refined.standardization == tf.standardization
     assert refined.solver == "lstd-actor-critic"
     prov = refined.certificates["refinement"]
     assert prov["runs"] == 6 and prov["seed"] == 4 and prov["source_theta_values"] == list(MOTH)
+    assert prov["kept"] == "refined" and prov["n_diverged"] == 0 and "note" not in prov
     runs = pd.read_csv(out / "runs.csv")
     assert len(runs) == 6 and runs["top"].sum() == 3 and runs["best"].sum() == 1
-    assert {"run", "seed", "estimate", "seconds"} <= set(runs.columns)
+    assert {"run", "seed", "estimate", "seconds", "diverged"} <= set(runs.columns)
+    assert not runs["diverged"].any()
     assert all(f"theta_{n}" in runs.columns for n in tf.features)
     best = runs[runs["best"]].iloc[0]
     np.testing.assert_allclose([best[f"theta_{n}"] for n in tf.features], refined.theta)
     ev = json.loads((out / "evaluation.json").read_text())
     for who in ("moth", "refined"):
-        assert np.isfinite(ev[who]["exact"]) and np.isfinite(ev[who]["damped"])
         assert ev[who]["residual"] < 1e-10
     assert ev["refined"]["exact"] == pytest.approx(runs["exact"].max())
+    assert ev["kept"] == "refined" and ev["n_diverged"] == 0 and ev["diverged_runs"] == []
+    assert ev["refined"]["exact"] >= ev["moth"]["exact"]
     assert ev["reward"]["alpha"] == 1.0 and ev["forest"]["fingerprint"] == tf.data["fingerprint"]
     assert (out / "estimates.png").stat().st_size > 0
     st = np.load(out / "stationary.npz")
     assert st["pi_moth"].sum() == pytest.approx(1.0)
+    assert "kept the refined policy" in stdout and "diverged" not in stderr
     # the same seed gives the same runs
     out2 = tmp_path / "out2"
-    assert run_cli(main, ["--theta", str(path), "--runs", "6", "--steps", "3000", "--top", "3",
-                          "--out", str(out2), "--seed", "4", "--n-jobs", "1"]) == 0
+    assert _run(["--theta", str(path), *ARGS, "--out", str(out2), "--n-jobs", "1"])[0] == 0
     runs2 = pd.read_csv(out2 / "runs.csv")
     pd.testing.assert_frame_equal(runs.drop(columns="seconds"), runs2.drop(columns="seconds"))
+
+
+@pytest.mark.slow
+def test_evaluation_json_is_evaluate_policy(cli_out, world):
+    """evaluation.json's exact and damped rewards of the moth and the refined policy are
+    evaluate_policy's, called here on the same table, reward, weights and occupancy."""
+    from mothfit.evaluate import evaluate_policy
+
+    out, _, _ = cli_out
+    ev = json.loads((out / "evaluation.json").read_text())
+    refined = load_theta(out / "theta.json")
+    np.testing.assert_array_equal(ev["refined"]["theta"], refined.theta)
+    for who, theta in (("moth", MOTH), ("refined", refined.theta)):
+        e = evaluate_policy(world.pf, theta, world.R, world.w, start=world.occ)
+        assert abs(ev[who]["exact"] - e.exact) <= 1e-12, who
+        assert abs(ev[who]["damped"] - e.damped) <= 1e-12, who
+        assert ev[who]["residual"] == pytest.approx(e.residual, abs=1e-14)
+    st = np.load(out / "stationary.npz")
+    np.testing.assert_allclose(st["reward"], world.R, rtol=0, atol=0)
+
+
+def _fake_runs(monkeypatch, make):
+    """Replace the actor-critic runs of mothfit.refine by ``make(pf, theta0, ...)``."""
+    import mothfit.refine as refine
+
+    def fake(pf, theta0, R, a0, n_runs, config, seed=0, **kw):
+        return make(pf, np.asarray(theta0, float), R, a0, n_runs, config, seed, kw)
+
+    monkeypatch.setattr(refine, "run_many", fake)
+
+
+def test_no_run_beats_the_moth_policy_keeps_the_moth_theta(theta_file, world, tmp_path, monkeypatch):
+    """Runs that all end worse than the moth policy (optic flow turned against the trees):
+    theta.json keeps the moth theta and its solver, evaluation.json says "kept": "moth",
+    and the command says so on stdout and stderr."""
+    from mothfit.actor_critic import RunResult
+
+    path, tf = theta_file
+    _reuse_table(monkeypatch, world)
+
+    def make(pf, theta0, R, a0, n_runs, config, seed, kw):
+        n_trace = config.steps // config.record_every
+        return [RunResult(i, seed, theta0 * np.array([1, 1, 1, -1 - i, 1, 1]), a0 + 0.1 * (i + 1),
+                          np.full(n_trace, a0), 0.0, 0) for i in range(n_runs)]
+
+    _fake_runs(monkeypatch, make)
+    out = tmp_path / "out"
+    code, stdout, stderr = _run(["--theta", str(path), *ARGS, "--out", str(out)])
+    assert code == 0, stderr
+    ev = json.loads((out / "evaluation.json").read_text())
+    assert ev["refined"]["exact"] < ev["moth"]["exact"]  # the case is genuine
+    assert ev["kept"] == "moth" and ev["kept_theta"] == list(MOTH)
+    assert "moth theta is kept" in ev["note"]
+    kept = load_theta(out / "theta.json")
+    assert kept.theta == MOTH and kept.solver == tf.solver == "test"
+    assert kept.certificates["refinement"]["kept"] == "moth"
+    assert "moth theta is kept" in kept.certificates["refinement"]["note"]
+    assert "kept the moth policy, not the refined one: no refined run reached" in stdout
+    assert "refine: no refined run reaches the moth policy's exact reward" in stderr
+    assert "the moth theta is kept" in stderr
+    runs = pd.read_csv(out / "runs.csv")
+    assert runs["best"].sum() == 1 and not runs["diverged"].any()
+
+
+def test_diverged_runs_are_counted_and_reported(theta_file, world, tmp_path, monkeypatch):
+    """Runs 1, 2 and 4 of six end non-finite (theta or estimate): runs.csv marks them, they
+    are not among the top runs, evaluation.json counts them, stderr has one line for them."""
+    import mothfit.refine as refine
+
+    path, tf = theta_file
+    _reuse_table(monkeypatch, world)
+    real = refine.run_many
+
+    def make(pf, theta0, R, a0, n_runs, config, seed, kw):
+        runs = real(pf, theta0, R, a0, n_runs, config, seed=seed, **kw)
+        bad = {1: dict(theta=np.full(theta0.size, np.nan)), 2: dict(estimate=float("nan")),
+               4: dict(theta=np.r_[theta0[:-1], np.inf], estimate=1e9)}
+        return [dataclasses.replace(r, **bad[i]) if i in bad else r for i, r in enumerate(runs)]
+
+    _fake_runs(monkeypatch, make)
+    out = tmp_path / "out"
+    code, stdout, stderr = _run(["--theta", str(path), *ARGS, "--out", str(out), "--n-jobs", "1"])
+    assert code == 0, stderr
+    runs = pd.read_csv(out / "runs.csv")
+    assert runs["diverged"].tolist() == [False, True, True, False, True, False]
+    assert not (runs["diverged"] & runs["top"]).any() and runs["top"].sum() == 3
+    lines = [ln for ln in stderr.splitlines() if "diverged" in ln]
+    assert lines == ["refine: 3 of 6 runs diverged (non-finite theta); they are excluded"]
+    ev = json.loads((out / "evaluation.json").read_text())
+    assert ev["n_diverged"] == 3 and ev["diverged_runs"] == [1, 2, 4]
+    assert load_theta(out / "theta.json").certificates["refinement"]["n_diverged"] == 3
+    assert "3 of 6 runs diverged" in stdout
 
 
 def test_other_feature_names_refused(theta_file, tmp_path, capsys):
@@ -147,13 +296,14 @@ def test_out_under_a_file_refused_before_the_data_is_read(theta_file, tmp_path, 
     assert f"--out {blocker / 'out'}" in err[0] and "no_data" not in err[0]
 
 
-def test_refine_policy_is_the_work_of_the_command_line(theta_file):
+def test_refine_policy_is_the_work_of_the_command_line(theta_file, world, monkeypatch):
     """The library function behind the CLI: its result holds what the CLI writes."""
     from mothfit.actor_critic import ActorCriticConfig
     from mothfit.features import Standardization
     from mothfit.refine import Refinement, refine_policy
 
     path, tf = theta_file
+    _reuse_table(monkeypatch, world)
     ds = load_dataset(DEFAULT_DATA_DIR)
     std = Standardization.from_dict(tf.standardization)
     res = refine_policy(ds, tf.features, tf.theta_array, std, runs=4, top=2,
@@ -168,8 +318,42 @@ def test_refine_policy_is_the_work_of_the_command_line(theta_file):
     np.testing.assert_array_equal(res.theta0, tf.theta_array)
     assert res.moth.residual < 1e-10 and res.reward.shape == ds.grid.shape
     assert res.n_samples > 0 and res.table_nbytes > 0 and set(res.seconds) == {"table", "runs"}
+    assert res.n_diverged == 0
+    assert res.kept == ("refined" if res.refined.exact >= res.moth.exact else "moth")
+    np.testing.assert_array_equal(res.theta, res.best.theta if res.kept == "refined" else res.theta0)
     rows = res.runs_frame()
-    assert list(rows.columns) == (["run", "seed", "estimate", "seconds", "n_singular"]
+    assert list(rows.columns) == (["run", "seed", "estimate", "seconds", "n_singular", "diverged"]
                                   + [f"theta_{n}" for n in tf.features] + ["top", "exact", "best"])
     assert rows["top"].sum() == 2 and rows["best"].sum() == 1 and rows["exact"].notna().sum() == 2
-    assert (rows["seed"] == 4).all()
+    assert (rows["seed"] == 4).all() and not rows["diverged"].any()
+
+
+def test_refine_policy_warns_and_counts_diverged_runs(theta_file, world, monkeypatch):
+    """The library says what it drops: a RuntimeWarning with the count, and n_diverged; when
+    every run diverged there is nothing to keep and it refuses."""
+    import mothfit.refine as refine
+    from mothfit._io import InputError
+    from mothfit.actor_critic import ActorCriticConfig
+    from mothfit.features import Standardization
+    from mothfit.refine import refine_policy
+
+    path, tf = theta_file
+    _reuse_table(monkeypatch, world)
+    real = refine.run_many
+    spoil = {"which": {0, 3}}
+
+    def make(pf, theta0, R, a0, n_runs, config, seed, kw):
+        runs = real(pf, theta0, R, a0, n_runs, config, seed=seed, **kw)
+        return [dataclasses.replace(r, theta=r.theta * np.nan) if i in spoil["which"] else r
+                for i, r in enumerate(runs)]
+
+    _fake_runs(monkeypatch, make)
+    ds = load_dataset(DEFAULT_DATA_DIR)
+    std = Standardization.from_dict(tf.standardization)
+    kw = dict(runs=4, top=2, config=ActorCriticConfig(steps=500), seed=1, n_jobs=1)
+    with pytest.warns(RuntimeWarning, match=r"^2 of 4 runs diverged \(non-finite theta\); they are excluded$"):
+        res = refine_policy(ds, tf.features, tf.theta_array, std, **kw)
+    assert res.n_diverged == 2 and {r.run for _, r in res.top} == {1, 2}
+    spoil["which"] = {0, 1, 2, 3}
+    with pytest.raises(InputError, match="every one of the 4 actor-critic runs diverged"):
+        refine_policy(ds, tf.features, tf.theta_array, std, **kw)

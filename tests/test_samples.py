@@ -86,6 +86,7 @@ def test_rejects_bad_rows():
         make_samples(_rows([0.1], [np.nan], [0.0], [0.0]), GRID)
 
 
+@pytest.mark.realdata
 def test_real_counts_and_histogram(real_dataset, real_samples):
     s = real_samples
     assert len(s) == 38_214
@@ -102,6 +103,7 @@ def test_real_counts_and_histogram(real_dataset, real_samples):
     assert int((per_trial["prev_action"] >= 0).sum()) == 38_214 - 29  # 29 trials
 
 
+@pytest.mark.realdata
 def test_cli_writes_table(real_data_dir, tmp_path, capsys):
     out = tmp_path / "samples.csv"
     assert main(["--data", str(real_data_dir), "--out", str(out)]) == 0

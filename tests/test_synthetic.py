@@ -66,25 +66,7 @@ def test_theta_true_json(generated):
     np.testing.assert_allclose(diff - diff[:, :1], 0.0, atol=1e-10)
 
 
-def test_generating_theta_is_recoverable():
-    """Unpenalized maximum likelihood on the synthetic set lands near theta_design."""
-    from scipy.optimize import minimize
-    from scipy.special import log_softmax
-
-    d = load_design()
-    doc = json.loads((sy.DEFAULT_DATA_DIR / "theta_true.json").read_text())
-    truth = np.array([doc["theta_design"][n] for n in d.names])
-
-    def nll(th):
-        lp = log_softmax(d.F @ th, axis=1)
-        p = np.exp(lp)
-        g = -(d.F[np.arange(d.n_samples), d.y] - np.einsum("na,nap->np", p, d.F)).mean(axis=0)
-        return -lp[np.arange(d.n_samples), d.y].mean(), g
-
-    fit = minimize(nll, np.zeros(d.n_features), jac=True, method="L-BFGS-B")
-    assert fit.success
-    assert nll(truth)[0] < nll(np.zeros(d.n_features))[0] - 0.1
-    np.testing.assert_allclose(fit.x, truth, atol=0.35)
+# recovery of the generating theta: tests/test_recovery.py (4 standard errors and a Wald bound)
 
 
 def test_regeneration_is_bit_for_bit(tmp_path):

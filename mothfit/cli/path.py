@@ -26,12 +26,12 @@ import numpy as np
 
 from .. import __version__, plotting
 from .._io import InputError, prepare_output_dir, run_cli, write_table
-from ..audit import BOOTSTRAP_PERCENTILES, bootstrap, solver_agreement, standard_errors
+from ..audit import (BOOTSTRAP_PERCENTILES, bootstrap, refit_all_solvers, solver_agreement,
+                     standard_errors)
 from ..cv import DEFAULT_CV, cross_validate
 from ..design import load_design
 from ..path import DEFAULT_OUT, _datafit, parse_lambdas
-from ..penalty import L1
-from ..solvers import SOLVERS, ConvergenceWarning, make_solver
+from ..solvers import SOLVERS, ConvergenceWarning
 from ..theta import ThetaFile, save_theta
 
 __all__ = ["main", "run"]
@@ -124,15 +124,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"path and cv: {cvres.seconds:.2f} s; refit at lambda={lam:.6g} with all three solvers ...",
           file=sys.stderr, flush=True)
     # the refit at the chosen lambda, by all three solvers
-    refits = {}
     with warnings.catch_warnings():
         warnings.simplefilter("always", ConvergenceWarning)
-        refits["fast"] = cvres.refit
-        refits["bfgs"] = make_solver("bfgs").solve(df, L1(lam))
-        refits["clarabel"] = make_solver("clarabel").solve(df, L1(lam))
+        refits = refit_all_solvers(df, lam=lam, fast=cvres.refit)
     agree = solver_agreement(refits)
     final = refits["clarabel"]
-    se = standard_errors(df)
+    # a singular information (aliased features: NaN standard errors) is one line on stderr
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        se = standard_errors(df, names=names)
+    se_warnings = [f"{w.category.__name__}: {w.message}" for w in caught]
+    for line in se_warnings:
+        print(f"warning: {line}", file=sys.stderr, flush=True)
     boot = None
     if args.bootstrap:
         print(f"bootstrap: {args.bootstrap} replicates resampling whole trials ...", file=sys.stderr, flush=True)
@@ -158,7 +161,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "agreement": agree,
         "cv": {"spec": args.cv, "seed": args.seed, "n_folds": len(cvres.folds),
                "best_val_nll": float(cvres.mean_val_nll[k])},
-        "standard_errors": {"theta_unpenalized": list(se[0]), "se": list(se[1])},
+        "standard_errors": {"theta_unpenalized": list(se[0]), "se": list(se[1]),
+                            "warnings": se_warnings},
     }
     std = design.standardization
     std_dict = std.to_dict() if hasattr(std, "to_dict") else dict(std or {})
@@ -202,7 +206,13 @@ def main(argv: Sequence[str] | None = None) -> int:
           "inflates their kkt: their duality gap is the certificate)")
     print(f"outputs in {out}/ ({time.perf_counter() - t_start:.1f} s)")
     if not agree["ok"]:
-        print("error: the solvers disagree beyond the stated tolerance", file=sys.stderr)
+        # the outputs are written all the same (theta.json records agreement.ok = false):
+        # they are what is needed to see which solver went wrong
+        bad = ", ".join(f"{pair} (max |dtheta| {d['max_abs_theta_diff']:.2e}, tol {d['theta_tol']:.0e}; "
+                        f"objective rel diff {d['objective_rel_diff']:.2e}, tol {d['objective_rtol']:.0e})"
+                        for pair, d in agree["pairs"].items() if not d["ok"])
+        print(f"error: the solvers disagree beyond the stated tolerance at lambda={lam:.6g}: {bad}; "
+              f"outputs written to {out}/ with agreement.ok = false", file=sys.stderr)
         return 1
     return 0
 

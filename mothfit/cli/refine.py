@@ -14,14 +14,21 @@ the exact evaluation of Eq. 11) and writes in ``--out``:
 
 ``theta.json``        the refined theta, same schema and standardization; ``solver`` is
                       ``"lstd-actor-critic"`` and ``certificates.refinement`` records the
-                      provenance (source file, seeds, configuration, rewards)
-``runs.csv``          one row per run: run, seed, estimate, seconds, n_singular, theta_<name>
-``evaluation.json``   exact and damped average reward of the starting and refined policy,
-                      the top runs' exact rewards, forest, reward and actor-critic parameters
+                      provenance (source file, seeds, configuration, rewards).  If no run
+                      reaches the moth policy's exact Eq. (11) reward, the moth theta is
+                      kept: same theta and ``solver``, ``certificates.refinement.kept`` is
+                      ``"moth"`` with a note (and the command says so on stdout and stderr)
+``runs.csv``          one row per run: run, seed, estimate, seconds, n_singular, diverged,
+                      theta_<name>, top, exact, best
+``evaluation.json``   exact and damped average reward of the starting policy and of the best
+                      run (``"refined"``), which one was kept (``"kept"``), the number of
+                      diverged runs (``"n_diverged"``), the top runs' exact rewards, forest,
+                      reward and actor-critic parameters
 ``estimates.png``     the average-reward estimate a_k over steps of the top runs
 ``stationary.npz``    reward map and stationary distributions (for ``analysis/fig_stationary.py``)
 
-Progress goes to stderr; the summary to stdout. Exit status 0, or 2 on bad input.
+Progress goes to stderr, with one line for runs that diverged (non-finite theta; they are
+excluded); the summary to stdout. Exit status 0, or 2 on bad input.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -51,7 +59,7 @@ from ..data import load_dataset
 from ..evaluate import FOG_EVAL
 from ..features import table_nbytes
 from ..policy_features import PolicyFeatures
-from ..refine import check_theta, recorded_data_dir, refine_policy
+from ..refine import check_theta, diverged_runs, recorded_data_dir, refine_policy
 from ..reward import RewardConfig
 from ..theta import ThetaFile, load_theta, save_theta
 
@@ -112,10 +120,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                  f"the actor-critic buffers ({args.runs} runs of {args.steps} steps)",
                  "fewer --runs or fewer --steps", max_memory=args.max_memory)
 
-    res = refine_policy(ds, tf.features, tf.theta_array, std, args.runs, args.top, ac_cfg,
-                        reward_cfg, seed=args.seed, n_jobs=args.n_jobs,
-                        max_memory=args.max_memory, log=_log)
+    with warnings.catch_warnings():  # warnings (diverged runs, moth kept) as refine: lines
+        warnings.simplefilter("always")
+        warnings.showwarning = lambda message, *a, **k: _log(str(message))
+        res = refine_policy(ds, tf.features, tf.theta_array, std, args.runs, args.top, ac_cfg,
+                            reward_cfg, seed=args.seed, n_jobs=args.n_jobs,
+                            max_memory=args.max_memory, log=_log)
     ev0, ev1, best, theta0 = res.moth, res.refined, res.best, res.theta0
+    kept_moth = res.kept == "moth"
+    reason = (f"no refined run reached the moth policy's exact Eq. (11) reward (best run "
+              f"{best.run}: {ev1.exact:.6g} < {ev0.exact:.6g})")
+    note = f"{reason}; the moth theta is kept" if kept_moth else None
     write_table(res.runs_frame(), out / "runs.csv")
 
     provenance = {
@@ -129,12 +144,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         "actor_critic": ac_cfg.to_dict(), "reward": reward_cfg.to_dict(), "fog": FOG_EVAL,
         "reward_exact": {"moth": ev0.exact, "refined": ev1.exact},
         "reward_damped": {"moth": ev0.damped, "refined": ev1.damped},
+        "kept": res.kept, "n_diverged": res.n_diverged,
+        **({"note": note} if kept_moth else {}),
     }
     certs = {"refinement": provenance, "source_certificates": tf.certificates}
     data = dict(tf.data)
     data.update({"refine_dir": ds.data_dir, "refine_fingerprint": ds.fingerprint})
-    refined = ThetaFile(features=tuple(tf.features), theta=tuple(float(t) for t in best.theta),
-                        lam=tf.lam, standardization=tf.standardization, solver="lstd-actor-critic",
+    refined = ThetaFile(features=tuple(tf.features), theta=tuple(float(t) for t in res.theta),
+                        lam=tf.lam, standardization=tf.standardization,
+                        solver=tf.solver if kept_moth else "lstd-actor-critic",
                         certificates=certs, data=data, mothfit_version=__version__)
     save_theta(refined, out / "theta.json")
 
@@ -144,6 +162,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "refined": {**ev1.to_dict(), "theta": list(best.theta), "percentages": list(l1(best.theta)),
                     "run": best.run, "estimate": best.estimate},
         "improvement_exact": ev1.exact / ev0.exact - 1.0 if ev0.exact != 0 else None,
+        "kept": res.kept, "kept_theta": list(res.theta), "n_diverged": res.n_diverged,
+        "diverged_runs": [res.runs[i].run for i in diverged_runs(res.runs)],
+        **({"note": note} if kept_moth else {}),
         "features": list(tf.features),
         "top_runs": [{"run": r.run, "estimate": r.estimate, "exact": e} for e, r in res.top],
         "stationary_method": "sparse direct LU (SuperLU, MMD_AT_PLUS_A) of (T' - I) pi = 0, pi_0 fixed",
@@ -170,10 +191,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 damped_moth=ev0.p_damped, damped_refined=ev1.p_damped)
 
     print(f"moth policy:    exact {ev0.exact:.4f}  damped {ev0.damped:.4f}")
-    print(f"refined policy: exact {ev1.exact:.4f}  damped {ev1.damped:.4f}  (run {best.run}, "
-          f"{100 * (ev1.exact / ev0.exact - 1):+.1f}% exact)")
+    print(f"{'best run:' if kept_moth else 'refined policy:':15s} exact {ev1.exact:.4f}  damped "
+          f"{ev1.damped:.4f}  (run {best.run}, {100 * (ev1.exact / ev0.exact - 1):+.1f}% exact)")
+    if res.n_diverged:
+        print(f"{res.n_diverged} of {args.runs} runs diverged (non-finite theta); they are excluded")
     for n, a, b in zip(tf.features, theta0, best.theta):
         print(f"  {n:10s} {a:10.4f} {b:12.4f}")
+    if kept_moth:
+        print(f"kept the moth policy, not the refined one: {reason}; theta.json holds the moth "
+              f"theta (solver {tf.solver!r} unchanged)")
+    else:
+        print("kept the refined policy (exact reward >= the moth policy's)")
     print(f"wrote {out / 'theta.json'}, runs.csv, evaluation.json, estimates.png, stationary.npz")
     return 0
 

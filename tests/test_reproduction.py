@@ -1,0 +1,244 @@
+"""docs/reproduction.md cannot drift from the data it reports.
+
+* Every ``<!-- repro:NAME -->`` section equals its renderer (``analysis/_reprodoc.py``)
+  applied to the committed data files in docs/figures/.
+* The committed data files agree with each other and with what they were made from, where
+  that is cheap to check (ratios against their columns, the same theta in every file, the
+  chosen lambda at the validation minimum, ...).
+* The text outside the sections carries no measured number (only the paper's published ones).
+* The statements that were once false by hand (the damped iteration "within 3%", R_best
+  "always exceeds R_AC except at n = 2") are computed from the data.
+
+Nothing here fits or refines: only csv and json files are read.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "analysis"))
+
+import _benchdoc  # noqa: E402
+import _reprodoc as rd  # noqa: E402
+
+FIG = rd.FIG_DIR
+DOC_TEXT = rd.DOC.read_text()
+
+
+def _json(name: str) -> dict:
+    return json.loads((FIG / name).read_text())
+
+
+def _csv(name: str) -> pd.DataFrame:
+    return pd.read_csv(FIG / name)
+
+
+# ------------------------------------------------------------------------------ sections
+@pytest.mark.parametrize("name", sorted(rd.SECTIONS))
+def test_section_equals_renderer_of_committed_data(name):
+    body = rd.section(name)
+    assert body is not None, f"docs/reproduction.md has no <!-- repro:{name} --> section"
+    assert body == rd.render(name).strip(), (
+        f"section {name} differs from analysis/_reprodoc.py's rendering of its data files; "
+        f"rerun the script that writes it")
+
+
+def test_every_marked_section_has_a_renderer_once():
+    names = _benchdoc.section_names(DOC_TEXT, rd.PREFIX)
+    assert sorted(names) == sorted(set(names)), "a section appears twice"
+    assert set(names) == set(rd.SECTIONS)
+
+
+def test_data_files_exist_and_are_small():
+    files = {f for _, _, fs in rd.SECTIONS.values() for f in fs}
+    for f in files:
+        assert (FIG / f).is_file(), f
+    for p in list(FIG.glob("*.csv")) + list(FIG.glob("*.json")):
+        assert p.stat().st_size < 100_000, f"{p.name}: {p.stat().st_size} bytes"
+
+
+def test_no_absolute_paths_in_the_document_or_its_data():
+    for p in [rd.DOC, *FIG.glob("*.csv"), *FIG.glob("*.json")]:
+        text = p.read_text()
+        assert "/work/" not in text and "/tmp/" not in text, p.name
+    assert not Path(rd.rel(ROOT.parent / "elsewhere")).is_absolute()
+
+
+# ------------------------------------------------------------------------------ hand text
+def _hand_text(text: str) -> str:
+    return re.sub(r"<!-- repro:([\w.-]+) -->.*?<!-- /repro:\1 -->", "", text, flags=re.S)
+
+
+#: Numbers the hand-written text may carry: the paper's published ones and fixed settings.
+_ALLOWED = {"0.0053", "66.5", "38.8", "-8.7", "30%", "60%", "-0.1", "70/30", "80/20", "1/48", "1/432"}
+_MEASURE = re.compile(r"-?\d[\d,]*\.\d+|-?\d+(?:\.\d+)?%|\d+e-?\d+|\d{1,3}(?:,\d{3})+|\d+/\d+")
+
+
+def test_hand_written_paragraphs_carry_no_measured_numbers():
+    hand = _hand_text(DOC_TEXT)
+    hand = re.sub(r"```.*?```", "", hand, flags=re.S)  # the commands
+    hand = re.sub(r"OSD\([\d.]+\)", "OSD(p)", hand)  # feature names
+    found = set(_MEASURE.findall(hand))
+    assert found <= _ALLOWED, f"numbers outside the computed sections: {sorted(found - _ALLOWED)}"
+
+
+def test_old_false_sentences_are_gone():
+    hand = _hand_text(DOC_TEXT)
+    assert "within 3%" not in hand
+    assert "except at n = 2" not in hand
+
+
+# ------------------------------------------------------------------------------ computed statements
+def _frame(gaps_moth, r_ac, r_best):
+    n = np.arange(2, 2 + len(gaps_moth))
+    return pd.DataFrame({"n": n, "R_moth": 1.0, "R_moth_damped": 1.0 + np.asarray(gaps_moth),
+                         "R_AC": r_ac, "R_best": r_best})
+
+
+def test_damped_statement_follows_the_data():
+    df = _frame([0.0, -0.01, -0.045, -0.076], 1.0, 2.0)
+    s = rd.damped_statement(df, "moth", "moth policy")
+    assert s == ("for the moth policy, the damped iteration is within 3% of the exact value for "
+                 "n = 2-3 (at most 1.0%) and 4.5% to 7.6% below it for n = 4-5")
+    assert "within" not in rd.damped_statement(_frame([-0.05, -0.06], 1.0, 2.0), "moth", "m")
+
+
+def test_committed_damped_statement_matches_the_csv():
+    df = _csv("fig8_artificial_forests.csv")
+    gap = (df["R_moth_damped"] / df["R_moth"] - 1).abs()
+    s = rd.damped_statement(df, "moth", "moth policy")
+    far = df["n"][gap > rd.DAMPED_TOL]
+    if len(far):
+        assert f"{gap[gap > rd.DAMPED_TOL].max():.1%}" in s and f"n = {rd.ranges(far)}" in s
+    assert s in rd.section("fig8")
+
+
+def test_best_statement_follows_the_data():
+    assert "except at n = 2" in rd.best_statement(_frame([0, 0, 0], [1.0, 1.0, 1.0], [0.9, 1.2, 1.5]))
+    s = rd.best_statement(_frame([0, 0, 0], [1.0, 1.0, 1.0], [1.04, 1.2, 1.5]))
+    assert s.startswith("R_best exceeds R_AC at every n (by 4.0% at n = 2")
+    df = _csv("fig8_artificial_forests.csv")
+    if (df["R_best"] > df["R_AC"]).all():
+        assert "except" not in rd.best_statement(df)
+
+
+def test_ranges():
+    assert rd.ranges([5, 2, 3, 4, 9, 11, 12]) == "2-5, 9, 11-12"
+    assert rd.ranges([]) == ""
+
+
+# ------------------------------------------------------------------------------ data consistency
+@pytest.mark.parametrize("name", ["fig8_artificial_forests", "fig8_artificial_forests_code"])
+def test_fig8_files_consistent(name):
+    df, run = _csv(f"{name}.csv"), _json(f"{name}.json")
+    np.testing.assert_allclose(df["moth_over_AC"], df["R_moth"] / df["R_AC"], rtol=1e-12)
+    np.testing.assert_allclose(df["moth_over_best"], df["R_moth"] / df["R_best"], rtol=1e-12)
+    assert list(df["n"]) == list(range(run["n"][0], run["n"][1] + 1))
+    wh = df["block_m"].str.split(" x ", expand=True).astype(float)
+    np.testing.assert_allclose(df["density"], 1 / (wh[0] * wh[1]), rtol=5e-3)
+    assert (df["R_best"] >= df["R_moth"] - 1e-12).all()  # the start policy is a candidate
+    assert ((df[[c for c in df if c.startswith("R_")]] >= -0.1) & (df[[c for c in df if c.startswith("R_")]] <= 1)).all().all()
+
+
+def test_fig9_files_consistent():
+    df = _csv("fig9_reward_parameters.csv")
+    np.testing.assert_allclose(df["moth_over_AC"], df["R_moth"] / df["R_AC"], rtol=1e-12)
+    f8, run9, run8 = _csv("fig8_artificial_forests.csv"), _json("fig9_reward_parameters.json"), \
+        _json("fig8_artificial_forests.json")
+    # alpha = beta = 1 in the n = 4 forest is Fig 8's n = 4 forest with the same two policies
+    base = df[(df["alpha"] == 1) & (df["beta"] == 1)]
+    row = f8[f8["n"] == run9["n"]].iloc[0]
+    assert run9["layout"] == "paper" and len(base) == 2
+    assert run9["moth"]["theta"] == run8["moth"]["theta"] and run9["refined"]["theta"] == run8["refined"]["theta"]
+    for col in ("R_moth", "R_AC", "R_mean_cells"):
+        np.testing.assert_allclose(base[col], row[col], rtol=1e-9)
+
+
+def test_one_moth_theta_and_one_refined_theta_everywhere():
+    fit, ref = _json("moth_fit.json"), _json("refine_experimental.json")
+    t1 = _csv("table1_moth.csv").set_index("key")
+    names = fit["features"]
+    np.testing.assert_array_equal(t1.loc[fit["cv"]["spec"], [f"theta_{n}" for n in names]].to_numpy(float),
+                                  fit["theta"])
+    assert t1.loc[fit["cv"]["spec"], "lambda"] == fit["lambda"]
+    np.testing.assert_allclose(ref["moth"]["theta"], fit["theta"], rtol=0, atol=0)
+    for name in ("fig8_artificial_forests", "fig8_artificial_forests_code", "fig9_reward_parameters"):
+        run = _json(f"{name}.json")
+        assert run["features"] == names == ref["features"]
+        np.testing.assert_allclose(run["moth"]["theta"], fit["theta"], rtol=0, atol=0)
+        np.testing.assert_allclose(run["refined"]["theta"], ref["kept_theta"], rtol=0, atol=0)
+    assert fit["data"]["fingerprint"] == ref["forest"]["fingerprint"]
+
+
+def test_moth_fit_consistent():
+    fit = _json("moth_fit.json")
+    p, b = fit["path"], fit["bootstrap"]
+    lam, val = np.asarray(p["lambda"]), np.asarray(p["val_nll"])
+    assert lam[np.argmin(val)] == pytest.approx(fit["lambda"], rel=1e-12)  # chosen by least validation NLL
+    row = _csv("table1_moth.csv").set_index("key").loc[fit["cv"]["spec"]]
+    assert row["val_nll"] == pytest.approx(val.min(), rel=1e-12)
+    np.testing.assert_allclose(b["theta"], fit["theta"], rtol=1e-12)
+    assert all(lo <= hi for lo, hi in zip(b["lo"], b["hi"])) and all(0 <= f <= 1 for f in b["frequency"])
+    assert all(v["ok"] for v in fit["agreement"].values())
+    C, cl = np.asarray(p["coefs"]), np.asarray(p["coef_lambda"])
+    assert C.shape == (len(fit["features"]), cl.size)
+    assert (C[:, cl >= fit["lambda_max"]] == 0).all() and C[:, cl < fit["lambda_max"]].any(axis=0).all()
+
+
+def test_refine_summary_consistent():
+    ref = _json("refine_experimental.json")
+    for key in ("moth", "refined"):
+        th = np.abs(ref[key]["theta"])
+        np.testing.assert_allclose(ref[key]["percentages"], th / th.sum(), rtol=1e-12)
+    tops = [t["exact"] for t in ref["top_runs"]]
+    assert len(tops) == ref["command"]["top"]
+    r = ref["refined"]  # the best run, kept unless it falls short of the moth policy
+    assert r["exact"] == pytest.approx(next(t["exact"] for t in ref["top_runs"] if t["run"] == r["run"]), rel=1e-9)
+    assert r["exact"] == pytest.approx(max(tops), rel=1e-9)
+    assert ref["kept"] == ("refined" if r["exact"] >= ref["moth"]["exact"] else "moth")
+    assert ref["kept_theta"] == (r["theta"] if ref["kept"] == "refined" else ref["moth"]["theta"])
+    assert ref["n_diverged"] is None or 0 <= ref["n_diverged"] <= ref["command"]["runs"]
+    f6 = _json("fig6_stationary.json")
+    for key in ("moth", "refined"):
+        assert f6[key]["exact"] == ref[key]["exact"]
+        assert f6[key]["total"] == pytest.approx(1.0, abs=1e-9)
+    assert f6["n_cells"] == ref["forest"]["n_x"] * ref["forest"]["n_y"]
+
+
+def test_fig5_summary_consistent():
+    d = _json("fig5_reward.json")
+    assert d["gamma"] == pytest.approx(d["beta"] / np.sin(np.pi / 72), rel=1e-12)
+    assert d["min"] >= -0.1 - 1e-12 and d["max"] == pytest.approx(1.0)
+    assert -0.1 - 1e-12 <= d["trunk_min"] <= d["trunk_max"] <= 1e-12
+
+
+# ------------------------------------------------------------------------------ mechanism
+def test_sections_replace_in_place_and_append(tmp_path):
+    doc = tmp_path / "r.md"
+    doc.write_text("# T\n\n<!-- repro:a -->\nold\n<!-- /repro:a -->\n\nhand text\n")
+    rd.update_section("a", "new\n", doc)
+    rd.update_section("b", "bee", doc)
+    text = doc.read_text()
+    assert text.startswith("# T\n\n<!-- repro:a -->\nnew\n<!-- /repro:a -->\n\nhand text\n")
+    assert rd.section("a", doc) == "new" and rd.section("b", doc) == "bee"
+    bench = tmp_path / "b.md"
+    _benchdoc.update_section("x", "body", bench)
+    assert _benchdoc.read_section(bench.read_text(), "bench", "x") == "body"
+    assert bench.read_text().startswith("# Benchmarks")
+
+
+def test_real_data_dir_honours_the_environment(monkeypatch, tmp_path):
+    from mothfit.data import real_data_dir
+
+    monkeypatch.setenv("MOTHFIT_REAL_DATA", str(tmp_path))
+    assert real_data_dir() == tmp_path
+    monkeypatch.delenv("MOTHFIT_REAL_DATA")
+    assert real_data_dir().parts[-3:] == ("shared", "moth_navigation", "raw")
