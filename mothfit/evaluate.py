@@ -19,7 +19,7 @@ keeps working; library modules import them from their own modules.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -32,6 +32,7 @@ from .chain import (
     reduced_chain,
 )
 from .full_chain import full_chain, full_chain_average_reward, full_chain_nbytes
+from .gradient import average_reward_gradient
 from .grid import FOG_SIM
 from .policy_features import (
     KIND_ENERGY,
@@ -41,6 +42,7 @@ from .policy_features import (
     KIND_OSD_THRESHOLD,
     PolicyFeatures,
 )
+from .simulate import Simulation, SimulationConfig, simulate
 from .stationary import (
     DAMPING,
     N_DAMPED,
@@ -72,7 +74,11 @@ __all__ = [
     "stationary_distribution",
     "damped_iteration",
     "Evaluation",
+    "damped_start",
     "evaluate_policy",
+    "PolicyAssessment",
+    "assess",
+    "assess_policy",
     "full_chain",
     "full_chain_average_reward",
     "full_chain_nbytes",
@@ -111,6 +117,15 @@ class Evaluation:
                 "seconds": self.seconds}
 
 
+def damped_start(start: np.ndarray | None, n_cells: int) -> np.ndarray:
+    """Start of the published damped iteration: the occupancy mixed with 1% uniform, or uniform."""
+    uniform = np.full(n_cells, 1.0 / n_cells)
+    if start is None:
+        return uniform
+    occ = np.asarray(start, dtype=float).ravel()
+    return (1.0 - UNIFORM_MIX) * occ / occ.sum() + UNIFORM_MIX * uniform
+
+
 def evaluate_policy(pf: PolicyFeatures, theta, reward: np.ndarray, weights,
                     start: np.ndarray | None = None, kernel: np.ndarray | None = None,
                     damped: bool = True) -> Evaluation:
@@ -141,13 +156,85 @@ def evaluate_policy(pf: PolicyFeatures, theta, reward: np.ndarray, weights,
     pi, res = stationary_distribution(T)
     t2 = time.perf_counter()
     r = R.ravel()
-    uniform = np.full(g.n_cells, 1.0 / g.n_cells)
-    if start is None:
-        p0 = uniform
-    else:
-        occ = np.asarray(start, dtype=float).ravel()
-        p0 = (1.0 - UNIFORM_MIX) * occ / occ.sum() + UNIFORM_MIX * uniform
-    pd_ = damped_iteration(T, p0) if damped else np.full(g.n_cells, np.nan)
+    pd_ = damped_iteration(T, damped_start(start, g.n_cells)) if damped else np.full(g.n_cells, np.nan)
     t3 = time.perf_counter()
     return Evaluation(float(r @ pi), float(r @ pd_), pi.reshape(g.shape), pd_.reshape(g.shape),
                       res, {"chain": t1 - t0, "stationary": t2 - t1, "damped": t3 - t2})
+
+
+# --------------------------------------------------------------------------------------------
+# three ways at once: exact (with its gradient), damped, simulated
+
+
+@dataclass(frozen=True)
+class PolicyAssessment:
+    """One policy measured three ways in one forest.
+
+    Attributes
+    ----------
+    features : tuple of str
+    theta : ndarray of shape (p,)
+    evaluation : Evaluation
+        Exact and damped average reward of the reduced chain (Eq. 11).
+    gradient : ndarray of shape (p,)
+        dJ/dtheta of the exact value (``mothfit.gradient``).
+    simulated : Simulation or None
+        The full-MDP Monte Carlo (``mothfit.simulate``), when asked for.
+    """
+
+    features: tuple
+    theta: np.ndarray
+    evaluation: Evaluation
+    gradient: np.ndarray
+    simulated: Simulation | None = None
+
+    def to_dict(self) -> dict:
+        """The record of a policy in evaluation.json."""
+        return {"features": list(self.features), "theta": list(map(float, self.theta)),
+                "exact": self.evaluation.exact, "damped": self.evaluation.damped,
+                "residual": self.evaluation.residual, "gradient": list(map(float, self.gradient)),
+                "simulated": None if self.simulated is None else self.simulated.to_dict(),
+                "seconds": self.evaluation.seconds}
+
+
+def assess(pf: PolicyFeatures, theta, reward: np.ndarray, weights, occupancy: np.ndarray | None = None,
+           simulation: SimulationConfig | None = None, seed: int = 0, n_jobs: int | None = None,
+           kernel: np.ndarray | None = None, max_memory=None) -> PolicyAssessment:
+    """Exact value and gradient (one pass, one LU), damped value and, optionally, simulation.
+
+    ``occupancy`` (the data's, over cells) starts the damped iteration and the simulated
+    agents; None means uniform (artificial forests). ``simulation`` needs ``pf`` over all 72
+    headings; its ``start`` is set from ``occupancy``.
+    """
+    g = pf.grid
+    theta = np.asarray(theta, dtype=float).ravel()
+    eg = average_reward_gradient(pf, theta, reward, weights, kernel)
+    t0 = time.perf_counter()
+    pd_ = damped_iteration(eg.chain, damped_start(occupancy, g.n_cells))
+    seconds = {"chain": eg.seconds["chain_and_derivative"], "stationary": eg.seconds["stationary"],
+               "adjoint": eg.seconds["adjoint"], "damped": time.perf_counter() - t0}
+    ev = Evaluation(eg.value, float(np.asarray(reward, dtype=float).ravel() @ pd_), eg.pi,
+                    pd_.reshape(g.shape), eg.residual, seconds)
+    sim = None
+    if simulation is not None:
+        cfg = replace(simulation, start="occupancy" if occupancy is not None else "uniform")
+        sim = simulate(pf, theta, reward, weights, cfg, occupancy=occupancy, seed=seed, n_jobs=n_jobs,
+                       kernel=kernel, max_memory=max_memory)
+        ev.seconds["simulated"] = sim.seconds
+    return PolicyAssessment(tuple(pf.names), theta, ev, eg.gradient, sim)
+
+
+def assess_policy(world, table, tf, simulation: SimulationConfig | None = None, seed: int = 0,
+                  n_jobs: int | None = None, max_memory=None) -> PolicyAssessment:
+    """:func:`assess` of a theta.json (``ThetaFile``) in a ``mothfit.world.World``."""
+    from .features import Standardization
+
+    pf = PolicyFeatures.compile(table, tuple(tf.features), Standardization.from_dict(tf.standardization))
+    return assess(pf, tf.theta_array, world.reward, world.weights, world.occupancy, simulation, seed,
+                  n_jobs, max_memory=max_memory)
+
+
+if __name__ == "__main__":  # python -m mothfit.evaluate: the command line lives in mothfit.cli.evaluate
+    from mothfit.cli.evaluate import run
+
+    raise SystemExit(run())

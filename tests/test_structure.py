@@ -27,8 +27,9 @@ STAGES: tuple[tuple[str, ...], ...] = (
     ("policy", "datafit", "penalty", "solvers"), ("path",), ("cv",), ("audit",),  # -> fit
     ("theta",),                                      # -> theta.json
     ("synthetic", "testing"),                        # data made from a known theta
-    ("reward",), ("policy_features",), ("chain", "stationary", "full_chain"), ("evaluate",),
-    ("actor_critic",), ("refine",), ("forests",),    # -> refine / evaluate -> forests
+    ("reward",), ("policy_features",), ("chain", "stationary", "full_chain"), ("gradient",),
+    ("actor_critic",), ("simulate",), ("evaluate",), ("optimize",),  # -> evaluate / refine
+    ("refine",), ("forests",), ("world",),           # -> forests; the world of an evaluation
     ("cli",),                                        # the command lines, on top
 )
 RANK = {unit: i for i, stage in enumerate(STAGES) for unit in stage}

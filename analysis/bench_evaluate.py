@@ -1,0 +1,153 @@
+"""Benchmark: full-MDP simulation, the exact gradient and the exact optimizer (experimental forest).
+
+Usage: ``python analysis/bench_evaluate.py [--data DIR] [--theta theta.json] [--no-optimize]``.
+Times, in one run on this machine:
+
+* the Monte Carlo of the full MDP (``mothfit.simulate``): agent-steps per second of the
+  compiled, parallel simulation against plain numpy stepping the same agents (vectorized
+  over agents, a Python loop over steps), and the default budget's interval for the moth
+  policy (goal: narrower than 1 % of the mean);
+* one exact gradient of the Eq. (11) average reward (``mothfit.gradient``) against one exact
+  evaluation (``evaluate_policy``, no damped iteration) (goal: under 2x);
+* the exact optimization (L-BFGS-B from the moth theta, ``mothfit.optimize``) (goal: under
+  10 minutes).
+
+Writes the section ``evaluate`` of docs/benchmarks.md. The moth theta is Table 1's on the
+standardization the feature library fits on the data, unless --theta is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _benchdoc import machine, update_section  # noqa: E402
+
+from mothfit.actor_critic import _move_cdf  # noqa: E402
+from mothfit.chain import eval_headings  # noqa: E402
+from mothfit.design import load_design  # noqa: E402
+from mothfit.evaluate import evaluate_policy  # noqa: E402
+from mothfit.features import DEFAULT_FEATURES, Standardization  # noqa: E402
+from mothfit.data import real_data_dir  # noqa: E402
+from mothfit.gradient import average_reward_gradient  # noqa: E402
+from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel  # noqa: E402
+from mothfit.optimize import OptimizeConfig, optimize_exact  # noqa: E402
+from mothfit.policy_features import PolicyFeatures, _history_terms  # noqa: E402
+from mothfit.simulate import SimulationConfig, _state_scores, simulate  # noqa: E402
+from mothfit.theta import load_theta  # noqa: E402
+from mothfit.world import experimental_world  # noqa: E402
+
+TABLE1_MOTH = np.array([0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546])
+
+
+def numpy_reference(pf, theta, R, w, occ, n_agents, steps, seed=0):
+    """The same stepping in plain numpy: vectorized over agents, a Python loop over steps."""
+    rng = np.random.default_rng(seed)
+    g = pf.grid
+    coef = pf.coef(theta)
+    H, G = _history_terms(pf, coef)
+    E = np.empty((g.n_x, g.n_y, 72, 19), dtype=np.float32)
+    _state_scores(pf.osd, pf.of, pf.heading_index, pf.kinds, pf.thresholds, coef, pf.energy, True, E)
+    cdf = _move_cdf(transition_kernel())
+    c = np.searchsorted(np.cumsum(occ) / occ.sum(), rng.random(n_agents))
+    cx, cy = np.divmod(np.minimum(c, g.n_cells - 1), g.n_y)
+    h = rng.integers(0, 72, n_agents)
+    up = np.searchsorted(np.cumsum(w), rng.random(n_agents)).clip(0, 18)
+    total = np.zeros(n_agents)
+    for _ in range(steps):
+        p = E[cx, cy, h] * G[up]
+        cp = np.cumsum(p, axis=1)
+        u = (cp < rng.random(n_agents)[:, None] * cp[:, -1:]).sum(axis=1).clip(0, 18)
+        idx = (cdf[h, u] < rng.random(n_agents)[:, None]).sum(axis=1).clip(0, 287)
+        d, h = np.divmod(idx, 72)
+        cx, cy, up = (cx + MOVE_DX[d]) % g.n_x, (cy + MOVE_DY[d]) % g.n_y, u
+        total += R[cx, cy]
+    return total / steps
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=str(real_data_dir()))
+    ap.add_argument("--theta", default=None)
+    ap.add_argument("--no-optimize", action="store_true", help="skip the exact optimization")
+    args = ap.parse_args(argv)
+    world = experimental_world(args.data)
+    if args.theta:
+        tf = load_theta(args.theta)
+        names, theta, std = tuple(tf.features), tf.theta_array, Standardization.from_dict(tf.standardization)
+    else:
+        names, theta = DEFAULT_FEATURES, TABLE1_MOTH
+        std = load_design(args.data, names).standardization
+    t0 = time.perf_counter()
+    table = world.table()
+    print(f"table {time.perf_counter() - t0:.1f} s", flush=True)
+    pf = PolicyFeatures.compile(table, names, std)
+    R, w, occ = world.reward, world.weights, world.occupancy
+    threads = numba.get_num_threads()
+
+    # ---- simulation speed
+    simulate(pf, theta, R, w, SimulationConfig(agents=4, steps=10, burn_in=0), occupancy=occ)  # compile
+    cfg = SimulationConfig(agents=2048, steps=50_000, burn_in=0)
+    s = simulate(pf, theta, R, w, cfg, occupancy=occ, seed=1)
+    rate = cfg.agent_steps / s.seconds
+    n_ref, steps_ref = 2048, 300
+    t0 = time.perf_counter()
+    numpy_reference(pf, theta, R, w, occ, n_ref, steps_ref)
+    rate_np = n_ref * steps_ref / (time.perf_counter() - t0)
+    print(f"simulation: {rate:.3g} agent-steps/s ({s.seconds:.1f} s for {cfg.agent_steps:.2g}); numpy {rate_np:.3g}", flush=True)
+    default = simulate(pf, theta, R, w, SimulationConfig(), occupancy=occ, seed=0)
+    print(f"default budget: {default.mean:.5f} +- {default.ci95:.5f} ({default.seconds:.1f} s)", flush=True)
+
+    # ---- gradient against evaluation
+    ev_table = world.table(headings="eval")
+    pfe = PolicyFeatures.compile(ev_table, names, std)
+    evaluate_policy(pfe, theta, R, w, damped=False)
+    average_reward_gradient(pfe, theta, R, w)  # warm-up (compile)
+    t_ev = min(_timed(lambda: evaluate_policy(pfe, theta, R, w, damped=False)) for _ in range(2))
+    t_gr = min(_timed(lambda: average_reward_gradient(pfe, theta, R, w)) for _ in range(2))
+    eg = average_reward_gradient(pfe, theta, R, w)
+    print(f"evaluation {t_ev:.1f} s, gradient {t_gr:.1f} s ({eg.seconds})", flush=True)
+
+    # ---- exact optimization
+    opt_row = "| exact optimization from the moth theta (L-BFGS-B) | not run (--no-optimize) | | |"
+    if not args.no_optimize:
+        t0 = time.perf_counter()
+        opt = optimize_exact(pfe, [theta], R, w, OptimizeConfig(), log=print)
+        t_opt = time.perf_counter() - t0
+        b = opt.best
+        opt_row = (f"| exact optimization from the moth theta (L-BFGS-B, bound {OptimizeConfig().bound:g}) | "
+                   f"{t_opt:.0f} s | {b.n_iter} iterations, {b.n_eval} gradients; J {b.value0:.4f} -> {b.value:.4f}, "
+                   f"projected gradient {b.pg_norm:.1e} | goal < 600 s |")
+
+    body = f"""## evaluate: full-MDP simulation, exact gradient, exact optimizer (`analysis/bench_evaluate.py`)
+
+Machine: {machine()}; numba threads {threads}. Experimental forest ({world.grid.n_x} x {world.grid.n_y}
+cells), moth policy ({'--theta' if args.theta else 'Table 1 weights on our standardization'}).
+
+| what | ours | plain numpy | ratio / note |
+| --- | ---: | ---: | --- |
+| simulation, agent-steps per second ({cfg.agents} agents x {cfg.steps:,} steps) | {rate:.3g} | {rate_np:.3g} ({n_ref} agents x {steps_ref} steps) | {rate / rate_np:.0f}x; 10^9 agent-steps in {1e9 / rate:.0f} s (goal < 180 s) |
+| default budget ({default.config.agents} agents x {default.config.steps:,} steps + {default.config.burn_in:,} burn-in) | {default.seconds:.1f} s | | {default.mean:.5f} +- {default.ci95:.5f}: interval {100 * default.ci95 / default.mean:.2f}% of the mean (goal < 1%) |
+| one exact evaluation (reduced chain + sparse LU) | {t_ev:.1f} s | | |
+| one exact gradient (chain and derivative in one pass + LU + adjoint) | {t_gr:.1f} s | | {t_gr / t_ev:.2f}x an evaluation (goal < 2x); pass {eg.seconds['chain_and_derivative']:.1f} s, LU {eg.seconds['stationary']:.1f} s, adjoint {eg.seconds['adjoint']:.2f} s |
+{opt_row}
+"""
+    update_section("evaluate", body)
+    print(body)
+    return 0
+
+
+def _timed(f) -> float:
+    t0 = time.perf_counter()
+    f()
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

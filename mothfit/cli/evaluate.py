@@ -1,0 +1,152 @@
+"""The command line of the evaluator: ``python -m mothfit.evaluate``.
+
+Usage::
+
+    python -m mothfit.evaluate --theta A.json [B.json ...]
+        [--data DIR | --forest paper:N | --forest code:K] [--alpha A] [--beta B]
+        [--f-zero code|paper] [--simulate [AGENTS:STEPS]] [--burn-in B] [--seed S]
+        [--n-jobs J] [--out DIR] [--max-memory SIZE]
+
+Evaluates every policy three ways in one forest: the exact expected average reward of the
+reduced chain of Eq. (11), the published damped iteration, and (``--simulate``) a Monte
+Carlo of the full MDP (``mothfit.simulate``), with the exact gradient of Eq. (11)'s average
+reward (``mothfit.gradient``). The forest is the experimental one of ``--data`` (default: the
+data set the first theta was fitted on) or an artificial one (``mothfit.forests``); the
+action frequencies of Eq. (11) always come from the data set. The state-space table is built
+once for all theta files. Writes in ``--out``: ``evaluation.json``, ``stationary.npz``
+(reward, pi_i, damped_i) and ``stationary.png`` (Fig 6 style).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .. import __version__, plotting
+from .._io import (InputError, add_max_memory_option, atomic_path, check_memory, prepare_output_dir,
+                   run_cli, write_json)
+from ..evaluate import FOG_EVAL, assess_policy
+from ..features import table_nbytes
+from ..grid import N_HEADINGS
+from ..refine import check_theta, recorded_data_dir
+from ..reward import RewardConfig
+from ..simulate import DEFAULT_BURN_IN, parse_budget, simulation_nbytes
+from ..theta import load_theta
+from ..world import experimental_world, forest_world, parse_forest
+
+__all__ = ["main", "run"]
+
+#: Default output folder.
+DEFAULT_OUT = "out/evaluate"
+
+
+def _log(msg: str) -> None:
+    print(f"evaluate: {msg}", file=sys.stderr, flush=True)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m mothfit.evaluate",
+                                description="Evaluate policies (theta.json files) three ways in one forest.")
+    p.add_argument("--theta", nargs="+", required=True, metavar="FILE", help="theta.json files")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--data", default=None, metavar="DIR",
+                       help="the experimental forest of this data folder (default: the first theta's data set)")
+    where.add_argument("--forest", default=None, metavar="LAYOUT:N",
+                       help="an artificial forest: paper:N (blocks of 4N x 3N m) or code:K (3K x 4K cells)")
+    p.add_argument("--alpha", type=float, default=RewardConfig.alpha, help="reward alpha (default 1)")
+    p.add_argument("--beta", type=float, default=RewardConfig.beta, help="reward beta (default 1)")
+    p.add_argument("--f-zero", choices=("code", "paper"), default="code",
+                   help="f(0) = -1 (code, default) or -0.1 (paper)")
+    p.add_argument("--simulate", nargs="?", const="", default=None, metavar="AGENTS:STEPS",
+                   help="also simulate the full MDP (bare: the default budget, 2048 agents x 100000 steps)")
+    p.add_argument("--burn-in", type=int, default=DEFAULT_BURN_IN,
+                   help=f"steps per agent discarded (default {DEFAULT_BURN_IN})")
+    p.add_argument("--seed", type=int, default=0, help="root seed of the simulation (default 0)")
+    p.add_argument("--n-jobs", type=int, default=None, help="threads of the simulation (default all cores)")
+    p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})")
+    add_max_memory_option(p)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Evaluate the theta files; print a table, write the outputs. Exit 0, or 2 on bad input."""
+    args = _parser().parse_args(argv)
+    budget = None if args.simulate is None else parse_budget(args.simulate, burn_in=args.burn_in)
+    if args.n_jobs is not None and args.n_jobs < 1:
+        raise InputError(f"--n-jobs must be an int >= 1. Got {args.n_jobs} instead.")
+    reward_cfg = RewardConfig(alpha=args.alpha, beta=args.beta, f_zero=args.f_zero)
+    spec = parse_forest(args.forest) if args.forest else None
+    out = prepare_output_dir(args.out)
+    t_start = time.perf_counter()
+    files = [Path(t) for t in args.theta]
+    tfs = [load_theta(f) for f in files]
+    for tf, f in zip(tfs, files):
+        check_theta(tf, str(f))  # features the evaluator computes, a standardization for them
+    data_dir = args.data if args.data is not None else recorded_data_dir(tfs[0], files[0])
+    world = (experimental_world(data_dir, reward_cfg) if spec is None
+             else forest_world(spec, data_dir, reward_cfg))
+    if spec is None:
+        for tf, f in zip(tfs, files):
+            check_theta(tf, str(f), Path(world.data_dir), world.fingerprint)
+    headings = None if budget is not None else "eval"
+    n_h = N_HEADINGS if budget is not None else 8
+    check_memory(table_nbytes(world.grid, n_h), f"the state-space table ({world.grid.n_x} x {world.grid.n_y} "
+                 f"cells, {n_h} headings)", "evaluate in a smaller forest", args.max_memory)
+    if budget is not None:
+        check_memory(simulation_nbytes(world.grid, budget.agents) + table_nbytes(world.grid, n_h),
+                     "the state-space table and the simulation's state scores",
+                     "simulate a smaller forest or drop --simulate", args.max_memory)
+    _log(f"{world.describe()}; building the state-space table ({n_h} headings) ...")
+    t0 = time.perf_counter()
+    table = world.table(headings=headings, max_memory=args.max_memory)
+    _log(f"table {table.nbytes / 1e9:.2f} GB in {time.perf_counter() - t0:.1f} s")
+    reports = []
+    for i, (tf, f) in enumerate(zip(tfs, files)):
+        rep = assess_policy(world, table, tf, simulation=budget, seed=args.seed, n_jobs=args.n_jobs,
+                            max_memory=args.max_memory)
+        reports.append(rep)
+        sim = f", simulated {rep.simulated.mean:.5f} +- {rep.simulated.ci95:.5f}" if rep.simulated else ""
+        _log(f"{i + 1}/{len(files)} {f}: exact {rep.evaluation.exact:.5f}, damped {rep.evaluation.damped:.5f}{sim}")
+
+    doc = {"forest": world.to_dict(), "reward": reward_cfg.to_dict(), "fog": FOG_EVAL,
+           "policies": [dict(theta_file=str(f), **rep.to_dict()) for f, rep in zip(files, reports)],
+           "seconds": time.perf_counter() - t_start, "mothfit_version": __version__}
+    write_json(doc, out / "evaluation.json")
+    with atomic_path(out / "stationary.npz") as tmp:
+        with open(tmp, "wb") as fh:
+            arrays = {"reward": world.reward}
+            for i, rep in enumerate(reports):
+                arrays[f"pi_{i}"] = rep.evaluation.pi
+                arrays[f"damped_{i}"] = rep.evaluation.p_damped
+            np.savez_compressed(fh, **arrays)
+    titles = [f"({chr(97 + i)}) {f.name}: exact R = {rep.evaluation.exact:.4f}" for i, (f, rep) in
+              enumerate(zip(files, reports))]
+    fig = plotting.stationary_maps([rep.evaluation.pi for rep in reports], titles, world.grid, world.trees,
+                                   suptitle="Stationary distribution of the reduced chain (Eq. 11); trees in black")
+    plotting.save(fig, out / "stationary.png")
+
+    width = max(len(str(f)) for f in files)
+    head = f"{'theta':<{width}}  {'exact':>9}  {'damped':>9}  {'|gradient|':>10}"
+    if budget is not None:
+        head += f"  {'simulated':>9}  {'ci95':>8}"
+    print(f"forest: {world.describe()}; reward alpha {reward_cfg.alpha}, beta {reward_cfg.beta}")
+    print(head)
+    for f, rep in zip(files, reports):
+        row = (f"{str(f):<{width}}  {rep.evaluation.exact:>9.5f}  {rep.evaluation.damped:>9.5f}  "
+               f"{np.max(np.abs(rep.gradient)):>10.3e}")
+        if rep.simulated is not None:
+            row += f"  {rep.simulated.mean:>9.5f}  {rep.simulated.ci95:>8.5f}"
+        print(row)
+    print(f"wrote {out / 'evaluation.json'}, stationary.npz, stationary.png "
+          f"({time.perf_counter() - t_start:.1f} s)")
+    return 0
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    """:func:`main` with bad input turned into one line on stderr and exit status 2."""
+    return run_cli(main, argv)

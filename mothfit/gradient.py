@@ -1,0 +1,231 @@
+"""The exact gradient of the Eq. (11) average reward J(theta) = R . pi(theta).
+
+Differentiating ``pi (I - T) = 0`` and ``pi 1 = 1`` (``docs/refine.md``, after the note
+``policy-gradient.md``): with h a solution of the Poisson equation
+
+    (I - T) h = R - J 1,
+
+    dJ / dtheta_j = sum_c pi_c sum_d (dT[c, n(c, d)] / dtheta_j) h[n(c, d)].
+
+The derivative of a row of the reduced chain (Eq. 11) is the score-function form
+
+    dT[c, d] / dtheta_j = 1/8 sum_w sum_u' f(u') sum_u mu(u | c, w, u') psi_j(c, w, u', u) P(d | w, u)
+
+with psi = phi - E_mu[phi] (paper Eq. 8) on the standardized scale (the raw feature over its
+scale; the shift cancels). :func:`chain_and_derivative` builds T and dT in one compiled pass
+over the cells: for each (cell, heading, previous action) it forms mu, the policy means
+``m_j(u') = sum_u mu(u) phi_j(u)`` and the move probabilities ``q_d(u') = sum_u mu(u) P(d|w,u)``,
+so that ``sum_u mu (phi_j - m_j) P = sum_u mu phi_j P - m_j q_d`` costs p + 4 numbers per
+previous action instead of 4 p per action. The Poisson equation is solved with the LU of the
+stationary solve (``mothfit.stationary.StationarySolve.poisson``): one transposed pair of
+triangular solves.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+from ._io import InputError
+from .chain import _neighbours, eval_headings
+from .grid import N_ACTIONS
+from .kernel import transition_kernel
+from .policy_features import KIND_HISTORY, PolicyFeatures, _history_terms, _raw_feature
+from .stationary import stationary_solve
+
+__all__ = ["ExactGradient", "chain_and_derivative", "average_reward_gradient"]
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _chain_and_derivative(osd, of, hidx, headings, kinds, thr, coef, scale, energy, weights, H, G, K,
+                          out, dout):
+    """out[c, d] = T[c, n(c, d)] and dout[c, d, j] = its derivative in theta_j (Eq. 11)."""
+    n_x, n_y = osd.shape[0], osd.shape[1]
+    n_a = osd.shape[3]
+    p = kinds.shape[0]
+    nh = headings.shape[0]
+    for c in numba.prange(n_x * n_y):
+        cx = c // n_y
+        cy = c - cx * n_y
+        base = np.empty(n_a)
+        E = np.empty(n_a)
+        s = np.empty(n_a)
+        mbar = np.empty(n_a)
+        phi = np.empty((n_a, p))
+        m = np.empty(p)
+        q = np.empty(4)
+        acc = np.zeros(4)
+        dacc = np.zeros((4, p))
+        for i in range(nh):
+            h = hidx[headings[i]]
+            mx = -np.inf
+            for u in range(n_a):
+                b = 0.0
+                for f in range(p):
+                    if kinds[f] != 3:
+                        v = _raw_feature(kinds[f], thr[f], osd[cx, cy, h, u], of[cx, cy, h, u], u, 0, energy)
+                        phi[u, f] = v
+                        b += coef[f] * v
+                    else:
+                        phi[u, f] = 0.0
+                base[u] = b
+                if b > mx:
+                    mx = b
+                mbar[u] = 0.0
+            for u in range(n_a):
+                E[u] = np.exp(base[u] - mx)
+            for up in range(n_a):
+                w = weights[up]
+                if w == 0.0:
+                    continue
+                z = 0.0
+                for u in range(n_a):
+                    s[u] = E[u] * G[up, u]
+                    z += s[u]
+                if not z > 1e-200:  # underflow: exact log-sum-exp
+                    mm = -np.inf
+                    for u in range(n_a):
+                        s[u] = base[u] + H[up, u]
+                        if s[u] > mm:
+                            mm = s[u]
+                    z = 0.0
+                    for u in range(n_a):
+                        s[u] = np.exp(s[u] - mm)
+                        z += s[u]
+                for f in range(p):
+                    m[f] = 0.0
+                for d in range(4):
+                    q[d] = 0.0
+                for u in range(n_a):
+                    mu = s[u] / z
+                    mbar[u] += w * mu
+                    for f in range(p):
+                        if kinds[f] == 3:
+                            m[f] += mu * abs(u - up)
+                        else:
+                            m[f] += mu * phi[u, f]
+                    for d in range(4):
+                        q[d] += mu * K[i, u, d]
+                for d in range(4):
+                    acc[d] += w * q[d]
+                    for f in range(p):
+                        dacc[d, f] -= w * m[f] * q[d]
+                for f in range(p):  # History: phi depends on u' too
+                    if kinds[f] == 3:
+                        for u in range(n_a):
+                            t = w * (s[u] / z) * abs(u - up)
+                            for d in range(4):
+                                dacc[d, f] += t * K[i, u, d]
+            for u in range(n_a):
+                for f in range(p):
+                    if kinds[f] != 3:
+                        t = mbar[u] * phi[u, f]
+                        for d in range(4):
+                            dacc[d, f] += t * K[i, u, d]
+        tot = acc[0] + acc[1] + acc[2] + acc[3]
+        for d in range(4):
+            out[c, d] = acc[d] / tot
+            for f in range(p):
+                dout[c, d, f] = dacc[d, f] / (tot * scale[f])
+
+
+def chain_and_derivative(pf: PolicyFeatures, theta, weights, kernel: np.ndarray | None = None,
+                         headings: np.ndarray | None = None) -> tuple[sp.csr_matrix, np.ndarray]:
+    """The reduced chain T of Eq. (11) and dT/dtheta, in one compiled pass.
+
+    Returns
+    -------
+    T : scipy.sparse.csr_matrix of shape (n_cells, n_cells)
+        Equal to :func:`mothfit.chain.reduced_chain` to rounding (the sums run in another order).
+    dT : ndarray of shape (n_cells, 4, p)
+        ``dT[c, d, j] = d T[c, n(c, d)] / d theta_j`` for the moves d = E, N, W, S; every
+        ``dT[c, :, j]`` sums to zero.
+    """
+    P = transition_kernel() if kernel is None else kernel
+    hs = eval_headings() if headings is None else np.asarray(headings, dtype=np.int64)
+    if (pf.heading_index[hs] < 0).any():
+        raise InputError(f"feature table lacks some of the heading bins {hs.tolist()}")
+    w = np.asarray(weights, dtype=float).ravel()
+    if w.size != N_ACTIONS or (w < 0).any() or not np.isclose(w.sum(), 1.0):
+        raise InputError("weights must be 19 non-negative numbers summing to one")
+    K = np.ascontiguousarray(P[hs].sum(axis=3))
+    g = pf.grid
+    coef = pf.coef(theta)
+    H, G = _history_terms(pf, coef)
+    out = np.empty((g.n_cells, 4))
+    dout = np.empty((g.n_cells, 4, pf.p))
+    _chain_and_derivative(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds, coef,
+                          np.asarray(pf.scale, dtype=float), pf.energy, w, H, G, K, out, dout)
+    n = g.n_cells
+    T = sp.csr_matrix((out.ravel(), _neighbours(g).ravel(), np.arange(0, 4 * n + 1, 4)), shape=(n, n))
+    return T, dout
+
+
+@dataclass(frozen=True)
+class ExactGradient:
+    """J(theta) of Eq. (11) and its exact gradient.
+
+    Attributes
+    ----------
+    value : float
+        ``J = R . pi``.
+    gradient : ndarray of shape (p,)
+        dJ/dtheta (standardized-feature weights, theta's own scale).
+    pi : ndarray of shape (n_x, n_y)
+    h : ndarray of shape (n_x, n_y)
+        The Poisson solution (``h_0 = 0``).
+    residual : float
+        ``||pi T - pi||_1``.
+    seconds : dict
+        The compiled pass, the stationary solve and the adjoint step.
+    chain : scipy.sparse.csr_matrix
+        The reduced chain T of the pass (for the damped iteration of an evaluation).
+    """
+
+    value: float
+    gradient: np.ndarray
+    pi: np.ndarray = field(repr=False)
+    h: np.ndarray = field(repr=False)
+    residual: float
+    seconds: dict
+    chain: sp.csr_matrix = field(repr=False, default=None)
+
+
+def average_reward_gradient(pf: PolicyFeatures, theta, reward: np.ndarray, weights,
+                            kernel: np.ndarray | None = None) -> ExactGradient:
+    """J(theta) = R . pi of the reduced chain (Eq. 11) and dJ/dtheta by one adjoint solve.
+
+    Parameters
+    ----------
+    pf : PolicyFeatures
+    theta : array_like of shape (p,)
+    reward : ndarray of shape (n_x, n_y)
+    weights : array_like of shape (19,)
+        Previous-action distribution (``mothfit.chain.action_frequencies``).
+    kernel : ndarray, optional
+
+    Returns
+    -------
+    ExactGradient
+    """
+    g = pf.grid
+    R = np.asarray(reward, dtype=float)
+    if R.shape != g.shape:
+        raise InputError(f"reward map shape {R.shape} differs from the grid {g.shape}")
+    t0 = time.perf_counter()
+    T, dT = chain_and_derivative(pf, theta, weights, kernel)
+    t1 = time.perf_counter()
+    sol = stationary_solve(T)
+    t2 = time.perf_counter()
+    r = R.ravel()
+    J = float(r @ sol.pi)
+    h = sol.poisson(r - J)
+    hn = h[_neighbours(g)]  # (n_cells, 4): h of the cell each move goes to
+    grad = np.einsum("c,cd,cdj->j", sol.pi, hn, dT)
+    t3 = time.perf_counter()
+    return ExactGradient(J, grad, sol.pi.reshape(g.shape), h.reshape(g.shape), sol.residual,
+                         {"chain_and_derivative": t1 - t0, "stationary": t2 - t1, "adjoint": t3 - t2}, T)

@@ -1,0 +1,354 @@
+"""Monte Carlo of the full MDP: agents flying mu_theta in a forest, their average reward.
+
+The reduced chain of Eq. (11) (``mothfit.chain``) approximates the MDP by averaging the
+heading over 8 bins and the previous action over the data's frequencies, the same in every
+cell. This module measures a policy in the MDP itself, the process Algorithm 1 optimizes and
+a drone would fly. Each agent carries the MDP's own state x = (cell, heading bin w, previous
+action u') and, at every step k,
+
+1. draws its action u from mu(u | x; theta) of Eq. (2) (features from the state-space table,
+   History |u - u'| and Energy(u));
+2. draws (move d, next heading w') from the kernel P(d, w' | w, u) (``mothfit.kernel``);
+3. moves to the neighbour cell in direction d (periodic boundary) and earns the reward of
+   the cell it moved into, R(cell_{k+1}) (Eq. 3);
+4. carries u as the next previous action.
+
+Agents are independent: agent i starts from the empirical occupancy of the data (the
+experimental forest) or uniformly over the cells (artificial forests), with a heading drawn
+uniformly from the 72 bins and a previous action from the action frequencies; its first
+``burn_in`` steps are discarded and its average reward over the next ``steps`` is one draw.
+The estimate is the mean over agents and its 95 % interval ``1.96 s / sqrt(n_agents)`` with
+s the standard deviation of the agents' averages: the agents are independent and
+identically distributed, so this interval is valid whatever the correlation along one
+trajectory (batch means of one long trajectory would need that correlation to die out
+within a batch, which in a 600 x 600-cell torus takes far longer than in our budgets).
+
+Randomness: agent i draws from its own xoshiro256** stream seeded, through splitmix64,
+from ``SeedSequence(seed).generate_state`` and i alone, so the result is the same bit for bit
+whatever the number of threads (``n_jobs``) or the order in which agents run.
+
+Speed: the part of the score that depends on the state only (every feature but History) is
+precomputed once per policy as ``E[c, w, u] = exp(s(c, w, u) - max_u s)`` (float32), and the
+History term as ``G[u', u] = exp(H[u', u] - max_u H)``, so a step costs 19 products, a draw
+and a binary search over the kernel's cumulative row; where the History weights span more
+than :data:`EXACT_SCORE_RANGE` nats the scores are exponentiated at every step instead.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from ._io import InputError, check_memory
+from .actor_critic import _draw, _move_cdf
+from .grid import N_ACTIONS, N_HEADINGS
+from .kernel import MOVE_DX, MOVE_DY, transition_kernel
+from .policy_features import KIND_HISTORY, PolicyFeatures, _history_terms, _raw_feature
+
+__all__ = [
+    "DEFAULT_AGENTS", "DEFAULT_STEPS", "DEFAULT_BURN_IN", "EXACT_SCORE_RANGE", "Z_95",
+    "SimulationConfig", "Simulation", "parse_budget", "simulate", "simulation_nbytes",
+]
+
+#: Default number of independent agents.
+DEFAULT_AGENTS: int = 2048
+#: Default steps per agent counted after the burn-in.
+DEFAULT_STEPS: int = 100_000
+#: Default steps per agent discarded first.
+DEFAULT_BURN_IN: int = 10_000
+#: History weight span (nats) beyond which the scores are exponentiated at every step.
+EXACT_SCORE_RANGE: float = 60.0
+#: Two-sided 95 % quantile of the normal distribution.
+Z_95: float = 1.959963984540054
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Budget of a simulation.
+
+    Attributes
+    ----------
+    agents : int
+        Independent agents (the sample size of the interval).
+    steps : int
+        Steps per agent whose rewards are averaged.
+    burn_in : int
+        Steps per agent discarded before that.
+    start : {"occupancy", "uniform"}
+        Start cells: the data's empirical occupancy, or uniform over the grid.
+    """
+
+    agents: int = DEFAULT_AGENTS
+    steps: int = DEFAULT_STEPS
+    burn_in: int = DEFAULT_BURN_IN
+    start: str = "occupancy"
+
+    def __post_init__(self) -> None:
+        for name in ("agents", "steps"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < 1:
+                raise InputError(f"The '{name}' parameter of SimulationConfig must be an int >= 1. Got {v!r} instead.")
+        if not isinstance(self.burn_in, (int, np.integer)) or self.burn_in < 0:
+            raise InputError(f"The 'burn_in' parameter of SimulationConfig must be an int >= 0. Got {self.burn_in!r} instead.")
+        if self.start not in ("occupancy", "uniform"):
+            raise InputError(f"The 'start' parameter of SimulationConfig must be 'occupancy' or 'uniform'. Got {self.start!r} instead.")
+
+    @property
+    def agent_steps(self) -> int:
+        """Agent-steps simulated, burn-in included."""
+        return int(self.agents) * (int(self.steps) + int(self.burn_in))
+
+
+def parse_budget(text: str | None, burn_in: int = DEFAULT_BURN_IN, start: str = "occupancy") -> SimulationConfig:
+    """``AGENTS:STEPS`` (e.g. ``2048:100000``) or None/empty for the default budget."""
+    if not text:
+        return SimulationConfig(burn_in=burn_in, start=start)
+    parts = str(text).split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        agents, steps = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise InputError(f"--simulate takes AGENTS:STEPS (e.g. 2048:100000). Got {text!r} instead.") from None
+    return SimulationConfig(agents=agents, steps=steps, burn_in=burn_in, start=start)
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """The simulated average reward of one policy.
+
+    Attributes
+    ----------
+    mean : float
+        Mean over agents of each agent's average reward.
+    ci95 : float
+        Half-width of the 95 % interval of ``mean``.
+    agent_means : ndarray of shape (agents,)
+    config : SimulationConfig
+    seed : int
+    seconds : float
+    """
+
+    mean: float
+    ci95: float
+    agent_means: np.ndarray
+    config: SimulationConfig
+    seed: int
+    seconds: float
+
+    @property
+    def standard_error(self) -> float:
+        return self.ci95 / Z_95
+
+    def to_dict(self) -> dict:
+        """The ``simulated`` record of evaluation.json."""
+        return {"mean": self.mean, "ci95": self.ci95, "agent_steps": self.config.agent_steps,
+                "agents": int(self.config.agents), "steps": int(self.config.steps),
+                "burn_in": int(self.config.burn_in), "start": self.config.start,
+                "interval": "1.96 sd / sqrt(agents) over independent agents", "seed": int(self.seed),
+                "seconds": self.seconds}
+
+
+# ---------------------------------------------------------------------------------- streams
+@numba.njit(cache=True, inline="always")
+def _rotl(x, k):
+    return (x << numba.uint64(k)) | (x >> numba.uint64(64 - k))
+
+
+@numba.njit(cache=True, inline="always")
+def _splitmix(x):
+    x = x + numba.uint64(0x9E3779B97F4A7C15)
+    z = x
+    z = (z ^ (z >> numba.uint64(30))) * numba.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> numba.uint64(27))) * numba.uint64(0x94D049BB133111EB)
+    return x, z ^ (z >> numba.uint64(31))
+
+
+@numba.njit(cache=True, inline="always")
+def _uniform(s):
+    """Next double in [0, 1) of the xoshiro256** state ``s`` (4 uint64, updated in place)."""
+    result = _rotl(s[1] * numba.uint64(5), 7) * numba.uint64(9)
+    t = s[1] << numba.uint64(17)
+    s[2] ^= s[0]
+    s[3] ^= s[1]
+    s[1] ^= s[2]
+    s[0] ^= s[3]
+    s[2] ^= t
+    s[3] = _rotl(s[3], 45)
+    return (result >> numba.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@numba.njit(cache=True, inline="always")
+def _seed_stream(root, agent, s):
+    x = root ^ (numba.uint64(agent) * numba.uint64(0xD1B54A32D192ED03))
+    for i in range(4):
+        x, s[i] = _splitmix(x)
+
+
+# ---------------------------------------------------------------------------------- kernels
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _state_scores(osd, of, hidx, kinds, thr, coef, energy, as_exp, out):
+    """out[cx, cy, w, u]: the non-History part of the score (or its exp minus the row max)."""
+    n_x, n_y, n_a = osd.shape[0], osd.shape[1], osd.shape[3]
+    p = kinds.shape[0]
+    for c in numba.prange(n_x * n_y):
+        cx = c // n_y
+        cy = c - cx * n_y
+        s = np.empty(n_a)
+        for w in range(N_HEADINGS):
+            h = hidx[w]
+            m = -np.inf
+            for u in range(n_a):
+                b = 0.0
+                for f in range(p):
+                    if kinds[f] != 3:
+                        b += coef[f] * _raw_feature(kinds[f], thr[f], osd[cx, cy, h, u], of[cx, cy, h, u], u, 0, energy)
+                s[u] = b
+                if b > m:
+                    m = b
+            for u in range(n_a):
+                out[cx, cy, w, u] = np.exp(s[u] - m) if as_exp else s[u]
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _agents(E, as_exp, G, H, cdf, R, start_cdf, prev_cdf, root, burn_in, steps, out):
+    """Fly every agent (one prange iteration each); out[i] = its average reward."""
+    n_x, n_y, n_a = E.shape[0], E.shape[1], E.shape[3]
+    n_kernel = cdf.shape[0]
+    for i in numba.prange(out.shape[0]):
+        st = np.empty(4, dtype=np.uint64)
+        _seed_stream(root, i, st)
+        c = _draw(start_cdf, _uniform(st))
+        cx = c // n_y
+        cy = c - cx * n_y
+        w = min(int(_uniform(st) * N_HEADINGS), N_HEADINGS - 1)
+        up = _draw(prev_cdf, _uniform(st))
+        pr = np.empty(n_a)
+        total = 0.0
+        for k in range(burn_in + steps):
+            z = 0.0
+            if as_exp:
+                for u in range(n_a):
+                    pr[u] = E[cx, cy, w, u] * G[up, u]
+                    z += pr[u]
+            if not z > 1e-280:  # exact scores (large History span, or underflow)
+                m = -np.inf
+                for u in range(n_a):
+                    v = (np.log(E[cx, cy, w, u]) if as_exp else E[cx, cy, w, u]) + H[up, u]
+                    pr[u] = v
+                    if v > m:
+                        m = v
+                z = 0.0
+                for u in range(n_a):
+                    pr[u] = np.exp(pr[u] - m)
+                    z += pr[u]
+            x = _uniform(st) * z
+            u = n_a - 1
+            acc = 0.0
+            for v in range(n_a):
+                acc += pr[v]
+                if x < acc:
+                    u = v
+                    break
+            idx = _draw(cdf[w, u], _uniform(st))
+            d = idx // n_kernel
+            w = idx - d * n_kernel
+            if d == 0:
+                cx = cx + 1 if cx + 1 < n_x else 0
+            elif d == 1:
+                cy = cy + 1 if cy + 1 < n_y else 0
+            elif d == 2:
+                cx = cx - 1 if cx > 0 else n_x - 1
+            else:
+                cy = cy - 1 if cy > 0 else n_y - 1
+            up = u
+            if k >= burn_in:
+                total += R[cx, cy]
+        out[i] = total / steps
+
+
+# ---------------------------------------------------------------------------------- public
+def simulation_nbytes(grid, n_agents: int) -> int:
+    """Bytes :func:`simulate` allocates: the state scores (n_x, n_y, 72, 19) float32 and one
+    float64 per agent."""
+    return int(grid.n_x) * int(grid.n_y) * N_HEADINGS * N_ACTIONS * 4 + 8 * int(n_agents)
+
+
+def _history_span(pf: PolicyFeatures, coef: np.ndarray) -> float:
+    H, _ = _history_terms(pf, coef)
+    return float((H.max(axis=1) - H.min(axis=1)).max())
+
+
+def simulate(pf: PolicyFeatures, theta, reward: np.ndarray, weights, config: SimulationConfig = SimulationConfig(),
+             occupancy: np.ndarray | None = None, seed: int = 0, n_jobs: int | None = None,
+             kernel: np.ndarray | None = None, max_memory: int | str | None = None) -> Simulation:
+    """Average reward of mu_theta in the full MDP by independent agents.
+
+    Parameters
+    ----------
+    pf : PolicyFeatures
+        Features over all 72 heading bins.
+    theta : array_like of shape (p,)
+    reward : ndarray of shape (n_x, n_y)
+        R of the cell moved into.
+    weights : array_like of shape (19,)
+        Distribution of the agents' first previous action (the action frequencies).
+    config : SimulationConfig
+    occupancy : ndarray of shape (n_cells,), optional
+        Start distribution over cells (``c = cell_x * n_y + cell_y``) when
+        ``config.start == "occupancy"``.
+    seed : int
+        Root seed; agent i's stream depends on (seed, i) alone.
+    n_jobs : int, optional
+        Threads (numba); None keeps numba's setting. The result does not depend on it.
+    max_memory : int or str, optional
+        Limit on the precomputed scores (:func:`simulation_nbytes`), default the memory available.
+
+    Returns
+    -------
+    Simulation
+    """
+    g = pf.grid
+    if (pf.heading_index < 0).any():
+        raise InputError("the simulation needs a feature table over all 72 heading bins")
+    R = np.ascontiguousarray(reward, dtype=np.float64)
+    if R.shape != g.shape:
+        raise InputError(f"reward map shape {R.shape} differs from the grid {g.shape}")
+    w = np.asarray(weights, dtype=float).ravel()
+    if w.size != N_ACTIONS or (w < 0).any() or not np.isclose(w.sum(), 1.0):
+        raise InputError("weights must be 19 non-negative numbers summing to one")
+    if config.start == "occupancy":
+        if occupancy is None:
+            raise InputError("start 'occupancy' needs the occupancy over cells (or start='uniform')")
+        occ = np.asarray(occupancy, dtype=float).ravel()
+        if occ.size != g.n_cells or (occ < 0).any() or not occ.sum() > 0:
+            raise InputError(f"occupancy must hold {g.n_cells} non-negative numbers, not all zero")
+    else:
+        occ = np.ones(g.n_cells)
+    check_memory(simulation_nbytes(g, config.agents), f"the simulation's state scores ({g.n_x} x {g.n_y} cells, "
+                 f"72 headings)", "simulate a smaller forest", max_memory)
+    coef = pf.coef(theta)
+    H, G = _history_terms(pf, coef)
+    as_exp = _history_span(pf, coef) <= EXACT_SCORE_RANGE
+    cdf = _move_cdf(transition_kernel() if kernel is None else kernel)
+    start_cdf = np.cumsum(occ) / occ.sum()
+    prev_cdf = np.cumsum(w) / w.sum()
+    root = np.random.SeedSequence(int(seed)).generate_state(1, np.uint64)[0]
+    threads = numba.get_num_threads()
+    if n_jobs is not None:
+        numba.set_num_threads(max(1, min(int(n_jobs), numba.config.NUMBA_NUM_THREADS)))
+    try:
+        t0 = time.perf_counter()
+        E = np.empty((g.n_x, g.n_y, N_HEADINGS, N_ACTIONS), dtype=np.float32)
+        _state_scores(pf.osd, pf.of, pf.heading_index, pf.kinds, pf.thresholds, coef, pf.energy, as_exp, E)
+        out = np.empty(int(config.agents))
+        _agents(E, as_exp, G, H, cdf, R, start_cdf, prev_cdf, root, int(config.burn_in), int(config.steps), out)
+        seconds = time.perf_counter() - t0
+    finally:
+        numba.set_num_threads(threads)
+    n = out.size
+    sd = float(out.std(ddof=1)) if n > 1 else float("nan")
+    return Simulation(float(out.mean()), Z_95 * sd / np.sqrt(n), out, config, int(seed), seconds)

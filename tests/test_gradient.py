@@ -1,0 +1,117 @@
+"""The exact gradient of the Eq. (11) average reward and the exact optimizer.
+
+The gradient (adjoint of the Poisson equation, score-function rows) must equal central
+finite differences of the exact J (sparse LU stationary solve) to 1e-5 relative, on a small
+periodic forest and on a patch of the experimental forest; the optimizer must end at a point
+whose projected gradient is below 1e-6, with J above its start.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mothfit.chain import eval_headings, reduced_chain
+from mothfit.evaluate import evaluate_policy
+from mothfit.features import DEFAULT_FEATURES, state_space_table
+from mothfit.forests import tile_trees
+from mothfit.gradient import average_reward_gradient, chain_and_derivative
+from mothfit.grid import Grid
+from mothfit.optimize import OptimizeConfig, optimize_exact, perturbed_starts, projected_gradient_norm
+from mothfit.policy_features import PolicyFeatures
+from mothfit.reward import RewardConfig, reward_map
+
+from forest_cases import MOTH, STD, periodic_forest
+
+#: Step of the central differences, and the agreement asked of the gradient.
+FD_STEP, FD_RTOL = 1e-5, 1e-5
+
+
+def _weights(seed=0):
+    w = np.random.default_rng(seed).dirichlet(np.ones(19))
+    return (w + w[::-1]) / 2
+
+
+@pytest.fixture(scope="module")
+def small():
+    grid, trees, base = periodic_forest(7, 5, (0.4, 0.3, 0.03))  # reward spans 0 to 0.93
+    table = state_space_table(trees, grid, fog=6.6, headings=eval_headings())
+    pf = PolicyFeatures.compile(table, DEFAULT_FEATURES, STD)
+    return pf, reward_map(trees, grid, RewardConfig()), _weights()
+
+
+def _fd_gradient(pf, theta, R, w):
+    out = np.empty(theta.size)
+    for j in range(theta.size):
+        e = np.zeros(theta.size)
+        e[j] = FD_STEP
+        hi = evaluate_policy(pf, theta + e, R, w, damped=False).exact
+        lo = evaluate_policy(pf, theta - e, R, w, damped=False).exact
+        out[j] = (hi - lo) / (2 * FD_STEP)
+    return out
+
+
+def _assert_gradient(pf, theta, R, w):
+    eg = average_reward_gradient(pf, theta, R, w)
+    assert eg.value == pytest.approx(evaluate_policy(pf, theta, R, w, damped=False).exact, abs=1e-14)
+    fd = _fd_gradient(pf, theta, R, w)
+    err = np.max(np.abs(eg.gradient - fd)) / np.max(np.abs(fd))
+    assert err < FD_RTOL, (eg.gradient, fd)
+    return eg
+
+
+@pytest.mark.parametrize("theta", [MOTH, 3 * MOTH, np.array([1.5, -2.0, 0.7, -1.2, 0.4, 2.5])],
+                         ids=["moth", "3 moth", "other"])
+def test_gradient_equals_finite_differences_small_forest(small, theta):
+    pf, R, w = small
+    _assert_gradient(pf, theta, R, w)
+
+
+def test_chain_of_the_gradient_pass_is_the_reduced_chain(small):
+    pf, R, w = small
+    T, dT = chain_and_derivative(pf, MOTH, w)
+    assert abs(T - reduced_chain(pf, MOTH, w)).max() < 1e-15
+    np.testing.assert_allclose(dT.sum(axis=1), 0.0, atol=1e-15)  # rows of T sum to one for every theta
+
+
+@pytest.mark.realdata
+@pytest.mark.slow
+def test_gradient_equals_finite_differences_real_patch(real_dataset):
+    """A 40 x 30-cell patch of the experimental forest, tiled periodically."""
+    ds = real_dataset
+    g = ds.grid
+    x0, y0 = g.x_min + 300 * g.width_x, g.y_min + 300 * g.width_y
+    grid = Grid(x0, x0 + 40 * g.width_x, y0, y0 + 30 * g.width_y, 40, 30)
+    inside = ds.forest[(ds.forest.x >= x0) & (ds.forest.x < grid.x_max) & (ds.forest.y >= y0)
+                       & (ds.forest.y < grid.y_max)]
+    assert len(inside) >= 1
+    base = inside.assign(x=inside.x - x0, y=inside.y - y0).reset_index(drop=True)
+    grid0 = Grid(0.0, grid.x_max - x0, 0.0, grid.y_max - y0, 40, 30)
+    trees = tile_trees(base, grid0.x_max, grid0.y_max, 8.6)
+    table = state_space_table(trees, grid0, fog=6.6, headings=eval_headings())
+    pf = PolicyFeatures.compile(table, DEFAULT_FEATURES, STD)
+    R = reward_map(trees, grid0, RewardConfig())
+    _assert_gradient(pf, MOTH, R, _weights(1))
+
+
+def test_optimizer_climbs_to_a_stationary_point(small):
+    pf, R, w = small
+    cfg = OptimizeConfig(bound=20.0)
+    opt = optimize_exact(pf, [MOTH] + perturbed_starts(MOTH, 1, seed=0), R, w, cfg)
+    for s in opt.starts:
+        assert s.pg_norm < 1e-6
+        assert s.value > s.value0 + 0.05  # the moth policy is far from the optimum here
+        assert np.all(np.abs(s.theta) <= cfg.bound)
+        assert s.trace_value[0] == s.value0 and s.trace_value[-1] == s.value
+        eg = average_reward_gradient(pf, s.theta, R, w)
+        assert eg.value == pytest.approx(s.value, abs=1e-14)
+        assert projected_gradient_norm(s.theta, eg.gradient, cfg.bound) == pytest.approx(s.pg_norm)
+    assert opt.best.value == max(s.value for s in opt.starts)
+
+
+def test_projected_gradient_ignores_pushes_out_of_the_box():
+    theta = np.array([5.0, -5.0, 0.0])
+    g = np.array([1.0, -2.0, 0.5])
+    assert projected_gradient_norm(theta, g, 5.0) == 0.5
+    assert projected_gradient_norm(theta, g, None) == 2.0
