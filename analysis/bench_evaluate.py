@@ -19,6 +19,7 @@ standardization the feature library fits on the data, unless --theta is given.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -30,7 +31,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
 from mothfit.actor_critic import _move_cdf  # noqa: E402
-from mothfit.chain import eval_headings  # noqa: E402
 from mothfit.design import load_design  # noqa: E402
 from mothfit.evaluate import evaluate_policy  # noqa: E402
 from mothfit.features import DEFAULT_FEATURES, Standardization  # noqa: E402
@@ -77,6 +77,7 @@ def main(argv=None) -> int:
     ap.add_argument("--theta", default=None)
     ap.add_argument("--no-optimize", action="store_true", help="skip the exact optimization")
     args = ap.parse_args(argv)
+    load0 = os.getloadavg()[0]
     world = experimental_world(args.data)
     if args.theta:
         tf = load_theta(args.theta)
@@ -127,7 +128,8 @@ def main(argv=None) -> int:
 
     body = f"""## evaluate: full-MDP simulation, exact gradient, exact optimizer (`analysis/bench_evaluate.py`)
 
-Machine: {machine()}; numba threads {threads}. Experimental forest ({world.grid.n_x} x {world.grid.n_y}
+Machine: {machine()}; numba threads {threads}; load average {load0:.1f} at the start,
+{os.getloadavg()[0]:.1f} at the end (other jobs share the cores: times are upper bounds). Experimental forest ({world.grid.n_x} x {world.grid.n_y}
 cells), moth policy ({'--theta' if args.theta else 'Table 1 weights on our standardization'}).
 
 | what | ours | plain numpy | ratio / note |

@@ -12,6 +12,7 @@ input, which ``run`` turns into one line on stderr and exit status 2.
 ``python -m mothfit.samples``    the state-action samples of a data folder
 ``python -m mothfit.features``   the feature audit and the raw feature table
 ``python -m mothfit.synthetic``  regenerate the embedded synthetic data set
-``python -m mothfit.refine``     refine a theta.json by the actor-critic
+``python -m mothfit.refine``     refine a theta.json (actor-critic, or the exact optimizer)
+``python -m mothfit.evaluate``   evaluate theta files three ways (exact, damped, simulated)
 =========================  ===========================================================
 """
