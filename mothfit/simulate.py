@@ -30,7 +30,8 @@ whatever the number of threads (``n_jobs``) or the order in which agents run.
 Speed: the part of the score that depends on the state only (every feature but History) is
 precomputed once per policy as ``E[c, w, u] = exp(s(c, w, u) - max_u s)`` (float32), and the
 History term as ``G[u', u] = exp(H[u', u] - max_u H)``, so a step costs 19 products, a draw
-and a binary search over the kernel's cumulative row; where the History weights span more
+and a short scan of the kernel's support (11 of the 288 outcomes on average, most probable
+first, :func:`kernel_support`); where the History weights span more
 than :data:`EXACT_SCORE_RANGE` nats the scores are exponentiated at every step instead.
 """
 
@@ -43,18 +44,18 @@ import numba
 import numpy as np
 
 from ._io import InputError, check_memory
-from .actor_critic import _draw, _move_cdf
+from .actor_critic import _draw
 from .grid import N_ACTIONS, N_HEADINGS
 from .kernel import MOVE_DX, MOVE_DY, transition_kernel
 from .policy_features import KIND_HISTORY, PolicyFeatures, _history_terms, _raw_feature
 
 __all__ = [
     "DEFAULT_AGENTS", "DEFAULT_STEPS", "DEFAULT_BURN_IN", "EXACT_SCORE_RANGE", "Z_95",
-    "SimulationConfig", "Simulation", "parse_budget", "simulate", "simulation_nbytes",
+    "SimulationConfig", "Simulation", "parse_budget", "kernel_support", "simulate", "simulation_nbytes",
 ]
 
 #: Default number of independent agents.
-DEFAULT_AGENTS: int = 2048
+DEFAULT_AGENTS: int = 4096
 #: Default steps per agent counted after the burn-in.
 DEFAULT_STEPS: int = 100_000
 #: Default steps per agent discarded first.
@@ -214,10 +215,9 @@ def _state_scores(osd, of, hidx, kinds, thr, coef, energy, as_exp, out):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _agents(E, as_exp, G, H, cdf, R, start_cdf, prev_cdf, root, burn_in, steps, out):
+def _agents(E, as_exp, G, H, sup_idx, sup_cdf, sup_n, R, start_cdf, prev_cdf, root, burn_in, steps, out):
     """Fly every agent (one prange iteration each); out[i] = its average reward."""
     n_x, n_y, n_a = E.shape[0], E.shape[1], E.shape[3]
-    n_kernel = cdf.shape[0]
     for i in numba.prange(out.shape[0]):
         st = np.empty(4, dtype=np.uint64)
         _seed_stream(root, i, st)
@@ -253,9 +253,15 @@ def _agents(E, as_exp, G, H, cdf, R, start_cdf, prev_cdf, root, burn_in, steps, 
                 if x < acc:
                     u = v
                     break
-            idx = _draw(cdf[w, u], _uniform(st))
-            d = idx // n_kernel
-            w = idx - d * n_kernel
+            x = _uniform(st)
+            n_s = sup_n[w, u]
+            idx = sup_idx[w, u, n_s - 1]
+            for j in range(n_s - 1):  # support sorted by probability: a few comparisons
+                if x < sup_cdf[w, u, j]:
+                    idx = sup_idx[w, u, j]
+                    break
+            d = idx // N_HEADINGS
+            w = idx - d * N_HEADINGS
             if d == 0:
                 cx = cx + 1 if cx + 1 < n_x else 0
             elif d == 1:
@@ -271,6 +277,22 @@ def _agents(E, as_exp, G, H, cdf, R, start_cdf, prev_cdf, root, burn_in, steps, 
 
 
 # ---------------------------------------------------------------------------------- public
+def kernel_support(kernel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The kernel's support per (heading, action), most probable first, and its cumulative sum.
+
+    Returns ``idx`` (72, 19, m) int64 of flat outcomes ``d * 72 + w'``, ``cdf`` (72, 19, m)
+    and ``n`` (72, 19), the support sizes (m the largest; at most 33 of the 288 outcomes).
+    """
+    flat = np.asarray(kernel, dtype=float).reshape(N_HEADINGS, N_ACTIONS, 4 * N_HEADINGS)
+    n = (flat > 0).sum(axis=2)
+    m = int(n.max())
+    order = np.argsort(-flat, axis=2, kind="stable")[:, :, :m]
+    p = np.take_along_axis(flat, order, axis=2)
+    cdf = np.cumsum(p, axis=2)
+    cdf /= cdf[:, :, -1:]
+    return np.ascontiguousarray(order.astype(np.int64)), np.ascontiguousarray(cdf), n.astype(np.int64)
+
+
 def simulation_nbytes(grid, n_agents: int) -> int:
     """Bytes :func:`simulate` allocates: the state scores (n_x, n_y, 72, 19) float32 and one
     float64 per agent."""
@@ -333,7 +355,7 @@ def simulate(pf: PolicyFeatures, theta, reward: np.ndarray, weights, config: Sim
     coef = pf.coef(theta)
     H, G = _history_terms(pf, coef)
     as_exp = _history_span(pf, coef) <= EXACT_SCORE_RANGE
-    cdf = _move_cdf(transition_kernel() if kernel is None else kernel)
+    sup_idx, sup_cdf, sup_n = kernel_support(transition_kernel() if kernel is None else kernel)
     start_cdf = np.cumsum(occ) / occ.sum()
     prev_cdf = np.cumsum(w) / w.sum()
     root = np.random.SeedSequence(int(seed)).generate_state(1, np.uint64)[0]
@@ -345,7 +367,7 @@ def simulate(pf: PolicyFeatures, theta, reward: np.ndarray, weights, config: Sim
         E = np.empty((g.n_x, g.n_y, N_HEADINGS, N_ACTIONS), dtype=np.float32)
         _state_scores(pf.osd, pf.of, pf.heading_index, pf.kinds, pf.thresholds, coef, pf.energy, as_exp, E)
         out = np.empty(int(config.agents))
-        _agents(E, as_exp, G, H, cdf, R, start_cdf, prev_cdf, root, int(config.burn_in), int(config.steps), out)
+        _agents(E, as_exp, G, H, sup_idx, sup_cdf, sup_n, R, start_cdf, prev_cdf, root, int(config.burn_in), int(config.steps), out)
         seconds = time.perf_counter() - t0
     finally:
         numba.set_num_threads(threads)

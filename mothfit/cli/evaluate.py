@@ -35,7 +35,7 @@ from ..features import table_nbytes
 from ..grid import N_HEADINGS
 from ..refine import check_theta, recorded_data_dir
 from ..reward import RewardConfig
-from ..simulate import DEFAULT_BURN_IN, parse_budget, simulation_nbytes
+from ..simulate import DEFAULT_AGENTS, DEFAULT_BURN_IN, DEFAULT_STEPS, parse_budget, simulation_nbytes
 from ..theta import load_theta
 from ..world import experimental_world, forest_world, parse_forest
 
@@ -63,7 +63,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--f-zero", choices=("code", "paper"), default="code",
                    help="f(0) = -1 (code, default) or -0.1 (paper)")
     p.add_argument("--simulate", nargs="?", const="", default=None, metavar="AGENTS:STEPS",
-                   help="also simulate the full MDP (bare: the default budget, 2048 agents x 100000 steps)")
+                   help=f"also simulate the full MDP (bare: the default budget, {DEFAULT_AGENTS} agents x "
+                        f"{DEFAULT_STEPS} steps)")
     p.add_argument("--burn-in", type=int, default=DEFAULT_BURN_IN,
                    help=f"steps per agent discarded (default {DEFAULT_BURN_IN})")
     p.add_argument("--seed", type=int, default=0, help="root seed of the simulation (default 0)")
