@@ -1,10 +1,13 @@
-"""Reading the published moth flight data (and the synthetic data set in the same format).
+"""Reading a data folder: the published moth flight data (``.mat``) or the same as tables.
 
-A data folder holds ``forest.mat`` (struct ``forest`` with fields ``x``, ``y``, ``r``: tree
-centres and radii in metres) and one ``moth-N-speed-2.mat`` per moth (struct ``n_data``
-with a cell array ``data`` of fog trials, each a struct array with one element per 60 Hz
-sample; see ``docs/data.md``).  A trial may also be stored as a scalar struct whose fields
-are column vectors (the compact layout the synthetic data set uses); both read the same.
+A data folder holds either the published files (or the synthetic data set in their
+format) or two tables (:mod:`mothfit.tables`: ``trajectories.csv``/``.parquet`` and
+``obstacles.csv``/``.parquet``), never both. The published files are ``forest.mat`` (struct
+``forest`` with fields ``x``, ``y``, ``r``: tree centres and radii in metres) and one
+``moth-N-speed-2.mat`` per moth (struct ``n_data`` with a cell array ``data`` of fog
+trials, each a struct array with one element per 60 Hz sample; see ``docs/data.md``).  A
+trial may also be stored as a scalar struct whose fields are column vectors (the compact
+layout the synthetic data set uses); both read the same.
 
 The frames returned here are plain pandas frames with documented columns.
 
@@ -23,13 +26,19 @@ torque     yaw_torque
 =========  ====================================================================
 
 ``forest``: columns ``x``, ``y``, ``r`` (m), one row per tree.
+
+The fingerprint of a ``.mat`` folder hashes its files' bytes; that of a tables folder its
+parsed content, or the source's fingerprint that ``source.json`` records for that content
+(:func:`convert` writes it), so converted tables keep the fingerprint of their source.
+Parsed folders are kept in the on-disk cache of :mod:`mothfit.cache`, keyed by the files'
+content hash. ``python -m mothfit.data convert --data DIR --out DIR2`` converts a folder.
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
 import re
+import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -38,8 +47,11 @@ import numpy as np
 import pandas as pd
 import scipy.io
 
+from . import cache
 from ._io import InputError
 from .grid import Grid
+from .tables import (ROW_COLUMNS, TABLE_FORMATS, content_fingerprint, read_tables, table_files,
+                     tables_fingerprint, write_tables)
 
 __all__ = [
     "TRIAL_FIELDS",
@@ -48,6 +60,10 @@ __all__ = [
     "load_forest",
     "load_moth",
     "load_dataset",
+    "load_raw",
+    "RawData",
+    "data_format",
+    "convert",
     "moth_files",
     "fingerprint",
     "real_data_dir",
@@ -57,10 +73,9 @@ __all__ = [
 TRIAL_FIELDS: tuple[str, ...] = (
     "fog_min", "fog_max", "t", "pos_x", "pos_y", "head_x", "head_y", "yaw_torque", "yaw_control",
 )
-#: Columns of :attr:`Dataset.rows`.
-ROW_COLUMNS: tuple[str, ...] = (
-    "moth", "trial", "fog_min", "fog_max", "t", "x", "y", "heading", "control", "torque",
-)
+# ROW_COLUMNS, the columns of Dataset.rows, is mothfit.tables.ROW_COLUMNS (imported above).
+#: Version of the parsed form kept in the cache (a change of the parsers bumps it).
+PARSER_VERSION: int = 1
 #: Columns whose NaN drops a row (section 3: position, heading, control, fog, torque).
 _NAN_COLUMNS: tuple[str, ...] = ("x", "y", "heading", "control", "fog_max", "torque")
 
@@ -194,14 +209,185 @@ def moth_files(data_dir: str | Path) -> list[Path]:
     return sorted(files, key=lambda p: int(_MOTH_FILE.match(p.name).group(1)))
 
 
+def data_format(data_dir: str | Path) -> str:
+    """``"mat"`` (``forest.mat`` and ``moth-N-speed-2.mat``) or ``"tables"`` (:mod:`mothfit.tables`).
+
+    Raises
+    ------
+    InputError
+        No such folder, neither kind of file, or both.
+    """
+    root = Path(data_dir)
+    if not root.is_dir():
+        raise InputError(f"{root}: no such data folder")
+    tables = table_files(root)
+    mats = [p for p in root.iterdir() if _MOTH_FILE.match(p.name)]
+    if tables is not None and mats:
+        raise InputError(f"{root}: holds both moth-N-speed-2.mat files and {tables[0].name}; "
+                         "a data folder holds one or the other")
+    if tables is not None:
+        return "tables"
+    if not mats:
+        raise InputError(f"{root}: no moth-N-speed-2.mat files (nor trajectories.csv / .parquet "
+                         "and obstacles.csv / .parquet)")
+    return "mat"
+
+
+def _input_files(root: Path, fmt: str) -> list[Path]:
+    """The files whose bytes define a folder's content, in hashing order."""
+    if fmt == "mat":
+        forest = root / "forest.mat"
+        if not forest.is_file():
+            raise InputError(f"{forest}: no such file")
+        return [forest, *moth_files(root)]
+    files = list(table_files(root))
+    source = root / "source.json"
+    return files + ([source] if source.is_file() else [])
+
+
 def fingerprint(data_dir: str | Path) -> str:
-    """SHA-256 (hex, first 16 digits) of a data folder's forest and moth files."""
-    data_dir = Path(data_dir)
-    h = hashlib.sha256()
-    for p in [data_dir / "forest.mat", *moth_files(data_dir)]:
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:16]
+    """The data set's identity, 16 hex digits.
+
+    A ``.mat`` folder: SHA-256 of its forest and moth files (names and bytes). A tables
+    folder: the source fingerprint its ``source.json`` records for exactly this content, or
+    else the SHA-256 of the parsed content (:func:`mothfit.tables.content_fingerprint`), the
+    same from csv or parquet.
+    """
+    root = Path(data_dir).resolve()
+    fmt = data_format(root)
+    if fmt == "mat":
+        return cache.file_digest(_input_files(root, fmt), "")[:16]
+    return load_raw(root).fingerprint
+
+
+@dataclass(frozen=True)
+class RawData:
+    """A folder as read, before NaN rows drop: ``rows`` (every row, :data:`ROW_COLUMNS`),
+    ``forest``, ``fingerprint``, ``format`` (``"mat"`` or ``"tables"``), ``data_dir``,
+    ``from_cache`` (read from the on-disk cache, not parsed) and ``seconds`` (to read it)."""
+
+    rows: pd.DataFrame = field(repr=False)
+    forest: pd.DataFrame = field(repr=False)
+    fingerprint: str
+    format: str
+    data_dir: str
+    from_cache: bool = False
+    seconds: float = 0.0
+
+    @property
+    def content(self) -> str:
+        """The content hash (:func:`mothfit.tables.content_fingerprint`)."""
+        return content_fingerprint(self.rows, self.forest)
+
+
+def _parse_mat(root: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    forest = load_forest(root / "forest.mat")
+    parts: list[pd.DataFrame] = []
+    trial_index = 0
+    for path in moth_files(root):
+        moth, trials = load_moth(path)
+        for cols in trials:
+            n = cols["pos_x"].size
+            parts.append(pd.DataFrame({
+                "moth": np.full(n, moth, dtype=np.int64),
+                "trial": np.full(n, trial_index, dtype=np.int64),
+                "fog_min": cols["fog_min"],
+                "fog_max": cols["fog_max"],
+                "t": cols["t"],
+                "x": cols["pos_x"],
+                "y": cols["pos_y"],
+                "heading": np.arctan2(cols["head_y"], cols["head_x"]),
+                "control": -cols["yaw_control"],
+                "torque": cols["yaw_torque"],
+            }))
+            trial_index += 1
+    return pd.concat(parts, ignore_index=True), forest
+
+
+def _frames_of(arrays: dict) -> tuple[pd.DataFrame, pd.DataFrame]:
+    rows = pd.DataFrame({c: arrays[f"rows.{c}"] for c in ROW_COLUMNS})
+    forest = pd.DataFrame({c: arrays[f"forest.{c}"] for c in ("x", "y", "r")})
+    if any(rows[c].dtype != np.int64 for c in ("moth", "trial")) or len(rows) == 0:
+        raise ValueError("malformed entry")
+    return rows, forest
+
+
+def _read_raw(root: Path, fmt: str) -> RawData:
+    t0 = time.perf_counter()
+    digest = cache.file_digest(_input_files(root, fmt), "" if fmt == "mat" else "tables")
+    key = cache.file_digest([], f"{fmt}/{PARSER_VERSION}/{digest}")
+    hit, rows = cache.load("data", key), None
+    if hit is not None:
+        try:
+            rows, forest = _frames_of(hit[0])
+            content = str(hit[1]["content"])
+        except (KeyError, ValueError):
+            rows = None  # a malformed entry: parsed again and rewritten
+    from_cache = rows is not None
+    if rows is None:
+        if fmt == "mat":
+            rows, forest = _parse_mat(root)
+        else:
+            tb = read_tables(root)
+            rows, forest = tb.rows, tb.forest
+        content = content_fingerprint(rows, forest)
+        arrays = {f"rows.{c}": rows[c].to_numpy() for c in ROW_COLUMNS}
+        arrays.update({f"forest.{c}": forest[c].to_numpy(float) for c in ("x", "y", "r")})
+        cache.store("data", key, arrays, {"content": content, "format": fmt, "data_dir": str(root)})
+    fp = digest[:16] if fmt == "mat" else tables_fingerprint(root, content)
+    return RawData(rows, forest, fp, fmt, str(root), from_cache, time.perf_counter() - t0)
+
+
+def _stat_key(root: Path) -> tuple:
+    fmt = data_format(root)
+    return fmt, tuple((p.name, p.stat().st_mtime_ns, p.stat().st_size) for p in _input_files(root, fmt))
+
+
+def load_raw(data_dir: str | Path) -> RawData:
+    """Every row of a folder (NaN rows included) and its forest, as read; memoized per process."""
+    root = Path(data_dir).resolve()
+    return _loaded(str(root), _stat_key(root))[0]
+
+
+@lru_cache(maxsize=4)
+def _loaded(data_dir: str, key: tuple) -> tuple[RawData, "Dataset"]:
+    raw = _read_raw(Path(data_dir), key[0])
+    allrows = raw.rows
+    grid = Grid.from_points([allrows["x"].to_numpy(), raw.forest["x"].to_numpy()],
+                            [allrows["y"].to_numpy(), raw.forest["y"].to_numpy()])
+    keep = ~allrows[list(_NAN_COLUMNS)].isna().any(axis=1).to_numpy()
+    rows = allrows.loc[keep].reset_index(drop=True)
+    ds = Dataset(rows, raw.forest, grid, int(len(allrows)), int((~keep).sum()), data_dir, raw.fingerprint)
+    return raw, ds
+
+
+def convert(data_dir: str | Path, out: str | Path, fmt: str = "csv") -> tuple[RawData, list[Path]]:
+    """Write a readable data folder as tables (:mod:`mothfit.tables`), read them back, check.
+
+    The tables keep every row (NaN rows included); ``source.json`` records the source's
+    fingerprint for their content, so the converted folder has the source's fingerprint,
+    rows, samples and design. InputError: ``out`` is the source, or holds .mat files or
+    tables of the other format; the source is unreadable; the read-back differs.
+    """
+    if fmt not in TABLE_FORMATS:
+        raise InputError(f"--format must be one of {', '.join(TABLE_FORMATS)}. Got {fmt!r} instead.")
+    src, dst = Path(data_dir).resolve(), Path(out).resolve()
+    if src == dst:
+        raise InputError(f"--out {out}: is the source folder; choose another")
+    if dst.is_dir():
+        clash = [p.name for p in dst.iterdir() if _MOTH_FILE.match(p.name) or p.name == "forest.mat"
+                 or (p.stem in ("trajectories", "obstacles") and p.suffix in (".csv", ".parquet")
+                     and p.suffix != f".{fmt}")]
+        if clash:
+            raise InputError(f"--out {out}: already holds {sorted(clash)[0]}; choose an empty folder")
+    raw = load_raw(src)
+    paths = write_tables(raw.rows, raw.forest, dst, fmt,
+                         {"dir": str(src), "format": raw.format, "fingerprint": raw.fingerprint})
+    back = load_raw(dst)
+    if back.fingerprint != raw.fingerprint or back.content != raw.content:
+        raise InputError(f"--out {out}: the tables written read back differently (fingerprint "
+                         f"{back.fingerprint}, source {raw.fingerprint})")
+    return raw, paths
 
 
 @dataclass(frozen=True)
@@ -238,47 +424,19 @@ class Dataset:
 
 
 def load_dataset(data_dir: str | Path) -> Dataset:
-    """Read a data folder (``forest.mat`` and ``moth-N-speed-2.mat``) into a :class:`Dataset`.
+    """Read a data folder (``.mat`` files or tables) into a :class:`Dataset`.
 
-    Reading is memoized per folder and file modification times, so repeated calls in one
-    process are free; the frames returned are copies.
+    Reading is memoized per folder and its files' modification times and sizes, so repeated
+    calls in one process are free, and kept across processes in the on-disk cache
+    (:mod:`mothfit.cache`, keyed by the files' content); the frames returned are copies.
     """
-    data_dir = Path(data_dir).resolve()
-    files = moth_files(data_dir)
-    key = tuple((str(p), p.stat().st_mtime_ns) for p in [data_dir / "forest.mat", *files]
-                if p.exists())
-    ds = _load_dataset_cached(str(data_dir), key)
+    root = Path(data_dir).resolve()
+    ds = _loaded(str(root), _stat_key(root))[1]
     return Dataset(ds.rows.copy(), ds.forest.copy(), ds.grid, ds.n_raw, ds.n_dropped,
                    ds.data_dir, ds.fingerprint)
 
 
-@lru_cache(maxsize=4)
-def _load_dataset_cached(data_dir: str, _key: tuple) -> Dataset:
-    root = Path(data_dir)
-    forest = load_forest(root / "forest.mat")
-    parts: list[pd.DataFrame] = []
-    trial_index = 0
-    for path in moth_files(root):
-        moth, trials = load_moth(path)
-        for cols in trials:
-            n = cols["pos_x"].size
-            parts.append(pd.DataFrame({
-                "moth": np.full(n, moth, dtype=np.int64),
-                "trial": np.full(n, trial_index, dtype=np.int64),
-                "fog_min": cols["fog_min"],
-                "fog_max": cols["fog_max"],
-                "t": cols["t"],
-                "x": cols["pos_x"],
-                "y": cols["pos_y"],
-                "heading": np.arctan2(cols["head_y"], cols["head_x"]),
-                "control": -cols["yaw_control"],
-                "torque": cols["yaw_torque"],
-            }))
-            trial_index += 1
-    allrows = pd.concat(parts, ignore_index=True)
-    grid = Grid.from_points([allrows["x"].to_numpy(), forest["x"].to_numpy()],
-                            [allrows["y"].to_numpy(), forest["y"].to_numpy()])
-    keep = ~allrows[list(_NAN_COLUMNS)].isna().any(axis=1).to_numpy()
-    rows = allrows.loc[keep].reset_index(drop=True)
-    return Dataset(rows, forest, grid, int(len(allrows)), int((~keep).sum()), str(root),
-                   fingerprint(root))
+if __name__ == "__main__":  # python -m mothfit.data: the command line lives in mothfit.cli.data
+    from mothfit.cli.data import run
+
+    raise SystemExit(run())

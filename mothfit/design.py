@@ -124,7 +124,10 @@ def load_design(
     data_dir = Path(data_dir).resolve()
     if not data_dir.is_dir():
         raise InputError(f"{data_dir}: no such data folder")
-    key = tuple(sorted((p.name, p.stat().st_mtime_ns) for p in data_dir.glob("*.mat")))
+    # the files a data folder is read from, .mat or tables (mothfit.data), with their mtimes
+    files = [p for pattern in ("*.mat", "trajectories.*", "obstacles.*", "source.json")
+             for p in data_dir.glob(pattern)]
+    key = tuple(sorted((p.name, p.stat().st_mtime_ns, p.stat().st_size) for p in files))
     return _load_design_cached(str(data_dir), key, names, bool(cross_trials), standardization)
 
 

@@ -74,9 +74,22 @@ def test_roundtrip_small_folder(tmp_path, rng, layout):
     assert ds.fingerprint == fingerprint(tmp_path) and len(ds.fingerprint) == 16
 
 
+def test_mat_fingerprint_is_the_files_bytes(tmp_path, rng):
+    # the .mat fingerprint hashes the files' names and bytes, as theta.json files record it
+    import hashlib
+
+    write_folder(tmp_path, {4: [_trial(10, 1.67, rng)], 5: [_trial(8, 6.67, rng)]})
+    h = hashlib.sha256()
+    for name in ("forest.mat", "moth-4-speed-2.mat", "moth-5-speed-2.mat"):
+        h.update(name.encode())
+        h.update((tmp_path / name).read_bytes())
+    assert fingerprint(tmp_path) == load_dataset(tmp_path).fingerprint == h.hexdigest()[:16]
+
+
 @pytest.mark.realdata
 def test_real_data_counts(real_dataset):
     ds = real_dataset
+    assert ds.fingerprint == "2541c84dd0571846"  # recorded in theta.json files and docs/figures
     assert ds.n_raw == 213_371
     assert ds.n_dropped == 148
     assert len(ds.rows) == ds.n_raw - ds.n_dropped

@@ -9,6 +9,7 @@ input, which ``run`` turns into one line on stderr and exit status 2.
 
 =========================  ===========================================================
 ``python -m mothfit.path``       the regularization path, cross-validation, theta.json
+``python -m mothfit.data``       convert a data folder to tables; describe one
 ``python -m mothfit.samples``    the state-action samples of a data folder
 ``python -m mothfit.features``   the feature audit and the raw feature table
 ``python -m mothfit.synthetic``  regenerate the embedded synthetic data set
