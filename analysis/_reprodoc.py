@@ -20,6 +20,7 @@ fig8        fig8_artificial_forests.{csv,json}                analysis/fig_artif
 fig8_code   fig8_artificial_forests_code.{csv,json}, and the  analysis/fig_artificial_forests.py
             paper layout's csv (densities compared)           --layout code
 fig9        fig9_reward_parameters.{csv,json}                 analysis/fig_artificial_forests.py
+study       study_policies.json                               analysis/study_policies.py
 ==========  ===============================================  ==========================================
 
 The section mechanism is the one of docs/benchmarks.md (:mod:`_benchdoc`), marker prefix
@@ -428,64 +429,230 @@ def damped_statement(df: pd.DataFrame, policy: str, label: str, var: str = "n",
     return f"for the {label}, the damped iteration is " + _join(parts)
 
 
-def best_statement(df: pd.DataFrame, var: str = "n") -> str:
-    """Where R_best exceeds R_AC, computed from ``df``."""
-    m = df["R_best"] / df["R_AC"] - 1
-    m.index = df[var if var in df else "n"].to_numpy()
+def best_statement(df: pd.DataFrame, var: str = "n", col: str = "R_best", label: str = "R_best") -> str:
+    """Where R_best (column ``col``, named ``label``) exceeds R_AC, computed from ``df``."""
+    m = df[col] / df["R_AC"] - 1
+    m.index = df["n"].to_numpy()
     above, below = m[m > 0], m[m <= 0]
     if not len(below):
         k = int(above.idxmin())
-        return (f"R_best exceeds R_AC at every {var} (by {above.min():.1%} at {var} = {k}, the smallest "
+        return (f"{label} exceeds R_AC at every {var} (by {above.min():.1%} at {var} = {k}, the smallest "
                 f"margin, up to {above.max():.1%})")
-    s = f"R_best exceeds R_AC for {var} = {ranges(above.index)}" if len(above) else "R_best never exceeds R_AC"
-    return s + f", except at {var} = {ranges(below.index)} (R_best / R_AC {_join([f'{1 + v:.3f}' for v in below])})"
+    s = f"{label} exceeds R_AC for {var} = {ranges(above.index)}" if len(above) else f"{label} never exceeds R_AC"
+    return s + f", except at {var} = {ranges(below.index)} ({label} / R_AC {_join([f'{1 + v:.3f}' for v in below])})"
+
+
+def _num(r, col: str) -> float:
+    """``r[col]`` as a float, nan where the column is missing or empty."""
+    v = r.get(col, np.nan) if hasattr(r, "get") else np.nan
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def _dash(x: float, d: int = 4) -> str:
+    return "-" if not np.isfinite(x) else _f(x, d)
+
+
+def _pm(m: float, c: float, d: int = 4) -> str:
+    """``m ± c`` (a 95% interval), ``-`` where not measured."""
+    return "-" if not np.isfinite(m) else f"{m:.{d}f} ± {c:.{d}f}"
+
+
+def _fig8_var(code: bool) -> str:
+    return "k" if code else "n"
+
+
+def _fig8_lead(r, code: bool) -> list[str]:
+    dens = f"1/{1 / r['density']:.0f}" if not code else _f(r["density"], 3)
+    return [str(int(r["n"]))] + ([r["block_m"]] if code else []) + [dens]
 
 
 def _fig8_rows(df: pd.DataFrame, code: bool) -> list[list[str]]:
+    """Rows of the rewards table: exact R of both policies, R_best both ways, R_mean."""
     rows = []
     for _, r in df.iterrows():
-        dens = f"1/{1 / r['density']:.0f}" if not code else _f(r["density"], 3)
-        row = [str(int(r["n"]))] + ([r["block_m"]] if code else []) + [
-            dens, _f(r["R_moth"]), _f(r["R_AC"]), _f(r["R_best"]), _f(r["R_mean_cells"]),
-            _f(r["moth_over_AC"], 3), _f(r["moth_over_best"], 3)]
-        rows.append(row)
+        ac = "-" if not np.isfinite(_num(r, "R_best_AC_mean")) else (
+            f"{_f(r['R_best_AC_mean'])} [{_f(r['R_best_AC_min'])}, {_f(r['R_best_AC_max'])}]")
+        starts = "-" if not np.isfinite(_num(r, "R_best_exact")) else (
+            f"{_f(r['R_best_exact_from_moth'])} / {_f(r['R_best_exact_from_AC'])}")
+        rows.append(_fig8_lead(r, code) + [_f(r["R_moth"]), _f(r["R_AC"]), _dash(_num(r, "R_best_exact")), starts,
+                                           ac, _f(r["R_mean_cells"])])
     return rows
 
 
-def _fig8_head(run: dict, which: str) -> str:
-    return (f"Written by `analysis/fig_artificial_forests.py{' --layout code' if run['layout'] == 'code' else ''}` "
-            f"({run['seconds']:.0f} s) to `figures/{which}.csv` and `.json`, from the moth theta "
-            f"(`{run['moth']['path']}`) and the policy refined in the experimental forest "
-            f"(`{run['refined']['path']}`). Fog {run['fog']}, reward alpha = {run['reward']['alpha']:g}, "
-            f"beta = {run['reward']['beta']:g}. R is the exact expected average reward of the reduced "
-            f"chain (Eq. 11); R_best: {run['runs']} actor-critic runs of {run['steps']} steps from the "
-            f"moth policy in each forest, the top {run['top']} by final estimate evaluated exactly "
-            f"(seed {run['seed']} + n); R_mean: the mean reward over the forest's cells.")
+def _fig8_ratio_rows(df: pd.DataFrame) -> list[list[str]]:
+    """Rows of the ratios table: exact and simulated R_moth / R_AC, R_moth / R_best both ways, simulated R."""
+    rows = []
+    for _, r in df.iterrows():
+        rows.append([str(int(r["n"])), _f(r["moth_over_AC"], 3),
+                     _pm(_num(r, "moth_over_AC_sim"), _num(r, "moth_over_AC_sim_ci95"), 3),
+                     _dash(_num(r, "moth_over_best_exact"), 3), _dash(_num(r, "moth_over_best_AC"), 3)]
+                    + [_pm(_num(r, f"R_{k}_sim"), _num(r, f"R_{k}_sim_ci95")) for k in ("moth", "AC", "best_exact")])
+    return rows
 
 
-def _common_fig8(df: pd.DataFrame, var: str) -> list[str]:
-    oa, ob = df["moth_over_AC"].to_numpy(), df["moth_over_best"].to_numpy()
-    n = df["n"].to_numpy()
-    win = n[oa > 1]
-    near = n[ob >= 1 - PAPER["within_best"]]
-    rm = (df["R_moth"] / df["R_mean_cells"]).to_numpy()
+def _fig8_tables(df: pd.DataFrame, code: bool) -> list[str]:
+    var = _fig8_var(code)
+    head = [var] + (["block (m)"] if code else []) + ["density (trees/m^2)"]
     return [
-        f"* R_moth / R_AC goes from {oa[0]:.3f} ({var} = {n[0]}) to {oa[-1]:.3f} ({var} = {n[-1]}); "
-        + (f"it exceeds 1 (the moth policy beats the refined one) for {var} = {ranges(win)}."
-           if win.size else "it never exceeds 1."),
-        f"* R_moth / R_best goes from {ob[0]:.3f} to {ob[-1]:.3f}; the moth policy is within "
-        f"{PAPER['within_best']:.0%} of the best (ratio >= {1 - PAPER['within_best']:.1f}) for "
-        + (f"{var} = {ranges(near)}." if near.size else f"no {var}."),
-        f"* R_moth / R_mean lies between {rm.min():.2f} and {rm.max():.2f}.",
-        f"* R_best lies between {df['R_best'].min():.3f} and {df['R_best'].max():.3f}; "
-        + best_statement(df, var) + ".",
-        "* Damped against exact: " + damped_statement(df, "moth", "moth policy", var) + "; "
-        + damped_statement(df, "AC", "AC policy", var) + ".",
+        _table(head + ["R_moth", "R_AC", "R_best exact", "end points from moth / from AC",
+                       "R_best AC search: mean [min, max] over seeds", "R_mean"],
+               _fig8_rows(df, code), ("rl" if code else "r") + "r" * 7),
+        "",
+        "Ratios, and the rewards simulated in the full MDP (mean ± 95% interval):",
+        "",
+        _table([var, "R_moth / R_AC", "R_moth / R_AC simulated", "R_moth / R_best exact",
+                "R_moth / R_best AC (mean)", "simulated R_moth", "simulated R_AC", "simulated R_best exact"],
+               _fig8_ratio_rows(df), "r" * 8),
     ]
 
 
+def _fig8_head(run: dict, which: str) -> str:
+    var = _fig8_var(run["layout"] == "code")
+    opt, sim = run.get("optimizer"), run.get("simulation")
+
+    def where(key):
+        b = run.get(key)
+        return f"{var} = {ranges(range(b[0], b[1] + 1))}" if b else "no forest"
+
+    s = (f"Written by `analysis/fig_artificial_forests.py{' --layout code' if run['layout'] == 'code' else ''}` "
+         f"({run['seconds']:.0f} s) to `figures/{which}.csv` and `.json`, from the moth theta "
+         f"(`{run['moth']['path']}`) and the policy refined in the experimental forest "
+         f"(`{run['refined']['path']}`). Fog {run['fog']}, reward alpha = {run['reward']['alpha']:g}, "
+         f"beta = {run['reward']['beta']:g}. R is the exact expected average reward of the reduced "
+         f"chain (Eq. 11), {var} = {run['n'][0]}-{run['n'][1]}. ")
+    if opt:
+        s += (f"R_best exact: {opt['method']} on that average reward with its exact gradient, box |theta_j| <= "
+              f"{opt['bound']:g}, projected-gradient tolerance {opt['pgtol']:g}, at most {opt['max_iter']} "
+              f"iterations, started from the moth theta and from the refined one, the better end point "
+              f"({where('optimize_n')}). ")
+    s += (f"R_best AC search: the published code's search, {run['runs']} actor-critic runs of {run['steps']} steps "
+          f"from the moth policy, the top {run['top']} by final estimate evaluated exactly (the start policy a "
+          f"candidate too), repeated with {run.get('seeds', 1)} root seeds per forest (seed {run['seed']} + {var} + "
+          f"1000 j) ({where('study_n')}): their mean, least and largest. ")
+    if sim:
+        s += (f"Simulated: the full MDP by {sim['agents']} independent agents starting uniformly over the block, "
+              f"{sim['steps']:,} steps each after a burn-in of {sim['burn_in']:,}, 95% interval 1.96 sd / "
+              f"sqrt(agents) (of a ratio by the delta method) ({where('study_n')}). ")
+    return s + "R_mean: the mean reward over the forest's cells."
+
+
+def _within_best(df: pd.DataFrame, col: str, var: str) -> str:
+    s = df.dropna(subset=[col])
+    near = s["n"][s[col] >= 1 - PAPER["within_best"]]
+    return f"{var} = {ranges(near)}" if len(near) else f"no {var}"
+
+
+def _sim_statements(df: pd.DataFrame, var: str) -> list[str]:
+    """The simulated ratio against the exact one, and the simulated rewards against the exact ones."""
+    if "moth_over_AC_sim" not in df or df["moth_over_AC_sim"].isna().all():
+        return []
+    s = df.dropna(subset=["moth_over_AC_sim"])
+    n, r, c = s["n"].to_numpy(), s["moth_over_AC_sim"].to_numpy(), s["moth_over_AC_sim_ci95"].to_numpy()
+    above, below = n[r - c > 1], n[r + c < 1]
+    mid = n[(r - c <= 1) & (r + c >= 1)]
+    parts = [f"{lab} for {var} = {ranges(ns)}" for lab, ns in
+             (("above 1", above), ("below 1", below), ("containing 1", mid)) if ns.size]
+    rel = s["moth_over_AC_sim"] / s["moth_over_AC"]
+    gap = {k: s[f"R_{k}_sim"] / s[f"R_{k}"] - 1 for k in ("moth", "AC")}
+    out = [
+        f"* Simulated in the full MDP ({var} = {ranges(n)}), R_moth / R_AC goes from {r[0]:.3f} ± {c[0]:.3f} "
+        f"({var} = {n[0]}) to {r[-1]:.3f} ± {c[-1]:.3f} ({var} = {n[-1]}); its interval lies " + "; ".join(parts)
+        + (" (never above 1)" if not above.size else "") + ". The simulated "
+        f"ratio is {_span(rel.min(), rel.max(), '.2f')} times the exact one (intervals at most ± {c.max():.3f}).",
+        "* Simulated against exact: " + "; ".join(
+            f"R_{k} {_span(100 * g.min(), 100 * g.max(), '+.1f')}%" for k, g in gap.items()) + ".",
+    ]
+    if "R_best_exact_sim" in s and s["R_best_exact_sim"].notna().any():
+        b = s.dropna(subset=["R_best_exact_sim"])
+        g = b["R_best_exact_sim"] / b["R_best_exact"] - 1
+        out[-1] = out[-1][:-1] + (f"; the exact optimum {_span(100 * g.min(), 100 * g.max(), '+.1f')}% "
+                                  f"({var} = {ranges(b['n'])}; it simulates to "
+                                  f"{_span(b['R_best_exact_sim'].min(), b['R_best_exact_sim'].max(), '.3f')}).")
+        if "best_exact_History" in b:
+            h = b["best_exact_History"]
+            share = b["R_best_exact_sim"] / b["R_best_exact"]
+            parts = [f"{lab} ({var} = {ranges(b['n'][m])}; History weight {_span(h[m].min(), h[m].max(), '.2g')}) it "
+                     f"simulates to {_span(100 * share[m].min(), 100 * share[m].max(), '.0f')}% of its exact value"
+                     for lab, m in (("where it is below -1", h < -1), ("elsewhere", h >= -1))
+                     if m.any()]
+            out.append("* The exact optimum and its History weight: " + "; ".join(parts) + ".")
+    return out
+
+
+def _best_statements(df: pd.DataFrame, var: str) -> list[str]:
+    """R_best exact and the AC search over seeds: their levels, spreads and order, computed from ``df``."""
+    out = []
+    opt = df.dropna(subset=["R_best_exact"]) if "R_best_exact" in df else df.iloc[:0]
+    ac = df.dropna(subset=["R_best_AC_mean"]) if "R_best_AC_mean" in df else df.iloc[:0]
+    if len(opt):
+        e = opt["R_best_exact"]
+        from_moth = opt["n"][opt["best_exact_start"] == "moth"]
+        from_ac = opt["n"][opt["best_exact_start"] == "AC"]
+        pg = opt[["pg_from_moth", "pg_from_AC"]].to_numpy().max()
+        out.append(
+            f"* R_best exact lies between {e.min():.3f} and {e.max():.3f} over {var} = {ranges(opt['n'])} (largest "
+            f"/ least {e.max() / e.min():.2f}); the better end point is the moth start's for "
+            + (f"{var} = {ranges(from_moth)}" if len(from_moth) else f"no {var}")
+            + (f", the refined start's for {var} = {ranges(from_ac)}" if len(from_ac) else "")
+            + f". The largest projected gradient at an end point is {pg:.1e}"
+            + (" (every start converged)." if bool(opt["best_exact_converged"].all()) and pg <= 1e-6 else ".")
+            + " " + best_statement(opt, var, "R_best_exact", "R_best exact") + ".")
+    if len(ac):
+        m = ac["R_best_AC_mean"]
+        spread = (ac["R_best_AC_max"] - ac["R_best_AC_min"]) / m
+        kept = int(ac["search_runs_kept_start"].sum())
+        out.append(
+            f"* R_best AC search: the mean over seeds lies between {m.min():.3f} and {m.max():.3f} over {var} = "
+            f"{ranges(ac['n'])} (largest / least {m.max() / m.min():.2f}; single seeds from "
+            f"{ac['R_best_AC_min'].min():.3f} to {ac['R_best_AC_max'].max():.3f}); within one forest the seeds "
+            f"span (max - min) / mean = {_pct(spread.min(), 0)} to {_pct(spread.max(), 0)}"
+            + (f"; in {kept} of the {len(ac) * int(ac.filter(like='R_best_AC_seed').shape[1])} searches no run "
+               "beat the moth policy (the start kept)." if kept else "."))
+    both = opt.dropna(subset=["R_best_AC_max"]) if len(opt) and "R_best_AC_max" in opt else opt.iloc[:0]
+    if len(both):
+        q = both["R_best_exact"] / both["R_best_AC_max"]
+        beat = both["n"][q > 1]
+        lose = both["n"][q <= 1]
+        out.append(
+            f"* R_best exact exceeds every AC seed's R_best "
+            + (f"at every {var} ({var} = {ranges(both['n'])})" if not len(lose) else
+               f"for {var} = {ranges(beat)}, not for {var} = {ranges(lose)}")
+            + f"; R_best exact / the best seed's R_best goes from {q.min():.2f} to {q.max():.2f}.")
+    return out
+
+
+def _common_fig8(df: pd.DataFrame, var: str) -> list[str]:
+    oa = df["moth_over_AC"].to_numpy()
+    n = df["n"].to_numpy()
+    win = n[oa > 1]
+    rm = (df["R_moth"] / df["R_mean_cells"]).to_numpy()
+    out = [
+        f"* R_moth / R_AC goes from {oa[0]:.3f} ({var} = {n[0]}) to {oa[-1]:.3f} ({var} = {n[-1]}); "
+        + (f"it exceeds 1 (the moth policy beats the refined one) for {var} = {ranges(win)}."
+           if win.size else "it never exceeds 1."),
+        *_sim_statements(df, var),
+        *_best_statements(df, var),
+    ]
+    for col, label in (("moth_over_best_exact", "R_best exact"), ("moth_over_best_AC", "the AC search's mean R_best")):
+        if col in df and df[col].notna().any():
+            s = df.dropna(subset=[col])
+            out.append(f"* R_moth / {label} goes from {s[col].iloc[0]:.3f} ({var} = {int(s['n'].iloc[0])}) to "
+                       f"{s[col].iloc[-1]:.3f} ({var} = {int(s['n'].iloc[-1])}); the moth policy is within "
+                       f"{PAPER['within_best']:.0%} of it (ratio >= {1 - PAPER['within_best']:.1f}) for "
+                       f"{_within_best(df, col, var)}.")
+    out += [
+        f"* R_moth / R_mean lies between {rm.min():.2f} and {rm.max():.2f}.",
+        "* Damped against exact: " + damped_statement(df, "moth", "moth policy", var) + "; "
+        + damped_statement(df, "AC", "AC policy", var) + ".",
+    ]
+    return out
+
+
 def render_fig8(data: dict) -> str:
-    """Fig 8 in the paper's layout: the table and the measured statements."""
+    """Fig 8 in the paper's layout: the tables and the measured statements."""
     df, run = data["table"], data["run"]
     names = run["features"]
     ac = np.asarray(run["refined"]["theta"], float)
@@ -493,13 +660,15 @@ def render_fig8(data: dict) -> str:
     order = np.argsort(-sh)[:2]
     n = df["n"].to_numpy()
     inner = df[(df["density"] >= PAPER["density_lo"] * (1 - 1e-9)) & (df["density"] <= PAPER["density_hi"] * (1 + 1e-9))]
+    lo = "; ".join(f"R_moth / {lab} is at most {inner[c].max():.3f}" for c, lab in
+                   (("moth_over_best_exact", "R_best exact"), ("moth_over_best_AC", "the AC search's mean R_best"))
+                   if c in inner and inner[c].notna().any())
     out = [
         _fig8_head(run, "fig8_artificial_forests")
         + " Forests: the paper's layout, blocks of 4n x 3n m with one tree of radius "
         f"{run['tree_radius']:g} m, tiled periodically.",
         "",
-        _table(["n", "density (trees/m^2)", "R_moth", "R_AC", "R_best", "R_mean", "R_moth / R_AC",
-                "R_moth / R_best"], _fig8_rows(df, code=False), "r" * 8),
+        *_fig8_tables(df, code=False),
         "",
         "Measured (computed from the files above):",
         "",
@@ -509,8 +678,7 @@ def render_fig8(data: dict) -> str:
         f"{df['R_moth'].iloc[0] / df['R_moth'].iloc[-1]:.0f}-fold and the density {df['density'].iloc[0] / df['density'].iloc[-1]:.0f}-fold. "
         "The AC policy's largest weights: "
         + _join([f"{names[j]} ({ac[j]:+.1f})" for j in order]) + ".",
-        f"* Over the paper's densities 1/48 to 1/432 (n = {ranges(inner['n'])}), R_moth / R_best is "
-        f"at most {inner['moth_over_best'].max():.3f}.",
+        f"* Over the paper's densities 1/48 to 1/432 (n = {ranges(inner['n'])}): " + (lo or "no R_best measured") + ".",
     ]
     return "\n".join(out)
 
@@ -521,14 +689,17 @@ def render_fig8_code(data: dict) -> str:
     both = df.merge(paper[["n", "density"]], on="n", suffixes=("", "_paper"))
     ratio = both["density"] / both["density_paper"]
     win = df[df["moth_over_AC"] > 1]
-    gaps = "; ".join(f"k = {int(r['n'])}: {1 - r['moth_over_best']:.0%}" for _, r in win.iterrows())
+    gaps = "; ".join(f"k = {int(r['n'])}: "
+                     + " and ".join(f"{1 - _num(r, c):.0%} ({lab})" for c, lab in
+                                    (("moth_over_best_exact", "exact"), ("moth_over_best_AC", "AC search's mean"))
+                                    if np.isfinite(_num(r, c)))
+                     for _, r in win.iterrows())
     out = [
         _fig8_head(run, "fig8_artificial_forests_code")
         + " Forests: the published code's layout, blocks of 3k x 4k cells of the experimental "
         "forest's widths, the tree at the centre of cell (0, 0).",
         "",
-        _table(["k", "block (m)", "density (trees/m^2)", "R_moth", "R_AC", "R_best", "R_mean",
-                "R_moth / R_AC", "R_moth / R_best"], _fig8_rows(df, code=True), "rlrrrrrrr"),
+        *_fig8_tables(df, code=True),
         "",
         "Measured (computed from the files above):",
         "",
@@ -543,36 +714,211 @@ def render_fig8_code(data: dict) -> str:
 
 
 # ------------------------------------------------------------------------------ Fig 9
+def _fig9_sim_statement(s: pd.DataFrame, key: str) -> str:
+    """Where the simulated moth policy beats the refined one along ``key``, and the simulated ratio
+    against the exact one (where the simulated R_AC is positive: the ratio means nothing otherwise)."""
+    pos = (s["R_AC_sim"] - s["R_AC_sim_ci95"] > 0).to_numpy()
+    neg = (s["R_AC_sim"] + s["R_AC_sim_ci95"] < 0).to_numpy()
+    r, c = s["moth_over_AC_sim"].to_numpy(), s["moth_over_AC_sim_ci95"].to_numpy()
+    v = s[key].to_numpy()
+    moth_pos = (s["R_moth_sim"] - s["R_moth_sim_ci95"] > 0).to_numpy()
+    win = v[(pos & (r - c > 1)) | (neg & moth_pos)]
+    lose = v[pos & (r + c < 1)]
+    even = v[~np.isin(v, np.concatenate([win, lose]))]
+    fmt = lambda vs: _join([f"{x:g}" for x in vs])  # noqa: E731
+    parts = [f"{lab} for {key} = {fmt(vs)}" for lab, vs in
+             (("the moth policy beats the refined one", win), ("loses to it", lose),
+              ("neither is ahead beyond the intervals", even)) if vs.size]
+    out = "simulated, " + "; ".join(parts)
+    if pos.any():
+        rel = (s["moth_over_AC_sim"] / s["moth_over_AC"])[pos]
+        out += (f" (where the simulated R_AC is positive, {key} = {fmt(v[pos])}, the simulated ratio is "
+                f"{_span(rel.min(), rel.max(), '.2f')} times the exact one")
+        out += (f"; the simulated R_AC is below 0 for {key} = {fmt(v[neg])})" if neg.any() else ")")
+    return out
+
+
 def render_fig9(data: dict) -> str:
-    """Fig 9: the reward's alpha and beta varied in one forest."""
+    """Fig 9: the reward's alpha and beta varied in one forest, exact and simulated."""
     df, run = data["table"], data["run"]
+    simulated = "moth_over_AC_sim" in df and df["moth_over_AC_sim"].notna().any()
     rows = [[r["vary"], f"{r['alpha']:g}", f"{r['beta']:g}", _f(r["R_moth"]), _f(r["R_AC"]),
-             _f(r["R_mean_cells"]), _f(r["moth_over_AC"], 3)] for _, r in df.iterrows()]
+             _f(r["R_mean_cells"]), _f(r["moth_over_AC"], 3)]
+            + ([_pm(_num(r, "R_moth_sim"), _num(r, "R_moth_sim_ci95")), _pm(_num(r, "R_AC_sim"), _num(r, "R_AC_sim_ci95")),
+                _pm(_num(r, "moth_over_AC_sim"), _num(r, "moth_over_AC_sim_ci95"), 3)
+                if _num(r, "R_AC_sim") > 0 else "- (simulated R_AC < 0)"] if simulated else [])
+            for _, r in df.iterrows()]
     a, b = df[df["vary"] == "alpha"], df[df["vary"] == "beta"]
     above = a[a["moth_over_AC"] > 1]["alpha"]
     near = a.iloc[int(np.argmin(np.abs(np.log(a["moth_over_AC"]))))]
     mono = bool(np.all(np.diff(b["moth_over_AC"]) > 0))
-    return "\n".join([
+    sim = run.get("simulation")
+    head = ["varied", "alpha", "beta", "R_moth", "R_AC", "R_mean", "R_moth / R_AC"] + (
+        ["simulated R_moth", "simulated R_AC", "R_moth / R_AC simulated"] if simulated else [])
+    out = [
         f"Written by `analysis/fig_artificial_forests.py` ({run['seconds']:.0f} s) to "
         f"`figures/fig9_reward_parameters.csv` and `.json`: the {run['layout']} layout's n = {run['n']} "
         f"forest ({run['block_m']} m block), exact rewards, alpha varied with beta = 1 and beta "
-        "varied with alpha = 1.",
+        "varied with alpha = 1"
+        + (f"; simulated in the full MDP as in Fig 8 ({sim['agents']} agents starting uniformly, "
+           f"{sim['steps']:,} steps after a burn-in of {sim['burn_in']:,}, the same seeds for every reward, "
+           "mean ± 95% interval)." if simulated and sim else "."),
         "",
-        _table(["varied", "alpha", "beta", "R_moth", "R_AC", "R_mean", "R_moth / R_AC"], rows, "lrrrrrr"),
+        _table(head, rows, "l" + "r" * (len(head) - 1)),
         "",
         "Measured (computed from the files above):",
         "",
         f"* alpha: R_moth / R_AC goes from {a['moth_over_AC'].iloc[0]:.3f} (alpha = {a['alpha'].iloc[0]:g}) "
         f"to {a['moth_over_AC'].iloc[-1]:.2f} (alpha = {a['alpha'].iloc[-1]:g}); closest to 1 at alpha = "
         f"{near['alpha']:g} ({near['moth_over_AC']:.3f}); above 1 for alpha = "
-        + (_join([f"{v:g}" for v in above]) if len(above) else "none") + ". "
-        f"R_AC falls from {a['R_AC'].max():.3f} to {a['R_AC'].min():.4f}; R_moth stays between "
+        + (_join([f"{v:g}" for v in above]) if len(above) else "none") + "; "
+        + (_fig9_sim_statement(a, "alpha") + ". " if simulated else "")
+        + f"R_AC falls from {a['R_AC'].max():.3f} to {a['R_AC'].min():.4f}"
+        + (f" (simulated from {a['R_AC_sim'].max():.3f} to {a['R_AC_sim'].min():.4f})" if simulated else "")
+        + "; R_moth stays between "
         f"{a['R_moth'].min():.4f} and {a['R_moth'].max():.4f} (R_mean {a['R_mean_cells'].min():.4f} to "
         f"{a['R_mean_cells'].max():.4f}).",
         f"* beta: R_moth / R_AC goes from {b['moth_over_AC'].iloc[0]:.3f} (beta = {b['beta'].iloc[0]:g}) to "
         f"{b['moth_over_AC'].iloc[-1]:.3f} (beta = {b['beta'].iloc[-1]:g})"
-        + (", rising with beta at every step." if mono else ", not monotonically."),
-    ])
+        + (", rising with beta at every step" if mono else ", not monotonically")
+        + ("; " + _fig9_sim_statement(b, "beta") if simulated else "") + ".",
+    ]
+    return "\n".join(out)
+
+
+# ------------------------------------------------------------------------------ study
+def load_study(figdir: Path = FIG_DIR) -> dict:
+    return _json(figdir / "study_policies.json")
+
+
+def pair_orders(pols: list[dict], by: str = "exact") -> dict:
+    """Each pair of policies ordered by ``by``, against the simulated MDP: ``agree`` (the
+    simulation orders it alike, beyond the two intervals combined), ``reversed`` (the other
+    way, beyond them), ``unresolved`` (within them). Pairs are (label above, label below)."""
+    order = sorted(range(len(pols)), key=lambda i: -pols[i][by])
+    out = {"agree": [], "reversed": [], "unresolved": []}
+    for a in range(len(order)):
+        for b in range(a + 1, len(order)):
+            i, j = order[a], order[b]
+            d = pols[i]["simulated"] - pols[j]["simulated"]
+            half = float(np.hypot(pols[i]["ci95"], pols[j]["ci95"]))
+            kind = "agree" if d > half else ("reversed" if d < -half else "unresolved")
+            out[kind].append((pols[i]["label"], pols[j]["label"]))
+    return out
+
+
+def _rank(pols: list[dict], by: str) -> str:
+    return " > ".join(p["label"] for p in sorted(pols, key=lambda p: -p[by]))
+
+
+def ranking_statement(pols: list[dict], by: str = "exact", name: str = "Eq. 11's exact value") -> str:
+    """Whether the ranking by ``by`` holds in the simulated MDP, computed from ``pols``."""
+    po = pair_orders(pols, by)
+    n = sum(len(v) for v in po.values())
+    pairs = lambda ps: _join([f"{a} over {b}" for a, b in ps])  # noqa: E731
+    s = (f"{name[0].upper() + name[1:]} ranks {_rank(pols, by)}; the simulated MDP ranks "
+         f"{_rank(pols, 'simulated')}. Of the {n} pairs, {len(po['agree'])} keep this order beyond the "
+         "simulation's 95% intervals")
+    if po["reversed"]:
+        s += f", {len(po['reversed'])} are reversed ({pairs(po['reversed'])})"
+    if po["unresolved"]:
+        s += f", {len(po['unresolved'])} lie within the intervals ({pairs(po['unresolved'])})"
+    if not po["reversed"] and not po["unresolved"]:
+        verdict = "the ranking holds in the MDP"
+    elif not po["reversed"]:
+        verdict = "the ranking holds in the MDP wherever the simulation resolves it"
+    else:
+        verdict = "the ranking does not hold in the MDP"
+    return s + f": {verdict}."
+
+
+def render_study(d: dict) -> str:
+    """The five policies measured three ways; the exact optimizer against the actor-critic."""
+    pols, names, opt, st = d["policies"], d["features"], d["exact_optimizer"], d["stationary"]
+    by = {p["key"]: p for p in pols}
+    sim, fo, rw = d["simulation"], d["forest"], d["reward"]
+    rows = [[p["label"], f"`{p['theta_file']}`", _f(p["exact"]), _f(p["damped"]),
+             f"{_f(p['simulated'])} +- {_f(p['ci95'])}", _f(p["simulated"] / p["exact"], 3)] for p in pols]
+    starts = opt["starts"]
+    s_rows = [[str(s["start"]), s["origin"], _f(s["J0"]), _f(s["J"]), str(s["n_iter"]), str(s["n_eval"]),
+               f"{s['seconds']:.0f}", f"{s['pg_norm']:.1e}", "yes" if s["converged"] else f"no ({s['message']})"]
+              for s in starts]
+    best = next(s for s in starts if s["start"] == opt["best_start"])
+    ex, ac, mo = by["exact"], by["ac"], by["moth"]
+    th_ex, th_ac = np.asarray(ex["theta"], float), np.asarray(ac["theta"], float)
+    sh_ex, sh_ac = _share(th_ex), _share(th_ac)
+    w_rows = [[n, _f(PAPER["refined"][j]) if tuple(names) == PAPER["features"] else "", f"{th_ac[j]:.4f} ({sh_ac[j]:.3f})",
+               f"{th_ex[j]:.4f} ({sh_ex[j]:.3f})"] for j, n in enumerate(names)]
+    at_bound = [n for j, n in enumerate(names) if opt["bound"] is not None and abs(th_ex[j]) >= opt["bound"] * (1 - 1e-9)]
+    flip = [n for j, n in enumerate(names) if np.sign(th_ex[j]) * np.sign(th_ac[j]) < 0]
+    top2 = np.argsort(-sh_ex)[:2]
+    labels = {"moth": mo["label"], "ac": ac["label"], "exact": ex["label"]}
+    c_rows = [[labels[k], _f(by[k]["exact"]), _pct(st[k]["top100_mass"]), _pct(st[k]["share_above_1e-6"]),
+               _pct(st[k]["mass_reward_above_half"]), _pct(st[k]["mass_trunk"], 2), _pct(st[k]["mass_zero_reward"])]
+              for k in ("moth", "ac", "exact")]
+    half = float(np.hypot(ex["ci95"], ac["ci95"]))
+    dsim = ex["simulated"] - ac["simulated"]
+    sim_cmp = ("above" if dsim > half else "below" if dsim < -half else "within the intervals of")
+    conv = (f"converged (projected gradient {best['pg_norm']:.1e} <= pgtol {opt['pgtol']:g})" if best["converged"] else
+            f"did not converge: it stopped with projected gradient {best['pg_norm']:.1e} (pgtol {opt['pgtol']:g}; "
+            f"{best['message']}) after {best['n_iter']} iterations (--max-iter {opt['max_iter']}), so its J is a "
+            "lower bound on the largest J in the box, not the optimum")
+    ref = "optimum" if best["converged"] else "exact optimizer's end point"
+    secs = opt["seconds"]
+    n_eval = sum(s["n_eval"] for s in starts)
+    ac_share = ac["exact"] / ex["exact"]
+    top_beat = sum(t >= ex["exact"] for t in d["ac"]["top_exact"])
+    out = [
+        "Written by `analysis/study_policies.py` from `figures/study_policies.json` (its summary of "
+        f"`{d['commands']['evaluate']}` and of `{d['commands']['exact']}`). Forest: the experimental one, "
+        f"{fo['n_trees']} trees, grid {fo['n_x']} x {fo['n_y']}, fog {fo['fog']}; reward alpha = {rw['alpha']:g}, "
+        f"beta = {rw['beta']:g}, f(0) = {rw['f0']:g}. The paper's Table 1 weights are evaluated on the "
+        "standardization the feature library fits on the data (as `refine_experimental.py --table1`). "
+        f"Simulated: {_int(sim['agents'])} independent agents x {_int(sim['steps'])} steps after a burn-in of "
+        f"{_int(sim['burn_in'])} (start: the data's occupancy; seed {sim['seed']}; interval {sim['interval']}).",
+        "",
+        _table(["policy", "theta", "Eq. 11 exact", "Eq. 11 damped", "full MDP simulated (95%)", "simulated / exact"],
+               rows, "llrrrr"),
+        "",
+        "Measured (computed from the file above):",
+        "",
+        "* " + ranking_statement(pols, "exact", "Eq. 11's exact value"),
+        "* " + ranking_statement(pols, "damped", "the published damped iteration"),
+        f"* Simulated over exact lies between {min(p['simulated'] / p['exact'] for p in pols):.3f} and "
+        f"{max(p['simulated'] / p['exact'] for p in pols):.3f}: "
+        + _join([f"{p['label']} {p['simulated'] / p['exact']:.3f}" for p in pols]) + ".",
+        f"* The {ref}: J = {_f(ex['exact'])} (Eq. 11); the best actor-critic run (run {d['ac']['best_run']}, "
+        f"the best by exact reward of the top {d['ac']['top']} of {d['ac']['runs']} runs): J = {_f(ac['exact'])}, "
+        f"{_pct(ac_share)} of the {ref}'s ({_f(abs(ex['exact'] - ac['exact']))} {'below' if ac_share < 1 else 'above'} "
+        f"it); {top_beat} of those top runs reach it. In the MDP the {ref} scores {_f(ex['simulated'])} +- "
+        f"{_f(ex['ci95'])}, {sim_cmp} the actor-critic policy's {_f(ac['simulated'])} +- {_f(ac['ci95'])}.",
+        f"* The best start ({best['origin']}) {conv}. Box |theta_j| <= {opt['bound']:g}"
+        + (f"; at the bound: {_join(at_bound)}." if at_bound else "; no weight at the bound."),
+        "",
+        f"Exact optimizer (L-BFGS-B, exact gradient): {len(starts)} starts, {n_eval} evaluations of J and its "
+        f"gradient in {secs['optimize']:.0f} s ({secs['per_evaluation_mean']:.1f} s each on a shared machine), "
+        f"table of the 8 evaluation headings {secs['table']:.0f} s, whole command {secs['total']:.0f} s.",
+        "",
+        _table(["start", "from", "J start", "J end", "iterations", "evaluations", "seconds", "projected gradient",
+                "converged"], s_rows, "rlrrrrrrl"),
+        "",
+        "Weights (standardized features; share |theta_j| / ||theta||_1):",
+        "",
+        _table(["feature", "paper refined", "actor-critic (share)", "exact optimum (share)"], w_rows),
+        "",
+        f"* The exact optimum's two largest shares: {_join([f'{names[j]} {_pct(sh_ex[j])}' for j in top2])}"
+        + (f"; weights of the opposite sign to the actor-critic policy's: {_join(flip)}." if flip
+           else "; every weight has the sign of the actor-critic policy's."),
+        "",
+        f"Stationary distributions of the reduced chain (Eq. 11; cells with reward >= 0.5 are "
+        f"{_pct(st['exact']['share_cells_above_half'])} of the cells):",
+        "",
+        _table(["policy", "exact R", "mass in the top 100 cells", "cells above 1e-6", "mass on reward >= 0.5",
+                "mass on trunks (reward < 0)", "mass on reward 0"], c_rows),
+        "",
+        "![stationary distributions](figures/study_stationary.png)",
+    ]
+    return "\n".join(out)
 
 
 # ------------------------------------------------------------------------------ registry
@@ -588,6 +934,9 @@ SECTIONS: dict[str, tuple[Callable, Callable, tuple[str, ...]]] = {
                    "fig8_artificial_forests.csv")),
     "fig9": (load_fig9, render_fig9, ("fig9_reward_parameters.csv", "fig9_reward_parameters.json")),
 }
+# The study section (render_study, analysis/study_policies.py) is registered here once its
+# data, docs/figures/study_policies.json, has been measured: add
+#     "study": (load_study, render_study, ("study_policies.json",)),
 
 
 def render(name: str, figdir: Path = FIG_DIR) -> str:

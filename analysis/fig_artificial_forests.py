@@ -1,19 +1,30 @@
 """Paper Figs 8 and 9: the moth policy and the refined policy in periodic artificial forests.
 
 Fig 8(a): R_moth / R_AC in forests of 4n x 3n m blocks (one tree each), n = 2..20, with
-R_AC the policy refined in the experimental forest.  Fig 8(b): R_moth / R_best, R_best the
-best of actor-critic runs started at the moth policy in each forest (the code: 400 runs of
-5000 steps, the top 10 by final estimate evaluated exactly).  Fig 9: the 16 x 12 m forest
-(n = 4) with the reward's alpha varied (beta = 1) and beta varied (alpha = 1).
+R_AC the policy refined in the experimental forest; exact (Eq. 11) and simulated in the full
+MDP (``mothfit.simulate``, agents starting uniformly, 95 % intervals).  Fig 8(b): R_moth /
+R_best, R_best the forest's best policy two ways: the exact optimizer (``mothfit.optimize``,
+L-BFGS-B on the exact J from the moth theta and from the refined theta, the better end point)
+and the published code's actor-critic search (400 runs of 5000 steps from the moth policy,
+the top 10 by final estimate evaluated exactly) repeated over ``--seeds`` root seeds (mean
+and min/max).  Fig 9: the 16 x 12 m forest (n = 4) with the reward's alpha varied (beta = 1)
+and beta varied (alpha = 1), exact and simulated.  The computation is
+``mothfit.forest_study.study_forest``; this script drives it and draws.
 
-Rewards are the exact expected average rewards of the reduced chain (Eq. 11); the published
-damped iteration (from the uniform distribution here) is written to the csv beside them.
+The costs grow with the forest's cells: ``--study-n`` limits the searches and simulations,
+``--optimize-n`` the exact optimizer, to a sub-range of ``--n`` (the other forests get the
+exact and damped rewards of the two policies only, on an 8-heading table).
 
 Usage::
 
     python analysis/fig_artificial_forests.py --moth out/real/theta.json \
-        --refined out/real/refine/theta.json [--n 2:20] [--runs 400] [--steps 5000] [--top 10]
-        [--layout paper|code] [--figs 8,9] [--data DIR]
+        --refined out/real/refine/theta.json [--n 2:20] [--study-n 2:20] [--optimize-n 2:20|none]
+        [--seeds 3] [--runs 400] [--steps 5000] [--top 10] [--simulate 256:40000|none]
+        [--burn-in 20000] [--pgtol 1e-6] [--max-iter 300] [--layout paper|code] [--figs 8,9]
+        [--seed 0] [--data DIR]
+
+The committed files come from ``--study-n 2:8 --optimize-n 2:6`` (paper layout) and
+``--layout code --figs 8 --optimize-n 2:10`` (docs/reproduction.md, at the top).
 
 Writes ``docs/figures/fig8_artificial_forests.{png,csv,json}`` (``_code`` suffix with
 ``--layout code``) and ``docs/figures/fig9_reward_parameters.{png,csv,json}`` (always the
@@ -33,23 +44,29 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 import _reprodoc
 from mothfit import plotting
 from mothfit._io import write_json, write_table
+from mothfit.chain import eval_headings
 from mothfit.data import real_data_dir
 from mothfit.design import load_design
 from mothfit.evaluate import action_frequencies
 from mothfit.features import Standardization
-from mothfit.forests import artificial_forest, compare_in_forest
+from mothfit.forest_study import STUDY_SIMULATION, ratio_ci95, simulation_seed, study_forest, study_policies
+from mothfit.forests import artificial_forest, forest_features
 from mothfit.grid import FOG_SIM
+from mothfit.optimize import OptimizeConfig
 from mothfit.reward import RewardConfig, reward_map
+from mothfit.simulate import parse_budget
 from mothfit.theta import load_theta
 
 ROOT = Path(__file__).resolve().parent.parent
 ALPHAS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 BETAS = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
+DEFAULT_BUDGET = f"{STUDY_SIMULATION.agents}:{STUDY_SIMULATION.steps}"
 
 
 def _log(msg: str) -> None:
@@ -57,6 +74,8 @@ def _log(msg: str) -> None:
 
 
 def _range(text: str) -> list[int]:
+    if text in ("none", ""):
+        return []
     lo, hi = (int(v) for v in text.split(":"))
     return list(range(lo, hi + 1))
 
@@ -66,9 +85,17 @@ def main(argv=None) -> int:
     ap.add_argument("--moth", default=str(ROOT / "out" / "real" / "theta.json"))
     ap.add_argument("--refined", default=str(ROOT / "out" / "real" / "refine" / "theta.json"))
     ap.add_argument("--n", default="2:20", help="range of n, lo:hi")
+    ap.add_argument("--study-n", default=None, help="sub-range of --n with searches and simulations (default all)")
+    ap.add_argument("--optimize-n", default=None,
+                    help="sub-range of --study-n with the exact optimizer (default all; 'none' for none)")
+    ap.add_argument("--seeds", type=int, default=3, help="root seeds of the actor-critic search per forest")
     ap.add_argument("--runs", type=int, default=400)
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--top", type=int, default=10)
+    ap.add_argument("--pgtol", type=float, default=1e-6, help="the exact optimizer's projected-gradient tolerance")
+    ap.add_argument("--max-iter", type=int, default=300, help="the exact optimizer's iterations per start")
+    ap.add_argument("--simulate", default=DEFAULT_BUDGET, help="AGENTS:STEPS of the full-MDP simulation, or none")
+    ap.add_argument("--burn-in", type=int, default=STUDY_SIMULATION.burn_in)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures"))
     ap.add_argument("--figs", default="8,9", help="which figures to make: 8, 9 or 8,9")
@@ -78,6 +105,11 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default=str(real_data_dir()), help="the published data (default: beside the checkout)")
     ap.add_argument("--doc", default=str(_reprodoc.DOC), help="the document whose sections are written")
     args = ap.parse_args(argv)
+    ns = _range(args.n)
+    args.study = ns if args.study_n is None else [n for n in _range(args.study_n) if n in ns]
+    args.opt = args.study if args.optimize_n is None else [n for n in _range(args.optimize_n) if n in args.study]
+    args.sim = None if args.simulate == "none" else parse_budget(args.simulate, burn_in=args.burn_in, start="uniform")
+    args.optimizer = OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol)
     moth, refined = load_theta(args.moth), load_theta(args.refined)
     if tuple(moth.features) != tuple(refined.features):
         raise SystemExit(f"{args.refined}: features {refined.features} differ from {args.moth}")
@@ -93,49 +125,117 @@ def main(argv=None) -> int:
     figs = {f.strip() for f in args.figs.split(",")}
     t0 = time.perf_counter()
     if "8" in figs:
-        _fig8(args, moth, thetas, std, weights, out, t0)
+        _fig8(args, ns, moth, thetas, std, weights, out)
     if "9" in figs:
         _fig9(args, moth, thetas, std, weights, out)
     _log(f"wrote figures {sorted(figs)} to {out} ({time.perf_counter() - t0:.0f} s)")
     return 0
 
 
-def _fig8(args, moth, thetas, std, weights, out: Path, t0: float) -> None:
-    rows = []
+def _add_ratios(df: pd.DataFrame) -> pd.DataFrame:
+    """Ratios of the csv, with the simulated ratio's 95 % interval (independent agents)."""
+    df["moth_over_AC"] = df["R_moth"] / df["R_AC"]
+    if "R_best_exact" in df:
+        df["moth_over_best_exact"] = df["R_moth"] / df["R_best_exact"]
+    if "R_best_AC_mean" in df:
+        df["moth_over_best_AC"] = df["R_moth"] / df["R_best_AC_mean"]
+    if "R_moth_sim" in df:
+        df["moth_over_AC_sim"] = df["R_moth_sim"] / df["R_AC_sim"]
+        df["moth_over_AC_sim_ci95"] = [ratio_ci95(a, ca, b, cb) for a, ca, b, cb in
+                                       df[["R_moth_sim", "R_moth_sim_ci95", "R_AC_sim", "R_AC_sim_ci95"]].to_numpy()]
+    return df
+
+
+def _fig8(args, ns, moth, thetas, std, weights, out: Path) -> None:
+    rows, secs = [], {}
+    t0 = time.perf_counter()
     suffix = "" if args.layout == "paper" else "_code"
-    for n in _range(args.n):
+    for n in ns:
         af = artificial_forest(n, layout=args.layout)
-        c = compare_in_forest(af, thetas, moth.features, std, weights,
-                              best_of=(args.runs, args.steps, args.top), seed=args.seed + n)
+        study = n in args.study
+        if study:
+            st = study_forest(af, thetas, moth.features, std, weights, search=(args.runs, args.steps, args.top),
+                              n_seeds=args.seeds, optimize=args.optimizer if n in args.opt else None,
+                              simulation=args.sim, seed=args.seed, log=_log)
+        else:  # exact and damped rewards of the two policies only: Eq. (11) needs 8 headings
+            t1 = time.perf_counter()
+            pf, R = forest_features(af, moth.features, std, headings=eval_headings())
+            st = study_policies(pf, R, thetas, weights)
+            st.seconds["table"] = time.perf_counter() - t1
+        for k, v in st.seconds.items():
+            secs[k] = secs.get(k, 0.0) + v
         w, h = af.block_size
-        rows.append({"n": n, "block_m": f"{w:.2f} x {h:.2f}", "density": af.density,
-                     "cells": af.grid.n_cells,
+        rows.append({"n": n, "block_m": f"{w:.2f} x {h:.2f}", "density": af.density, "cells": af.grid.n_cells,
                      "R_mean_cells": float(reward_map(af.forest, af.grid, RewardConfig()).mean()),
-                     **{f"R_{k}": v for k, v in c.exact.items()},
-                     **{f"R_{k}_damped": v for k, v in c.damped.items()},
-                     **{f"best_{name}": float(v) for name, v in zip(moth.features, c.best_theta)}})
+                     "studied": study, **st.row(moth.features)})
         r = rows[-1]
-        _log(f"fig 8: n = {n:2d}: R_moth {r['R_moth']:.4f}  R_AC {r['R_AC']:.4f}  "
-             f"R_best {r['R_best']:.4f}  ({time.perf_counter() - t0:.0f} s)")
-    f8 = pd.DataFrame(rows)
-    f8["moth_over_AC"] = f8["R_moth"] / f8["R_AC"]
-    f8["moth_over_best"] = f8["R_moth"] / f8["R_best"]
+        _log(f"fig 8: n = {n:2d}: R_moth {r['R_moth']:.4f}  R_AC {r['R_AC']:.4f}  R_best exact "
+             f"{r.get('R_best_exact', np.nan):.4f}  AC search {r.get('R_best_AC_mean', np.nan):.4f} "
+             f"[{r.get('R_best_AC_min', np.nan):.4f}, {r.get('R_best_AC_max', np.nan):.4f}]  "
+             f"({time.perf_counter() - t0:.0f} s)")
+    f8 = _add_ratios(pd.DataFrame(rows))
     write_table(f8, out / f"fig8_artificial_forests{suffix}.csv")
+    sim = None if args.sim is None else {"agents": args.sim.agents, "steps": args.sim.steps,
+                                         "burn_in": args.sim.burn_in, "start": args.sim.start}
     write_json({**_run_info(args, moth, thetas), "layout": args.layout, "n": [int(f8["n"].min()), int(f8["n"].max())],
-                "runs": args.runs, "steps": args.steps, "top": args.top, "seed": args.seed,
+                "study_n": _bounds(args.study), "optimize_n": _bounds(args.opt),
+                "runs": args.runs, "steps": args.steps, "top": args.top, "seeds": args.seeds, "seed": args.seed,
+                "search_seeds": "seed + n + 1000 j, j = 0.." + str(args.seeds - 1),
+                "optimizer": {**args.optimizer.to_dict(), "starts": list(thetas)}, "simulation": sim,
                 "tree_radius": artificial_forest(2, layout=args.layout).tree[2],
-                "seconds": time.perf_counter() - t0}, out / f"fig8_artificial_forests{suffix}.json")
-    xlabel = "n (block 4n x 3n m)" if args.layout == "paper" else "k (block 3k x 4k cells)"
-    ticks = list(f8["n"][::2])
-    fig = plotting.ratio_panels([
-        {"x": f8["n"], "series": {"R_moth / R_AC": f8["moth_over_AC"]}, "xlabel": xlabel, "xticks": ticks,
-         "ylabel": "ratio of expected average rewards",
-         "title": "(a) R_moth / R_AC (AC refined in the experimental forest)"},
-        {"x": f8["n"], "series": {"R_moth / R_best": f8["moth_over_best"]}, "xlabel": xlabel, "xticks": ticks,
-         "title": "(b) R_moth / R_best (best AC policy of each forest)"},
-    ], suptitle="Fig 8: the moth policy in periodic artificial forests (exact stationary rewards)")
-    plotting.save(fig, out / f"fig8_artificial_forests{suffix}.png")
+                "seconds_by_part": secs, "seconds": time.perf_counter() - t0}, out / f"fig8_artificial_forests{suffix}.json")
+    _draw_fig8(f8, args.layout, out / f"fig8_artificial_forests{suffix}.png")
     _reprodoc.write("fig8" if args.layout == "paper" else "fig8_code", out, Path(args.doc))
+
+
+def _bounds(ns) -> list[int] | None:
+    return [int(min(ns)), int(max(ns))] if ns else None
+
+
+def _draw_fig8(f8: pd.DataFrame, layout: str, path: Path) -> None:
+    xlabel = "n (block 4n x 3n m)" if layout == "paper" else "k (block 3k x 4k cells)"
+    fig, axes = plotting.figure(ncols=3, width=plotting.WIDTH_TWO * 1.3)
+    x = f8["n"].to_numpy()
+    col = plotting.POLICY_COLOURS
+    ax = axes[0]
+    ax.plot(x, f8["moth_over_AC"], "o-", color=col["moth"], label="exact (Eq. 11)")
+    if "moth_over_AC_sim" in f8:
+        s = f8.dropna(subset=["moth_over_AC_sim"])
+        ax.errorbar(s["n"] + 0.15, s["moth_over_AC_sim"], yerr=s["moth_over_AC_sim_ci95"], fmt="s", ms=3,
+                    color="0.25", capsize=2, label="simulated (95% interval)")
+    ax.set_title("(a) R_moth / R_AC (AC refined in the experimental forest)")
+    ax.set_ylabel("ratio of expected average rewards")
+    ax = axes[1]
+    if "moth_over_best_exact" in f8:
+        s = f8.dropna(subset=["moth_over_best_exact"])
+        ax.plot(s["n"], s["moth_over_best_exact"], "o-", color=col["exact"], label="R_best: exact optimizer")
+    if "moth_over_best_AC" in f8:
+        s = f8.dropna(subset=["moth_over_best_AC"])
+        lo, hi = s["R_moth"] / s["R_best_AC_max"], s["R_moth"] / s["R_best_AC_min"]
+        ax.errorbar(s["n"] + 0.15, s["moth_over_best_AC"], yerr=[s["moth_over_best_AC"] - lo, hi - s["moth_over_best_AC"]],
+                    fmt="s", ms=3, color=col["best"], capsize=2, label="R_best: AC search, mean (min-max over seeds)")
+    ax.set_title("(b) R_moth / R_best (best policy of each forest)")
+    ax = axes[2]
+    if "R_best_exact" in f8:
+        s = f8.dropna(subset=["R_best_exact"])
+        ax.plot(s["n"], s["R_best_exact"], "o-", color=col["exact"], label="exact optimizer")
+    if "R_best_AC_mean" in f8:
+        s = f8.dropna(subset=["R_best_AC_mean"])
+        ax.errorbar(s["n"] + 0.15, s["R_best_AC_mean"], fmt="s", ms=3, color=col["best"], capsize=2,
+                    yerr=[s["R_best_AC_mean"] - s["R_best_AC_min"], s["R_best_AC_max"] - s["R_best_AC_mean"]],
+                    label="AC search, mean (min-max over seeds)")
+    ax.plot(x, f8["R_AC"], "-", color=col["refined"], lw=0.8, label="R_AC")
+    ax.plot(x, f8["R_moth"], "-", color=col["moth"], lw=0.8, label="R_moth")
+    ax.set_title("(c) R_best (exact reward, Eq. 11)")
+    ax.set_ylabel("expected average reward")
+    for i, ax in enumerate(axes):
+        if i < 2:
+            ax.axhline(1.0, color="0.5", lw=0.8)
+        ax.set_xlabel(xlabel)
+        ax.set_xticks(list(x[::2]))
+        ax.legend(fontsize=7)
+    fig.suptitle("Fig 8: the moth policy in periodic artificial forests")
+    plotting.save(fig, path)
 
 
 def _run_info(args, moth, thetas) -> dict:
@@ -150,33 +250,56 @@ def _fig9(args, moth, thetas, std, weights, out: Path) -> None:
     rows = []
     t0 = time.perf_counter()
     af = artificial_forest(4)
+    pf, _ = forest_features(af, moth.features, std, headings=None if args.sim is not None else eval_headings())
+    seeds = [simulation_seed(args.seed, af.n, i) for i in range(len(thetas))]
     for label, configs in (("alpha", [RewardConfig(alpha=a) for a in ALPHAS]),
                            ("beta", [RewardConfig(beta=b) for b in BETAS])):
         for cfg in configs:
-            c = compare_in_forest(af, thetas, moth.features, std, weights, reward_config=cfg)
-            rows.append({"vary": label, "alpha": cfg.alpha, "beta": cfg.beta,
-                         "R_moth": c.exact["moth"], "R_AC": c.exact["AC"],
-                         "R_mean_cells": float(reward_map(af.forest, af.grid, cfg).mean()),
-                         "R_moth_damped": c.damped["moth"], "R_AC_damped": c.damped["AC"]})
-            _log(f"fig 9: alpha {cfg.alpha}, beta {cfg.beta}: R_moth/R_AC = "
-                 f"{rows[-1]['R_moth'] / rows[-1]['R_AC']:.3f}")
-    f9 = pd.DataFrame(rows)
-    f9["moth_over_AC"] = f9["R_moth"] / f9["R_AC"]
+            R = reward_map(af.forest, af.grid, cfg)
+            st = study_policies(pf, R, thetas, weights, simulation=args.sim, sim_seeds=seeds)
+            row = {"vary": label, "alpha": cfg.alpha, "beta": cfg.beta, "R_moth": st.exact["moth"],
+                   "R_AC": st.exact["AC"], "R_mean_cells": float(R.mean()),
+                   "R_moth_damped": st.damped["moth"], "R_AC_damped": st.damped["AC"]}
+            for k, s in st.simulated.items():
+                row[f"R_{k}_sim"], row[f"R_{k}_sim_ci95"] = s.mean, s.ci95
+            rows.append(row)
+            _log(f"fig 9: alpha {cfg.alpha}, beta {cfg.beta}: R_moth/R_AC = {row['R_moth'] / row['R_AC']:.3f}"
+                 + (f", simulated {row['R_moth_sim'] / row['R_AC_sim']:.3f}" if st.simulated else "")
+                 + f" ({time.perf_counter() - t0:.0f} s)")
+    f9 = _add_ratios(pd.DataFrame(rows))
     write_table(f9, out / "fig9_reward_parameters.csv")
     w, h = af.block_size
+    sim = None if args.sim is None else {"agents": args.sim.agents, "steps": args.sim.steps,
+                                         "burn_in": args.sim.burn_in, "start": args.sim.start}
     write_json({**_run_info(args, moth, thetas), "layout": af.layout, "n": af.n, "block_m": f"{w:g} x {h:g}",
-                "density": af.density, "seconds": time.perf_counter() - t0}, out / "fig9_reward_parameters.json")
+                "density": af.density, "simulation": sim, "seed": args.seed,
+                "seconds": time.perf_counter() - t0}, out / "fig9_reward_parameters.json")
 
-    panels = []
-    for key, other in (("alpha", "beta"), ("beta", "alpha")):
-        sub = f9[f9["vary"] == key]
-        panels.append({"x": sub[key], "series": {"R_moth / R_AC": sub["moth_over_AC"]}, "xlabel": key,
-                       "title": f"({'a' if key == 'alpha' else 'b'}) vary {key} ({other} = 1)"})
-    panels[0]["ylabel"] = "R_moth / R_AC"
-    fig = plotting.ratio_panels(panels, suptitle="Fig 9: 16 x 12 m forest, reward parameters varied "
-                                                 "(exact stationary rewards)")
-    plotting.save(fig, out / "fig9_reward_parameters.png")
+    _draw_fig9(f9, out / "fig9_reward_parameters.png")
     _reprodoc.write("fig9", out, Path(args.doc))
+
+
+def _draw_fig9(f9: pd.DataFrame, path: Path) -> None:
+    """Fig 9 on a log scale; the simulated ratio only where the simulated R_AC is positive."""
+    fig, axes = plotting.figure(ncols=2)
+    for ax, (key, other) in zip(axes, (("alpha", "beta"), ("beta", "alpha"))):
+        sub = f9[f9["vary"] == key]
+        ax.plot(sub[key], sub["moth_over_AC"], "o-", color=plotting.POLICY_COLOURS["moth"], label="exact (Eq. 11)")
+        if "moth_over_AC_sim" in sub:
+            pos = sub[sub["R_AC_sim"] > 0]
+            ax.errorbar(pos[key], pos["moth_over_AC_sim"], yerr=pos["moth_over_AC_sim_ci95"], fmt="s", ms=3,
+                        capsize=2, color="0.25", label="simulated (95% interval)")
+            neg = sub[sub["R_AC_sim"] <= 0]
+            if len(neg):
+                ax.plot([], [], " ", label=f"simulated R_AC < 0 at {key} = " + ", ".join(f"{v:g}" for v in neg[key]))
+        ax.axhline(1.0, color="0.5", lw=0.8)
+        ax.set_yscale("log")
+        ax.set_xlabel(key)
+        ax.set_title(f"({'a' if key == 'alpha' else 'b'}) vary {key} ({other} = 1)")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("R_moth / R_AC (log scale)")
+    fig.suptitle("Fig 9: 16 x 12 m forest, reward parameters varied")
+    plotting.save(fig, path)
 
 
 if __name__ == "__main__":

@@ -9,33 +9,42 @@ iteration k = 1, 2, ... of one run is:
 1. move: (d, w') ~ P[w_k, u_k, :, :] of the kernel, periodic boundary, u'_{k+1} = u_k;
    the reward g_k = R(cell moved into);
 2. draw u_{k+1} ~ mu(. | x_{k+1}; theta_k) and form psi_{k+1} = psi_{theta_k}(x_{k+1}, u_{k+1});
-3. critic (zeta_k = 1 / (k + 1))::
+3. critic and actor (zeta_k = 1 / (k + 1); eta_k = c / (k ln k), eta_1 = 1;
+   Gamma(r) = min(1, D / ||r||)), in one of two timings, ``ActorCriticConfig.variant``:
 
-       z_{k+1} = rho z_k + psi_k
-       b_{k+1} = b_k + zeta_k [(g_k - a_k) z_{k+1} - b_k]
-       A_{k+1} = A_k + zeta_k [z_{k+1} (psi_{k+1} - psi_k)' - A_k]
-       a_{k+1} = a_k + zeta_k (g_k - a_k)
-       r_{k+1} = -A_{k+1}^{-1} b_{k+1}
+   * ``"natural"`` (default)::
 
-   (the critic runs on psi, not phi, and takes the minus sign of the code: A accumulates
-   z (psi_{k+1} - psi_k)', the negative of LSTD's usual z (psi_k - psi_{k+1})'; section 8);
-4. actor (eta_k = c / (k ln k), eta_1 = 1; Gamma(r) = min(1, D / ||r||)):
+         z_{k+1} = rho z_k + psi_k
+         b_{k+1} = b_k + zeta_k [(g_k - a_k) z_{k+1} - b_k]
+         A_{k+1} = A_k + zeta_k [z_{k+1} (psi_{k+1} - psi_k)' - A_k]
+         a_{k+1} = a_k + zeta_k (g_k - a_k)
+         r_{k+1} = -A_{k+1}^{-1} b_{k+1}
+         theta  += eta_k Gamma(r_{k+1}) ||psi_{k+1}||^2 r_{k+1}
 
-   * ``actor="code"`` (default, behind Table 1): theta += eta_k Gamma(r) ||psi_{k+1}||^2 r,
-     a step along r itself (the natural-gradient direction for compatible features);
-   * ``actor="paper"``: theta += eta_k Gamma(r) (psi_{k+1}' r) psi_{k+1}.
+     The trace holds psi_k when it enters b and A, so E[A] tends to -G (G the Fisher
+     information of the policy) and r to the natural gradient G^{-1} grad J: a natural
+     actor-critic that climbs.
+   * ``"published"``: the published code's step-4 script (section 8), every update from the
+     values held before the step: b and A with the old trace z_k (without psi_k), r from the
+     old A and b, the actor with the old r, ``theta -= eta_k Gamma(r_k) ||psi_{k+1}||^2 r_k``,
+     and the estimate from a_0 = 0 by default.  Its actor steps at k = 1, 2, 3 are exactly
+     zero, and E[A_k] = I / (k + 1): the critic has no expected direction, and a run is a
+     random search (the published protocols select among many runs, ``mothfit.protocols``).
 
-The trace z_{k+1} includes the current psi_k (standard LSTD(lambda)); the paper's text writes
-z_k in the b and A updates, which would lag the trace by one step.  Counting k from 1 keeps
-A_0 = I in the average with weight 1/(k+1) (with k from 0, zeta_0 = 1 would erase it and
-leave A_1 of rank one).  If A is numerically singular at a step, that step makes no actor
-update (counted in ``RunResult.n_singular``).
+   The actor direction rule is a separate option of either variant (``actor``):
+   ``"code"`` (default) steps along r times ||psi_{k+1}||^2, ``"paper"`` along
+   (psi_{k+1}' r) psi_{k+1} (the paper's text), with the variant's sign.
 
-The inner loop is one numba function (``cache=True``, ``nogil=True``): no Python per step,
-and since it releases the GIL, runs go in parallel on threads that share the (4 GB)
-feature table instead of copying it into worker processes.  All randomness is drawn up
-front from ``numpy.random.Generator(PCG64(SeedSequence))``, so a seed reproduces a run bit
-for bit, whatever the number of workers.
+Counting k from 1 keeps A_0 = I in the average with weight 1/(k+1) (with k from 0,
+zeta_0 = 1 would erase it and leave A_1 of rank one).  If A is numerically singular at a
+step, the actor step that would use its r is not made (counted in ``RunResult.n_singular``).
+
+The step loops are numba functions (``mothfit.actor_critic_kernels``, ``cache=True``,
+``nogil=True``): no Python per step, and since they release the GIL, runs go in parallel on
+threads that share the (4 GB) feature table instead of copying it into worker processes.
+All randomness is drawn up front (:func:`run_draws`) from
+``numpy.random.Generator(PCG64(SeedSequence))``, so a seed reproduces a run bit for bit,
+whatever the number of workers, and both variants use the same uniforms.
 """
 
 from __future__ import annotations
@@ -43,19 +52,19 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 from joblib import Parallel, delayed, effective_n_jobs
 
 from ._io import InputError, check_memory
+from .actor_critic_kernels import _draw, run_natural, run_published  # noqa: F401 (_draw: simulate)
 from .grid import N_ACTIONS, N_HEADINGS
 from .kernel import MOVE_DX, MOVE_DY, transition_kernel
-from .policy_features import PolicyFeatures, _raw_feature
+from .policy_features import PolicyFeatures
 
 __all__ = [
     "RHO", "C_ACTOR", "ETA_FIRST", "D_BOUND", "STEPS_EXPERIMENTAL", "STEPS_ARTIFICIAL",
-    "START_PREV_ACTION", "ACTOR_RULES", "ActorCriticConfig", "RunResult", "run_actor_critic",
-    "run_many", "run_seed_sequence", "run_nbytes",
+    "START_PREV_ACTION", "ACTOR_RULES", "VARIANTS", "A0_RULES", "A0_DEFAULT", "ActorCriticConfig", "RunResult",
+    "run_actor_critic", "run_many", "run_seed_sequence", "run_draws", "run_nbytes",
 ]
 
 #: rho, the discount of the eligibility trace z (Algorithm 1).
@@ -72,8 +81,16 @@ STEPS_EXPERIMENTAL: int = 100_000
 STEPS_ARTIFICIAL: int = 5_000
 #: Previous action of the start state: the code's action 1 (0-based 0).
 START_PREV_ACTION: int = 0
-#: Actor updates: the published code's (default) and the paper's.
+#: Actor direction rules: the published code's (default) and the paper's text.
 ACTOR_RULES: tuple[str, ...] = ("code", "paper")
+#: Timings of the critic and actor (module docstring): ours (default) and the published code's.
+VARIANTS: tuple[str, ...] = ("natural", "published")
+#: How the average-reward estimate starts: at 0, or at the start policy's damped or exact
+#: Eq. (11) value (which the caller passes as ``a0``).
+A0_RULES: tuple[str, ...] = ("zero", "damped", "exact")
+#: The estimate's start of each variant unless set: the published step-4 script's a_0 = 0; the
+#: natural variant as before (the callers pass the exact value).
+A0_DEFAULT: dict = {"natural": "exact", "published": "zero"}
 
 
 @dataclass(frozen=True)
@@ -85,19 +102,28 @@ class ActorCriticConfig:
     steps : int
         Iterations per run (1e5 in the experimental forest, 5000 in artificial forests).
     rho : float
-        Trace discount rho in (0, 1).
+        Trace discount rho in [0, 1).
     c : float
-        Actor step constant c of eta_k = c / (k ln k).
+        Actor step constant c of eta_k = c / (k ln k) (0 with ``eta_first = 0`` freezes the actor).
     eta_first : float
         eta_1 (k ln k = 0 at k = 1).
     D : float
         Bound D of Gamma(r).
     actor : {"code", "paper"}
-        Actor update rule (module docstring).
+        Actor direction rule (module docstring).
     start_prev_action : int
         Previous action of the random start state.
     record_every : int
         Keep the average-reward estimate a_k every this many steps (for the figure).
+    variant : {"natural", "published"}
+        Timing of the critic and actor (module docstring): ``"natural"`` (default) climbs;
+        ``"published"`` is the published code's step-4 script.
+    a0 : {"zero", "damped", "exact"} or None
+        How the estimate starts: ``"zero"`` at 0, whatever ``a0`` value the caller passes;
+        ``"damped"`` / ``"exact"`` at the caller's ``a0`` value, which must then be the start
+        policy's damped / exact Eq. (11) reward (the label records which one it is; the run
+        cannot check it).  None (default): ``"zero"`` for the published variant, ``"exact"``
+        for the natural one (what ``mothfit.refine`` and ``mothfit.forests`` pass).
     """
 
     steps: int = STEPS_EXPERIMENTAL
@@ -108,6 +134,8 @@ class ActorCriticConfig:
     actor: str = "code"
     start_prev_action: int = START_PREV_ACTION
     record_every: int = 100
+    variant: str = "natural"
+    a0: str | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.steps, (int, np.integer)) and self.steps >= 1):
@@ -120,14 +148,29 @@ class ActorCriticConfig:
                 raise InputError(f"The '{name}' parameter of ActorCriticConfig must be a float >= 0. Got {v!r} instead.")
         if self.actor not in ACTOR_RULES:
             raise InputError(f"The 'actor' parameter of ActorCriticConfig must be one of {list(ACTOR_RULES)}. Got {self.actor!r} instead.")
+        if self.variant not in VARIANTS:
+            raise InputError(f"The 'variant' parameter of ActorCriticConfig must be one of {list(VARIANTS)}. Got {self.variant!r} instead.")
+        if self.a0 is None:
+            object.__setattr__(self, "a0", A0_DEFAULT[self.variant])
+        if self.a0 not in A0_RULES:
+            raise InputError(f"The 'a0' parameter of ActorCriticConfig must be one of {list(A0_RULES)} or None. Got {self.a0!r} instead.")
         if not 0 <= self.start_prev_action < N_ACTIONS:
             raise InputError(f"The 'start_prev_action' parameter must be in 0..{N_ACTIONS - 1}. Got {self.start_prev_action!r} instead.")
         if self.record_every < 1:
             raise InputError("The 'record_every' parameter of ActorCriticConfig must be >= 1.")
 
+    @property
+    def sign(self) -> float:
+        """+1 if the actor steps along the critic's r (natural), -1 against it (published)."""
+        return 1.0 if self.variant == "natural" else -1.0
+
+    def start_estimate(self, a0: float) -> float:
+        """The estimate a run starts from, given the caller's ``a0`` (0 for ``a0="zero"``)."""
+        return 0.0 if self.a0 == "zero" else float(a0)
+
     def to_dict(self) -> dict:
         return {k: getattr(self, k) for k in ("steps", "rho", "c", "eta_first", "D", "actor",
-                                                "start_prev_action", "record_every")}
+                                                "start_prev_action", "record_every", "variant", "a0")}
 
 
 @dataclass(frozen=True)
@@ -148,11 +191,21 @@ class RunResult:
         a_k every ``record_every`` steps.
     seconds : float
     n_singular : int
-        Steps whose A could not be inverted (no actor update).
+        Steps whose A could not be inverted (no actor update with that r).
     critic : ndarray of shape (p,)
-        The last critic solution r = -A^{-1} b (the direction of the code's actor step).
+        The critic's last r = -A^{-1} b (the r the next actor step would use).
     A, b : ndarray
         The critic's final A (p, p) and b (p,).
+    variant : str
+        The variant that made the run (``ActorCriticConfig.variant``).
+    a0 : float
+        The estimate the run started from.
+    record_steps : ndarray of int, or None
+        The steps after which r, theta and a were recorded (``record_at``).
+    record_critic, record_theta : ndarray of shape (n, p), or None
+        r and theta after each of those steps.
+    record_estimate : ndarray of shape (n,), or None
+        a after each of those steps.
     """
 
     run: int
@@ -165,6 +218,25 @@ class RunResult:
     critic: np.ndarray = field(repr=False, default=None)
     A: np.ndarray = field(repr=False, default=None)
     b: np.ndarray = field(repr=False, default=None)
+    variant: str = "natural"
+    a0: float = float("nan")
+    record_steps: np.ndarray = field(repr=False, default=None)
+    record_critic: np.ndarray = field(repr=False, default=None)
+    record_theta: np.ndarray = field(repr=False, default=None)
+    record_estimate: np.ndarray = field(repr=False, default=None)
+
+    @property
+    def direction(self) -> np.ndarray:
+        """The direction of the actor's step (rule ``"code"``): r for the natural variant, -r
+        for the published one (``theta -= ... r``)."""
+        return self.critic if self.variant == "natural" else -self.critic
+
+    @property
+    def record_direction(self) -> np.ndarray | None:
+        """:attr:`direction` after each recorded step."""
+        if self.record_critic is None:
+            return None
+        return self.record_critic if self.variant == "natural" else -self.record_critic
 
 
 def _move_cdf(kernel: np.ndarray) -> np.ndarray:
@@ -175,200 +247,55 @@ def _move_cdf(kernel: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(cdf)
 
 
-@numba.njit(cache=True, nogil=True)
-def _features_policy(osd, of, cx, cy, h, up, kinds, thr, scale, energy, coef, F, mu):
-    """Standardized-scale raw features F (19, p) / scale and mu (19,) at one state."""
-    n_a = F.shape[0]
-    p = F.shape[1]
-    m = -np.inf
-    for u in range(n_a):
-        s = 0.0
-        for f in range(p):
-            v = _raw_feature(kinds[f], thr[f], osd[cx, cy, h, u], of[cx, cy, h, u], u, up, energy)
-            F[u, f] = v / scale[f]
-            s += coef[f] * v
-        mu[u] = s
-        if s > m:
-            m = s
-    z = 0.0
-    for u in range(n_a):
-        mu[u] = np.exp(mu[u] - m)
-        z += mu[u]
-    for u in range(n_a):
-        mu[u] /= z
-
-
-@numba.njit(cache=True, nogil=True)
-def _draw(cdf, x):
-    """Index i with cdf[i-1] <= x < cdf[i] (binary search; clamped)."""
-    lo = 0
-    hi = cdf.shape[0] - 1
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if cdf[mid] > x:
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo
-
-
-@numba.njit(cache=True, nogil=True)
-def _solve(A, b, out):
-    """out = A^{-1} b by Gaussian elimination with partial pivoting; False if singular."""
-    p = b.shape[0]
-    M = A.copy()
-    y = b.copy()
-    for col in range(p):
-        piv = col
-        best = abs(M[col, col])
-        for r in range(col + 1, p):
-            if abs(M[r, col]) > best:
-                best = abs(M[r, col])
-                piv = r
-        if not best > 1e-300:
-            return False
-        if piv != col:
-            for j in range(p):
-                t = M[col, j]
-                M[col, j] = M[piv, j]
-                M[piv, j] = t
-            t = y[col]
-            y[col] = y[piv]
-            y[piv] = t
-        for r in range(col + 1, p):
-            fct = M[r, col] / M[col, col]
-            if fct != 0.0:
-                for j in range(col, p):
-                    M[r, j] -= fct * M[col, j]
-                y[r] -= fct * y[col]
-    for r in range(p - 1, -1, -1):
-        s = y[r]
-        for j in range(r + 1, p):
-            s -= M[r, j] * out[j]
-        out[r] = s / M[r, r]
-    for r in range(p):
-        if not np.isfinite(out[r]):
-            return False
-    return True
-
-
-@numba.njit(cache=True, nogil=True)
-def _run(osd, of, hidx, kinds, thr, scale, energy, R, cdf, dx, dy, theta0, a0,
-         cx, cy, h, up, uniforms, steps, rho, c, eta_first, D, actor_code, record_every, trace):
-    n_x, n_y = R.shape
-    n_a = osd.shape[3]
-    p = theta0.shape[0]
-    theta = theta0.copy()
-    coef = theta / scale
-    F = np.empty((n_a, p))
-    mu = np.empty(n_a)
-    cmu = np.empty(n_a)
-    psi = np.empty(p)
-    psi_n = np.empty(p)
-    z = np.zeros(p)
-    b = np.zeros(p)
-    A = np.eye(p)
-    r = np.zeros(p)
-    a = a0
-    n_singular = 0
-    # the first action and its psi
-    _features_policy(osd, of, cx, cy, hidx[h], up, kinds, thr, scale, energy, coef, F, mu)
-    acc = 0.0
-    for u in range(n_a):
-        acc += mu[u]
-        cmu[u] = acc
-    u_k = _draw(cmu, uniforms[0] * acc)
-    for f in range(p):
-        s = 0.0
-        for v in range(n_a):
-            s += mu[v] * F[v, f]
-        psi[f] = F[u_k, f] - s
-    for k in range(1, steps + 1):
-        # 1. move with the kernel
-        idx = _draw(cdf[h, u_k], uniforms[2 * k - 1])
-        d = idx // cdf.shape[0]
-        h = idx - d * cdf.shape[0]
-        cx = (cx + dx[d]) % n_x
-        cy = (cy + dy[d]) % n_y
-        up = u_k
-        g = R[cx, cy]
-        # 2. next action under the current theta
-        _features_policy(osd, of, cx, cy, hidx[h], up, kinds, thr, scale, energy, coef, F, mu)
-        acc = 0.0
-        for u in range(n_a):
-            acc += mu[u]
-            cmu[u] = acc
-        u_n = _draw(cmu, uniforms[2 * k] * acc)
-        for f in range(p):
-            s = 0.0
-            for v in range(n_a):
-                s += mu[v] * F[v, f]
-            psi_n[f] = F[u_n, f] - s
-        # 3. critic
-        zeta = 1.0 / (k + 1.0)
-        delta = g - a
-        for f in range(p):
-            z[f] = rho * z[f] + psi[f]
-        for f in range(p):
-            b[f] += zeta * (delta * z[f] - b[f])
-            for j in range(p):
-                A[f, j] += zeta * (z[f] * (psi_n[j] - psi[j]) - A[f, j])
-        a += zeta * delta
-        if _solve(A, b, r):
-            nr = 0.0
-            for f in range(p):
-                r[f] = -r[f]
-                nr += r[f] * r[f]
-            nr = np.sqrt(nr)
-            gam = 1.0 if nr <= D else D / nr
-            eta = eta_first if k <= 1 else c / (k * np.log(k))
-            if actor_code:
-                q = 0.0
-                for f in range(p):
-                    q += psi_n[f] * psi_n[f]
-                for f in range(p):
-                    theta[f] += eta * gam * q * r[f]
-            else:
-                q = 0.0
-                for f in range(p):
-                    q += psi_n[f] * r[f]
-                for f in range(p):
-                    theta[f] += eta * gam * q * psi_n[f]
-            for f in range(p):
-                coef[f] = theta[f] / scale[f]
-        else:
-            n_singular += 1
-        for f in range(p):
-            psi[f] = psi_n[f]
-        u_k = u_n
-        if k % record_every == 0:
-            trace[k // record_every - 1] = a
-    return theta, a, n_singular, r, A, b
-
-
 def run_seed_sequence(seed: int, run: int) -> np.random.SeedSequence:
     """The seed of run ``run``: child ``run`` of ``SeedSequence(seed).spawn``."""
     return np.random.SeedSequence(int(seed), spawn_key=(int(run),))
 
 
-def run_nbytes(config: ActorCriticConfig, p: int, n_runs: int = 1, n_workers: int = 1) -> int:
+def run_draws(shape: tuple[int, int], steps: int, seed: int, run: int) -> tuple[int, int, int, np.ndarray]:
+    """Every random draw of a run: start cell (cx, cy), start heading h and the uniforms.
+
+    From ``Generator(PCG64(run_seed_sequence(seed, run)))``, in this order: ``cx`` in
+    0..n_x-1, ``cy`` in 0..n_y-1, ``h`` in 0..71, then ``2 steps + 1`` uniforms: uniform 0
+    draws the first action, uniforms 2k - 1 and 2k the move and the next action of step k
+    (each by inversion of the cumulative probabilities).  A run of fewer steps uses a prefix.
+    """
+    rng = np.random.Generator(np.random.PCG64(run_seed_sequence(seed, run)))
+    cx = int(rng.integers(shape[0]))
+    cy = int(rng.integers(shape[1]))
+    h = int(rng.integers(N_HEADINGS))
+    return cx, cy, h, rng.random(2 * steps + 1)
+
+
+def run_nbytes(config: ActorCriticConfig, p: int, n_runs: int = 1, n_workers: int = 1,
+               n_record: int = 0) -> int:
     """Bytes of the per-run buffers: ``2 steps + 1`` uniforms and the trace of each run in
-    progress (``n_workers`` at a time), the trace, theta, critic, A and b of each finished one."""
-    kept = (config.steps // config.record_every + 3 * p + p * p) * 8
+    progress (``n_workers`` at a time), the trace, theta, critic, A and b of each finished one
+    (and its ``n_record`` recorded r, theta and a)."""
+    kept = (config.steps // config.record_every + 3 * p + p * p + n_record * (2 * p + 2)) * 8
     return int(min(n_workers, n_runs) * (2 * config.steps + 1) * 8 + n_runs * kept)
 
 
-def _check_run_memory(config: ActorCriticConfig, p: int, n_runs: int, n_workers: int, max_memory) -> None:
-    check_memory(run_nbytes(config, int(p), int(n_runs), int(n_workers)),
+def _check_run_memory(config: ActorCriticConfig, p: int, n_runs: int, n_workers: int, max_memory,
+                      n_record: int = 0) -> None:
+    check_memory(run_nbytes(config, int(p), int(n_runs), int(n_workers), int(n_record)),
                  f"the actor-critic buffers ({n_runs} runs of {config.steps} steps, a_k recorded "
                  f"every {config.record_every})", "fewer --runs, fewer --steps or a larger record interval",
                  max_memory)
 
 
+def _record_steps(record_at, steps: int) -> np.ndarray:
+    k = np.unique(np.asarray([] if record_at is None else record_at, dtype=np.int64).ravel())
+    if k.size and (k[0] < 1 or k[-1] > steps):
+        raise InputError(f"record_at: steps must be in 1..{steps} (the run's steps)")
+    return k
+
+
 def run_actor_critic(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float,
                      config: ActorCriticConfig = ActorCriticConfig(), seed: int = 0, run: int = 0,
                      kernel: np.ndarray | None = None, _cdf: np.ndarray | None = None,
-                     max_memory: int | str | None = None, _checked: bool = False) -> RunResult:
+                     max_memory: int | str | None = None, _checked: bool = False,
+                     record_at=None) -> RunResult:
     """One run of Algorithm 1 from theta0.
 
     Parameters
@@ -380,14 +307,18 @@ def run_actor_critic(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float,
     reward : ndarray of shape (n_x, n_y)
         One-step reward map.
     a0 : float
-        Initial average-reward estimate: the start policy's expected average reward.
+        The start policy's damped or exact expected average reward, as ``config.a0`` says;
+        ignored if ``config.a0 == "zero"`` (the estimate then starts at 0).
     config : ActorCriticConfig
+        Its ``variant`` chooses the algorithm (module docstring).
     seed, run : int
-        The run draws from ``Generator(PCG64(SeedSequence(seed, spawn_key=(run,))))``: its
-        start cell and heading, then two uniforms per step.
+        The run draws from ``Generator(PCG64(SeedSequence(seed, spawn_key=(run,))))``
+        (:func:`run_draws`): its start cell and heading, then two uniforms per step.
     max_memory : int or str, optional
         Limit on the run's buffers (:func:`run_nbytes`; bytes or a size like ``"4GB"``),
         default the memory available; checked before they are allocated.
+    record_at : array_like of int, optional
+        Steps (1..steps) after which to record r, theta and a (``RunResult.record_*``).
     """
     if (pf.heading_index < 0).any():
         raise InputError("the actor-critic needs a feature table over all 72 heading bins")
@@ -396,44 +327,47 @@ def run_actor_critic(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float,
         raise InputError(f"reward map shape {R.shape} differs from the grid {pf.grid.shape}")
     theta0 = np.asarray(theta0, dtype=float).ravel()
     pf.coef(theta0)  # checks the length
+    rec_k = _record_steps(record_at, config.steps)
     if not _checked:
-        _check_run_memory(config, theta0.size, 1, 1, max_memory)
+        _check_run_memory(config, theta0.size, 1, 1, max_memory, rec_k.size)
     cdf = _move_cdf(transition_kernel() if kernel is None else kernel) if _cdf is None else _cdf
-    rng = np.random.Generator(np.random.PCG64(run_seed_sequence(seed, run)))
-    cx = int(rng.integers(pf.grid.n_x))
-    cy = int(rng.integers(pf.grid.n_y))
-    h = int(rng.integers(N_HEADINGS))
-    uniforms = rng.random(2 * config.steps + 1)
+    cx, cy, h, uniforms = run_draws(pf.grid.shape, config.steps, seed, run)
     trace = np.full(config.steps // config.record_every, np.nan)
+    p = theta0.size
+    rec_r, rec_theta, rec_a = np.empty((rec_k.size, p)), np.empty((rec_k.size, p)), np.empty(rec_k.size)
+    start = config.start_estimate(a0)
+    loop = run_natural if config.variant == "natural" else run_published
     t0 = time.perf_counter()
-    theta, a, n_sing, r_fin, A_fin, b_fin = _run(pf.osd, pf.of, pf.heading_index, pf.kinds, pf.thresholds, pf.scale,
-                            pf.energy, R, cdf, MOVE_DX, MOVE_DY, theta0, float(a0), cx, cy, h,
+    theta, a, n_sing, r_fin, A_fin, b_fin = loop(pf.osd, pf.of, pf.heading_index, pf.kinds, pf.thresholds, pf.scale,
+                            pf.energy, R, cdf, MOVE_DX, MOVE_DY, theta0, start, cx, cy, h,
                             config.start_prev_action, uniforms, config.steps, config.rho,
                             config.c, config.eta_first, config.D, config.actor == "code",
-                            config.record_every, trace)
+                            config.record_every, trace, rec_k, rec_r, rec_theta, rec_a)
+    recorded = (rec_k, rec_r, rec_theta, rec_a) if record_at is not None else (None,) * 4
     return RunResult(int(run), int(seed), theta, float(a), trace, time.perf_counter() - t0,
-                     int(n_sing), r_fin, A_fin, b_fin)
+                     int(n_sing), r_fin, A_fin, b_fin, config.variant, start, *recorded)
 
 
 def run_many(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float, n_runs: int,
              config: ActorCriticConfig = ActorCriticConfig(), seed: int = 0, n_jobs: int = -1,
              kernel: np.ndarray | None = None, progress_desc: str | None = None,
-             max_memory: int | str | None = None) -> list[RunResult]:
+             max_memory: int | str | None = None, record_at=None) -> list[RunResult]:
     """``n_runs`` independent runs (seeds ``SeedSequence(seed).spawn(n_runs)``) on threads.
 
     Results are in run order and do not depend on ``n_jobs``.  The runs' buffers
     (:func:`run_nbytes`) are checked against ``max_memory`` (default the memory available)
-    before the first run starts.
+    before the first run starts.  ``a0`` and ``record_at`` as in :func:`run_actor_critic`.
     """
     if n_runs < 1:
         raise InputError(f"The 'runs' parameter must be an int >= 1. Got {n_runs!r} instead.")
-    _check_run_memory(config, np.asarray(theta0).size, n_runs, effective_n_jobs(n_jobs), max_memory)
+    n_rec = _record_steps(record_at, config.steps).size
+    _check_run_memory(config, np.asarray(theta0).size, n_runs, effective_n_jobs(n_jobs), max_memory, n_rec)
     cdf = _move_cdf(transition_kernel() if kernel is None else kernel)
     # compile (or load from cache) once before the threads start
-    run_actor_critic(pf, theta0, reward, a0, ActorCriticConfig(steps=1), seed, 0, _cdf=cdf,
-                     _checked=True)
+    run_actor_critic(pf, theta0, reward, a0, ActorCriticConfig(steps=1, variant=config.variant),
+                     seed, 0, _cdf=cdf, _checked=True)
     jobs = (delayed(run_actor_critic)(pf, theta0, reward, a0, config, seed, i, _cdf=cdf,
-                                      _checked=True)
+                                      _checked=True, record_at=record_at)
             for i in range(n_runs))
     par = Parallel(n_jobs=n_jobs, prefer="threads", return_as="generator")
     out = []

@@ -26,7 +26,8 @@ import pandas as pd
 from ._io import InputError
 from .grid import CELL_SIDE, FOG_SIM, Grid
 
-__all__ = ["TREE_RADIUS", "EXPERIMENTAL_CELL", "ArtificialForest", "artificial_forest", "tile_trees", "block_density"]
+__all__ = ["TREE_RADIUS", "EXPERIMENTAL_CELL", "ArtificialForest", "artificial_forest", "tile_trees", "block_density",
+           "ForestComparison", "SearchResult", "forest_features", "search_best", "compare_in_forest"]
 
 #: Radius of the artificial trees (m): the mean radius of the experimental forest.
 TREE_RADIUS: float = 0.0811
@@ -174,6 +175,77 @@ class ForestComparison:
     n_diverged: int = 0
 
 
+def forest_features(af: ArtificialForest, names, standardization, reward_config=None, headings=None):
+    """The compiled features (fog 6.6, all 72 headings unless ``headings``) and reward map of a forest.
+
+    Returns
+    -------
+    (PolicyFeatures, ndarray of shape (n_x, n_y))
+    """
+    from .features import state_space_table
+    from .policy_features import PolicyFeatures
+    from .reward import RewardConfig, reward_map
+
+    reward_config = RewardConfig() if reward_config is None else reward_config
+    table = state_space_table(af.forest, af.grid, fog=FOG_SIM, headings=headings)
+    return PolicyFeatures.compile(table, list(names), standardization), reward_map(af.forest, af.grid, reward_config)
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """One actor-critic search for the best policy of a forest (``R_best`` of Fig. 8b).
+
+    Attributes
+    ----------
+    seed : int
+        Root seed of the runs.
+    value : float
+        Exact reward of ``theta``.
+    theta : ndarray
+        The top run with the highest exact reward, or the start policy if none reaches it.
+    from_runs : bool
+        ``theta`` is a run's (False: the start policy was kept).
+    n_runs, n_diverged : int
+    """
+
+    seed: int
+    value: float
+    theta: np.ndarray = field(repr=False)
+    from_runs: bool
+    n_runs: int
+    n_diverged: int
+
+
+def search_best(pf, reward: np.ndarray, weights, theta0, value0: float, best_of: tuple[int, int, int],
+                seed: int = 0, n_jobs: int = -1, label: str = "") -> SearchResult:
+    """The actor-critic search of the published code in one forest.
+
+    ``best_of = (runs, steps, top)``: ``runs`` runs of ``steps`` steps from ``theta0`` (exact
+    reward ``value0``), the ``top`` runs by final estimate evaluated exactly, the best kept;
+    the start policy is a candidate too. Runs that diverged (non-finite estimate or theta)
+    are excluded and counted, with a RuntimeWarning.
+    """
+    from .actor_critic import ActorCriticConfig, run_many
+    from .evaluate import evaluate_policy
+    from .refine import diverged_runs
+
+    n_runs, steps, top = best_of
+    theta0 = np.asarray(theta0, float)
+    runs = run_many(pf, theta0, reward, value0, n_runs, ActorCriticConfig(steps=steps), seed=seed, n_jobs=n_jobs)
+    bad = set(diverged_runs(runs))
+    if bad:
+        warnings.warn(f"compare_in_forest{label}: {len(bad)} of {len(runs)} actor-critic runs "
+                      "diverged (non-finite theta); they are excluded", RuntimeWarning, stacklevel=3)
+    finite = [r for i, r in enumerate(runs) if i not in bad]
+    cands = sorted(finite, key=lambda r: -r.estimate)[:top]
+    scored = [(evaluate_policy(pf, r.theta, reward, weights, damped=False).exact, r) for r in cands]
+    best_exact, best_run = max(scored, key=lambda t: t[0]) if scored else (-np.inf, None)
+    # the start policy is a candidate too: refinement never reports a worse "best"
+    if best_exact >= value0:
+        return SearchResult(int(seed), float(best_exact), np.asarray(best_run.theta, float), True, len(runs), len(bad))
+    return SearchResult(int(seed), float(value0), theta0.copy(), False, len(runs), len(bad))
+
+
 def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization, weights,
                       reward_config=None, best_of: tuple[int, int, int] | None = None,
                       seed: int = 0, n_jobs: int = -1) -> ForestComparison:
@@ -194,8 +266,9 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
     best_of : (runs, steps, top), optional
         Also run the actor-critic in this forest from the FIRST policy (the code: 400 runs of
         5000 steps), evaluate the ``top`` runs by final estimate exactly and report the best
-        as policy ``"best"`` (``R_best`` of Fig. 8b); the start policy is a candidate too.
-        Runs that diverged are excluded and counted (a RuntimeWarning says how many).
+        as policy ``"best"`` (``R_best`` of Fig. 8b); the start policy is a candidate too
+        (:func:`search_best`). Runs that diverged are excluded and counted (a RuntimeWarning
+        says how many).
     seed, n_jobs : int
         Seed and parallelism of the actor-critic runs.
 
@@ -203,43 +276,21 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
     -------
     ForestComparison
     """
-    from .actor_critic import ActorCriticConfig, run_many
     from .evaluate import evaluate_policy
-    from .features import state_space_table
-    from .policy_features import PolicyFeatures
-    from .refine import diverged_runs
-    from .reward import RewardConfig, reward_map
 
-    reward_config = RewardConfig() if reward_config is None else reward_config
-    table = state_space_table(af.forest, af.grid, fog=FOG_SIM)
-    pf = PolicyFeatures.compile(table, list(names), standardization)
-    R = reward_map(af.forest, af.grid, reward_config)
+    pf, R = forest_features(af, names, standardization, reward_config)
     exact, damped = {}, {}
     for key, th in thetas.items():
         ev = evaluate_policy(pf, np.asarray(th, float), R, weights)
         exact[key], damped[key] = ev.exact, ev.damped
     best, n_runs, n_bad = None, 0, 0
     if best_of is not None:
-        n_runs, steps, top = best_of
         first = next(iter(thetas))
-        runs = run_many(pf, np.asarray(thetas[first], float), R, exact[first], n_runs,
-                        ActorCriticConfig(steps=steps), seed=seed, n_jobs=n_jobs)
-        bad = set(diverged_runs(runs))
-        n_bad = len(bad)
-        if bad:
-            warnings.warn(f"compare_in_forest (n = {af.n}): {n_bad} of {len(runs)} actor-critic runs "
-                          "diverged (non-finite theta); they are excluded", RuntimeWarning,
-                          stacklevel=2)
-        finite = [r for i, r in enumerate(runs) if i not in bad]
-        cands = sorted(finite, key=lambda r: -r.estimate)[:top]
-        scored = [(evaluate_policy(pf, r.theta, R, weights, damped=False).exact, r) for r in cands]
-        best_exact, best_run = max(scored, key=lambda t: t[0]) if scored else (-np.inf, None)
-        # the start policy is a candidate too: refinement never reports a worse "best"
-        if best_exact >= exact[first]:
-            best = np.asarray(best_run.theta, float)
+        s = search_best(pf, R, weights, thetas[first], exact[first], best_of, seed, n_jobs, f" (n = {af.n})")
+        best, n_runs, n_bad = s.theta, s.n_runs, s.n_diverged
+        if s.from_runs:
             ev = evaluate_policy(pf, best, R, weights)
             exact["best"], damped["best"] = ev.exact, ev.damped
         else:
-            best = np.asarray(thetas[first], float)
             exact["best"], damped["best"] = exact[first], damped[first]
     return ForestComparison(af, exact, damped, best, int(n_runs), n_bad)

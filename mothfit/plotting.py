@@ -31,7 +31,7 @@ from ._io import atomic_path
 __all__ = [
     "STYLE", "WIDTH_ONE", "WIDTH_TWO", "DPI", "POLICY_COLOURS", "pyplot", "figure", "save",
     "feature_colour", "map_extent", "draw_trees", "nll_path", "coef_path", "reward_map",
-    "stationary_maps", "feature_histograms", "features_by_action", "estimates", "ratio_panels",
+    "stationary_maps", "feature_histograms", "features_by_action", "estimates", "traces", "ratio_panels",
 ]
 
 #: matplotlib rc parameters shared by every figure.
@@ -255,6 +255,23 @@ def estimates(traces: Sequence[np.ndarray], labels: Sequence[str], steps_per_poi
     ax.set_ylabel("average-reward estimate a_k")
     ax.set_title("Actor-critic: average-reward estimate of the top runs")
     ax.legend(fontsize=7, ncol=2)
+    return fig
+
+
+def traces(values: Sequence[np.ndarray], labels: Sequence[str], reference: float | None = None,
+           reference_label: str = "moth policy (exact)", xlabel: str = "L-BFGS-B iteration",
+           ylabel: str = "exact average reward J (Eq. 11)", title: str = "Exact optimizer: J of each start"):
+    """Values against their index (0 = the start), one line per trace: J over the iterations."""
+    fig, ax = figure(width=6.4, height=4.0)
+    for trace, label in zip(values, labels):
+        trace = np.asarray(trace)
+        ax.plot(np.arange(trace.size), trace, ".-", lw=1, label=label)
+    if reference is not None:
+        ax.axhline(reference, color="k", ls="--", lw=1, label=reference_label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=7)
     return fig
 
 

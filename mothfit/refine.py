@@ -19,7 +19,8 @@ The pipeline (paper, "Refining the moth control policy"):
    RuntimeWarning).  It returns a :class:`Refinement`.
 
 The command line writes theta.json, runs.csv (:meth:`Refinement.runs_frame`),
-evaluation.json, estimates.png and stationary.npz from it.
+evaluation.json, estimates.png and stationary.npz from it.  The exact optimizer beside the
+actor-critic (``--method exact``, L-BFGS-B on the exact J) is :mod:`mothfit.refine_exact`.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ from .policy_features import PolicyFeatures
 from .reward import RewardConfig, reward_map
 from .theta import ThetaFile
 
-__all__ = ["STD_RTOL", "check_theta", "recorded_data_dir", "Refinement", "refine_policy",
+__all__ = ["STD_RTOL", "check_theta", "recorded_data_dir", "data_inputs", "Refinement", "refine_policy",
            "diverged_runs"]
 
 #: Relative tolerance when comparing a stored standardization with the recomputed one.
@@ -100,6 +101,19 @@ def recorded_data_dir(tf: ThetaFile, src: Path) -> Path:
         return DEFAULT_DATA_DIR
     raise InputError(f"{src}: the data folder it was fitted on ({recorded}) is not here; "
                      f"pass --data DIR")
+
+
+def data_inputs(ds, say: Callable[[str], None] | None = None):
+    """The data set's samples, the previous-action weights and the occupancy of Eq. (11)."""
+    from .samples import samples_from_dataset
+
+    samples = samples_from_dataset(ds)
+    weights = action_frequencies(samples["action"].to_numpy())
+    occupancy = empirical_occupancy(samples["cell_x"].to_numpy(), samples["cell_y"].to_numpy(), ds.grid)
+    if say is not None:
+        say(f"data {ds.data_dir} ({len(ds.forest)} trees, grid {ds.grid.n_x} x {ds.grid.n_y}, "
+            f"{len(samples)} samples)")
+    return samples, weights, occupancy
 
 
 def diverged_runs(runs: Sequence[RunResult]) -> list[int]:
@@ -229,7 +243,6 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
         reward (the moth theta is kept).
     """
     from .features import state_space_table
-    from .samples import samples_from_dataset
 
     for name, v in (("runs", runs), ("top", top)):
         if not (isinstance(v, (int, np.integer)) and v >= 1):
@@ -239,11 +252,7 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
     say = log if log is not None else (lambda msg: None)
     features = tuple(str(n) for n in features)
     theta0 = np.asarray(theta0, dtype=float).ravel()
-    samples = samples_from_dataset(ds)
-    weights = action_frequencies(samples["action"].to_numpy())
-    occupancy = empirical_occupancy(samples["cell_x"].to_numpy(), samples["cell_y"].to_numpy(), ds.grid)
-    say(f"data {ds.data_dir} ({len(ds.forest)} trees, grid {ds.grid.n_x} x {ds.grid.n_y}, "
-        f"{len(samples)} samples)")
+    samples, weights, occupancy = data_inputs(ds, say)
     t0 = time.perf_counter()
     say("building the state-space feature table (fog 6.6, 72 headings) ...")
     table = state_space_table(ds.forest, ds.grid, fog=FOG_EVAL, max_memory=max_memory)

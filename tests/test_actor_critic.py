@@ -1,4 +1,6 @@
-"""Algorithm 1 (LSTD actor-critic) on a small periodic test forest whose reward varies.
+"""Algorithm 1 (LSTD actor-critic, the default ``variant="natural"``) on a small periodic test
+forest whose reward varies (the published variant and the protocols:
+``tests/test_actor_critic_variants.py``).
 
 The world is ``forest_cases.varied_forest(5, 3)``: 1 m cells, one tree, reward 0 in 7 of the
 15 cells and up to 1 in the others; the full chain (the MDP itself) gives the exact average
@@ -54,7 +56,8 @@ def test_critic_direction_ascends_the_exact_average_reward(world):
     full-chain evaluation along that direction).
 
     The actor is frozen (c = eta_1 = 0) so the critic estimates the direction at theta0;
-    the code's update is eta Gamma ||psi||^2 r, a positive multiple of r.  Measured here:
+    the natural variant's update (actor rule "code") is eta Gamma ||psi||^2 r, a positive
+    multiple of r.  Measured here:
     dJ = 0.012 along the mean critic (cosine 0.85 with the exact gradient, |grad J| = 0.015).
     """
     pf, R, J0 = world

@@ -154,3 +154,38 @@ def test_compare_in_forest_counts_and_warns_about_diverged_runs(forest1, monkeyp
     assert c.n_diverged == 8
     np.testing.assert_array_equal(c.best_theta, MOTH)
     assert c.exact["best"] == c.exact["moth"]
+
+
+def test_exact_best_beats_the_search_and_the_moth_policy(forest1):
+    """In artificial_forest(1) the exact optimizer, started from the moth policy and from
+    TOWARD, ends at a certified stationary point (projected gradient below 1e-6) whose reward
+    is at least every actor-critic search's best and the moth policy's; the study's columns
+    say so, and its seed j = 0 search is compare_in_forest's search with seed + n."""
+    from forest_cases import MOTH, STD, TOWARD
+
+    from mothfit.evaluate import evaluate_policy
+    from mothfit.features import DEFAULT_FEATURES
+    from mothfit.forest_study import ratio_ci95, search_seeds, study_forest
+    from mothfit.forests import compare_in_forest
+    from mothfit.optimize import OptimizeConfig
+    from mothfit.simulate import SimulationConfig
+
+    af, pf, R = forest1
+    sim = SimulationConfig(agents=16, steps=300, burn_in=10, start="uniform")
+    st = study_forest(af, {"moth": MOTH, "toward": TOWARD}, DEFAULT_FEATURES, STD, W, search=(8, 2000, 3), n_seeds=2,
+                      optimize=OptimizeConfig(pgtol=1e-7), simulation=sim, seed=5, n_jobs=1)
+    best = st.best_exact
+    assert best.pg_norm < 1e-6 and best.converged
+    assert [s.seed for s in st.searches] == search_seeds(5, 1, 2) == [6, 1006]
+    assert best.value >= st.search_values.max() - 1e-12 and best.value >= st.exact["moth"]
+    for s, k in zip(st.optimum.starts, ("moth", "toward")):
+        assert s.value >= st.exact[k] - 1e-12
+    assert evaluate_policy(pf, best.theta, R, W, damped=False).exact == pytest.approx(best.value, rel=1e-9)
+    row = st.row(DEFAULT_FEATURES)
+    assert row["R_best_exact"] == best.value == max(row["R_best_exact_from_moth"], row["R_best_exact_from_toward"])
+    assert row["R_best_AC_max"] == st.search_values.max() and row["R_best_AC_seed1"] == st.searches[1].value
+    assert set(st.simulated) == {"moth", "toward", "best_exact"}
+    assert all(np.isfinite(s.mean) and s.ci95 > 0 for s in st.simulated.values())
+    c = compare_in_forest(af, {"moth": MOTH}, DEFAULT_FEATURES, STD, W, best_of=(8, 2000, 3), seed=6, n_jobs=1)
+    assert c.exact["best"] == pytest.approx(st.searches[0].value, rel=1e-12)
+    assert ratio_ci95(2.0, 0.2, 4.0, 0.2) == pytest.approx(0.5 * np.hypot(0.1, 0.05))

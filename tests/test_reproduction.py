@@ -7,7 +7,9 @@
   chosen lambda at the validation minimum, ...).
 * The text outside the sections carries no measured number (only the paper's published ones).
 * The statements that were once false by hand (the damped iteration "within 3%", R_best
-  "always exceeds R_AC except at n = 2") are computed from the data.
+  "always exceeds R_AC except at n = 2") are computed from the data; so are the Fig 8 files'
+  summaries (R_best exact the better end point, the AC search's mean and spread over seeds,
+  the simulated ratio's interval).
 
 Nothing here fits or refines: only csv and json files are read.
 """
@@ -125,9 +127,10 @@ def test_best_statement_follows_the_data():
     assert "except at n = 2" in rd.best_statement(_frame([0, 0, 0], [1.0, 1.0, 1.0], [0.9, 1.2, 1.5]))
     s = rd.best_statement(_frame([0, 0, 0], [1.0, 1.0, 1.0], [1.04, 1.2, 1.5]))
     assert s.startswith("R_best exceeds R_AC at every n (by 4.0% at n = 2")
-    df = _csv("fig8_artificial_forests.csv")
-    if (df["R_best"] > df["R_AC"]).all():
-        assert "except" not in rd.best_statement(df)
+    df = _csv("fig8_artificial_forests.csv").dropna(subset=["R_best_exact"])
+    s = rd.best_statement(df, col="R_best_exact", label="R_best exact")
+    assert ("except" not in s) == bool((df["R_best_exact"] > df["R_AC"]).all())
+    assert s in rd.section("fig8")
 
 
 def test_ranges():
@@ -136,16 +139,47 @@ def test_ranges():
 
 
 # ------------------------------------------------------------------------------ data consistency
+def _in_range(df, bounds):
+    """Rows of ``df`` whose n lies in the json's [lo, hi] ``key`` (none for None)."""
+    return df["n"].between(*bounds) if bounds else pd.Series(False, index=df.index)
+
+
 @pytest.mark.parametrize("name", ["fig8_artificial_forests", "fig8_artificial_forests_code"])
 def test_fig8_files_consistent(name):
     df, run = _csv(f"{name}.csv"), _json(f"{name}.json")
     np.testing.assert_allclose(df["moth_over_AC"], df["R_moth"] / df["R_AC"], rtol=1e-12)
-    np.testing.assert_allclose(df["moth_over_best"], df["R_moth"] / df["R_best"], rtol=1e-12)
     assert list(df["n"]) == list(range(run["n"][0], run["n"][1] + 1))
     wh = df["block_m"].str.split(" x ", expand=True).astype(float)
     np.testing.assert_allclose(df["density"], 1 / (wh[0] * wh[1]), rtol=5e-3)
-    assert (df["R_best"] >= df["R_moth"] - 1e-12).all()  # the start policy is a candidate
-    assert ((df[[c for c in df if c.startswith("R_")]] >= -0.1) & (df[[c for c in df if c.startswith("R_")]] <= 1)).all().all()
+    r = df[[c for c in df if c.startswith("R_")]]
+    assert ((r >= -0.1) & (r <= 1) | r.isna()).all().all()
+    # the exact optimizer: where it ran, the better of its two end points, each above its start
+    opt = _in_range(df, run["optimize_n"])
+    assert df["R_best_exact"].notna().eq(opt).all()
+    o = df[opt]
+    np.testing.assert_allclose(o["R_best_exact"], o[["R_best_exact_from_moth", "R_best_exact_from_AC"]].max(axis=1),
+                               rtol=1e-12)
+    assert (o["R_best_exact_from_moth"] >= o["R_moth"] - 1e-12).all() and (o["R_best_exact_from_AC"] >= o["R_AC"] - 1e-12).all()
+    np.testing.assert_allclose(o["moth_over_best_exact"], o["R_moth"] / o["R_best_exact"], rtol=1e-12)
+    assert run["optimizer"]["starts"] == ["moth", "AC"]
+    # the AC searches: one column per seed, the start policy a candidate in each
+    st = _in_range(df, run["study_n"])
+    seeds = df[[f"R_best_AC_seed{j}" for j in range(run["seeds"])]]
+    assert seeds.notna().all(axis=1).eq(st).all() and f"R_best_AC_seed{run['seeds']}" not in df
+    s, v = df[st], seeds[st]
+    np.testing.assert_allclose(s["R_best_AC_mean"], v.mean(axis=1), rtol=1e-12)
+    np.testing.assert_allclose(s["R_best_AC_min"], v.min(axis=1), rtol=1e-12)
+    np.testing.assert_allclose(s["R_best_AC_max"], v.max(axis=1), rtol=1e-12)
+    np.testing.assert_allclose(s["R_best_AC_sd"], v.std(axis=1, ddof=1), rtol=1e-9)
+    assert (s["R_best_AC_min"] >= s["R_moth"] - 1e-12).all()
+    np.testing.assert_allclose(s["moth_over_best_AC"], s["R_moth"] / s["R_best_AC_mean"], rtol=1e-12)
+    # the simulated ratio and its delta-method interval
+    if run["simulation"]:
+        ratio = s["R_moth_sim"] / s["R_AC_sim"]
+        np.testing.assert_allclose(s["moth_over_AC_sim"], ratio, rtol=1e-12)
+        ci = ratio.abs() * np.hypot(s["R_moth_sim_ci95"] / s["R_moth_sim"], s["R_AC_sim_ci95"] / s["R_AC_sim"])
+        np.testing.assert_allclose(s["moth_over_AC_sim_ci95"], ci, rtol=1e-9)
+        assert (s["R_moth_sim_ci95"] > 0).all() and (s["R_AC_sim_ci95"] > 0).all()
 
 
 def test_fig9_files_consistent():
@@ -160,6 +194,13 @@ def test_fig9_files_consistent():
     assert run9["moth"]["theta"] == run8["moth"]["theta"] and run9["refined"]["theta"] == run8["refined"]["theta"]
     for col in ("R_moth", "R_AC", "R_mean_cells"):
         np.testing.assert_allclose(base[col], row[col], rtol=1e-9)
+    # simulated with the same budget and seeds as Fig 8's n = 4 forest: the same agents, the same means
+    if run9.get("simulation") and run9["simulation"] == run8.get("simulation") and run9["seed"] == run8["seed"] \
+            and np.isfinite(row.get("R_moth_sim", np.nan)):
+        for col in ("R_moth_sim", "R_AC_sim", "R_moth_sim_ci95", "R_AC_sim_ci95"):
+            np.testing.assert_allclose(base[col], row[col], rtol=1e-12)
+    if "moth_over_AC_sim" in df:
+        np.testing.assert_allclose(df["moth_over_AC_sim"], df["R_moth_sim"] / df["R_AC_sim"], rtol=1e-12)
 
 
 def test_one_moth_theta_and_one_refined_theta_everywhere():
@@ -211,6 +252,19 @@ def test_refine_summary_consistent():
         assert f6[key]["exact"] == ref[key]["exact"]
         assert f6[key]["total"] == pytest.approx(1.0, abs=1e-9)
     assert f6["n_cells"] == ref["forest"]["n_x"] * ref["forest"]["n_y"]
+
+
+def test_pair_orders_follow_the_data():
+    pols = [{"label": k, "exact": e, "simulated": s, "ci95": c} for k, e, s, c in
+            (("a", 0.5, 0.20, 0.01), ("b", 0.4, 0.30, 0.01), ("c", 0.3, 0.10, 0.01), ("d", 0.2, 0.105, 0.01))]
+    po = rd.pair_orders(pols)
+    assert po["reversed"] == [("a", "b")] and po["unresolved"] == [("c", "d")]
+    assert len(po["agree"]) == 4
+    s = rd.ranking_statement(pols)
+    assert s.startswith("Eq. 11's exact value ranks a > b > c > d; the simulated MDP ranks b > a > d > c.")
+    assert s.endswith("the ranking does not hold in the MDP.")
+    pols[1]["simulated"] = 0.15
+    assert rd.ranking_statement(pols).endswith("the ranking holds in the MDP wherever the simulation resolves it.")
 
 
 def test_fig5_summary_consistent():

@@ -22,14 +22,14 @@ PACKAGE = Path(__file__).resolve().parents[1] / "mothfit"
 #: module or subpackage of ``mothfit``; "" is the package root (``__version__``, lazy API).
 STAGES: tuple[tuple[str, ...], ...] = (
     ("", "_io", "plotting"),                        # shared helpers
-    ("grid",), ("kernel",), ("data",), ("samples",),  # trajectories -> samples
+    ("grid",), ("kernel",), ("data", "tables", "cache"), ("samples",),  # trajectories -> samples
     ("visibility",), ("visibility_kernels",), ("features",), ("design",),  # -> features
     ("policy", "datafit", "penalty", "solvers"), ("path",), ("cv",), ("audit",),  # -> fit
     ("theta",),                                      # -> theta.json
     ("synthetic", "testing"),                        # data made from a known theta
     ("reward",), ("policy_features",), ("chain", "stationary", "full_chain"), ("gradient",),
-    ("actor_critic",), ("simulate",), ("evaluate",), ("optimize",),  # -> evaluate / refine
-    ("refine",), ("forests",), ("world",),           # -> forests; the world of an evaluation
+    ("actor_critic_kernels",), ("actor_critic",), ("protocols",), ("simulate",), ("evaluate",), ("optimize",),  # -> evaluate / refine
+    ("refine",), ("refine_exact",), ("forests",), ("forest_study",), ("world",), ("env",),  # -> forests; the world of an evaluation
     ("cli",),                                        # the command lines, on top
 )
 RANK = {unit: i for i, stage in enumerate(STAGES) for unit in stage}

@@ -5,6 +5,16 @@ Usage::
     python -m mothfit.refine --theta theta.json --runs 1000 --steps 100000 --top 10 --out DIR
                              [--data DIR] [--seed S] [--n-jobs N] [--actor code|paper]
                              [--alpha A] [--beta B] [--f-zero code|paper] [--max-memory SIZE]
+    python -m mothfit.refine --method exact --theta theta.json --out DIR [--starts K]
+                             [--ac-runs RUNS_CSV] [--bound B|none] [--max-iter N] [...]
+
+``--method ac`` (the default, the paper's) is described below; ``--method exact`` climbs the
+exact Eq. (11) reward by L-BFGS-B (:func:`mothfit.refine_exact.refine_exact`) from the theta
+and K - 1 more starts (perturbations of it, seeded by ``--seed``, or the best K - 1 runs of an
+earlier ``--method ac`` refinement's runs.csv), and writes the same five kinds of output:
+theta.json (``solver = "exact-gradient"``), evaluation.json, runs.csv (one row per start,
+with its traces of J and of the projected gradient norm), traces.png (J against the
+iteration) and stationary.npz; the kept-moth rule is the same.
 
 Checks the arguments and the output folder before anything is read; reads ``theta.json``
 (:mod:`mothfit.theta`) and the data set it names (or ``--data``); checks the theta
@@ -58,10 +68,16 @@ from ..actor_critic import ActorCriticConfig, run_nbytes
 from ..data import load_dataset
 from ..evaluate import FOG_EVAL
 from ..features import table_nbytes
+from ..grid import N_HEADINGS
 from ..policy_features import PolicyFeatures
+from ..optimize import DEFAULT_BOUND, OptimizeConfig
 from ..refine import check_theta, diverged_runs, recorded_data_dir, refine_policy
 from ..reward import RewardConfig
 from ..theta import ThetaFile, load_theta, save_theta
+
+#: Defaults of the options of one method only (None in the parser, to tell them apart).
+_AC_DEFAULTS = {"runs": 1000, "steps": 100_000, "top": 10, "actor": "code"}
+_EXACT_DEFAULTS = {"starts": "1", "ac_runs": None, "bound": str(DEFAULT_BOUND), "max_iter": str(OptimizeConfig.max_iter)}
 
 __all__ = ["main", "run"]
 
@@ -73,19 +89,32 @@ def _log(msg: str) -> None:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m mothfit.refine",
-        description="Refine the moth policy with the LSTD actor-critic and evaluate both "
-                    "(Table 1, Figs 5-6).")
+        description="Refine the moth policy with the LSTD actor-critic (or, --method exact, by "
+                    "L-BFGS-B on the exact Eq. 11 reward) and evaluate both (Table 1, Figs 5-6).")
     p.add_argument("--theta", required=True, metavar="FILE", help="theta.json of the moth policy")
-    p.add_argument("--runs", type=int, default=1000, help="actor-critic runs (default 1000)")
-    p.add_argument("--steps", type=int, default=100_000, help="steps per run (default 100000)")
-    p.add_argument("--top", type=int, default=10, help="runs evaluated exactly (default 10)")
+    p.add_argument("--method", choices=("ac", "exact"), default="ac",
+                   help="ac: the LSTD actor-critic (paper Algorithm 1, default); exact: L-BFGS-B on "
+                        "the exact Eq. (11) reward with its exact gradient")
+    p.add_argument("--runs", type=int, default=None, help="--method ac: actor-critic runs (default 1000)")
+    p.add_argument("--steps", type=int, default=None, help="--method ac: steps per run (default 100000)")
+    p.add_argument("--top", type=int, default=None, help="--method ac: runs evaluated exactly (default 10)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--data", default=None, metavar="DIR",
                    help="forest and samples (default: the data set recorded in theta.json)")
-    p.add_argument("--seed", type=int, default=0, help="root seed of the runs (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="root seed of the runs, or of the perturbed starts of --method exact (default 0)")
     p.add_argument("--n-jobs", type=int, default=-1, help="parallel threads (default all cores)")
-    p.add_argument("--actor", choices=("code", "paper"), default="code",
-                   help="actor update rule (default: the published code's)")
+    p.add_argument("--actor", choices=("code", "paper"), default=None,
+                   help="--method ac: actor update rule (default: the published code's)")
+    p.add_argument("--starts", default=None, metavar="K",
+                   help="--method exact: K starts, the theta and K - 1 more (default 1)")
+    p.add_argument("--ac-runs", default=None, metavar="RUNS_CSV",
+                   help="--method exact: the K - 1 extra starts are the best runs of this runs.csv of "
+                        "a --method ac refinement (by exact reward, then estimate), not perturbations")
+    p.add_argument("--bound", default=None, metavar="B",
+                   help=f"--method exact: box |theta_j| <= B (default {DEFAULT_BOUND:g}; 'none': no box)")
+    p.add_argument("--max-iter", default=None, metavar="N",
+                   help=f"--method exact: L-BFGS-B iterations per start (default {OptimizeConfig.max_iter})")
     p.add_argument("--alpha", type=float, default=RewardConfig.alpha, help="reward alpha (default 1)")
     p.add_argument("--beta", type=float, default=RewardConfig.beta, help="reward beta (default 1)")
     p.add_argument("--f-zero", choices=("code", "paper"), default="code",
@@ -94,14 +123,14 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Refine ``--theta`` and write the five outputs into ``--out``."""
-    args = _parser().parse_args(argv)
-    for name in ("runs", "steps", "top"):
-        if getattr(args, name) < 1:
-            raise InputError(f"--{name} must be an int >= 1. Got {getattr(args, name)} instead.")
-    if args.top > args.runs:
-        raise InputError(f"--top ({args.top}) exceeds --runs ({args.runs})")
+def _l1(t) -> np.ndarray:
+    """Table-1 shares |theta_j| / ||theta||_1."""
+    t = np.abs(np.asarray(t, dtype=float))
+    return t / t.sum() if t.sum() > 0 else np.zeros_like(t)
+
+
+def _inputs(args, n_headings: int):
+    """Output folder, start time, theta file, data set, checked standardization, reward config."""
     out = prepare_output_dir(args.out)
     t_start = time.perf_counter()
     theta_path = Path(args.theta)
@@ -110,10 +139,51 @@ def main(argv: Sequence[str] | None = None) -> int:
     data_dir = args.data or recorded_data_dir(tf, theta_path)
     ds = load_dataset(data_dir)
     g = ds.grid
-    check_memory(table_nbytes(g), f"the state-space table ({g.n_x} x {g.n_y} cells, 72 headings)",
-                 "use a smaller forest (--data)", max_memory=args.max_memory)
+    check_memory(table_nbytes(g, n_headings), f"the state-space table ({g.n_x} x {g.n_y} cells, "
+                 f"{n_headings} headings)", "use a smaller forest (--data)", max_memory=args.max_memory)
     std = check_theta(tf, str(theta_path), Path(ds.data_dir), ds.fingerprint)
     reward_cfg = RewardConfig(alpha=args.alpha, beta=args.beta, f_zero=args.f_zero)
+    return out, t_start, theta_path, tf, ds, std, reward_cfg
+
+
+def _save_refined(tf: ThetaFile, theta, solver: str, kept_moth: bool, provenance: dict, ds, out: Path) -> None:
+    """theta.json of the kept policy: the source's schema, provenance in certificates.refinement."""
+    certs = {"refinement": provenance, "source_certificates": tf.certificates}
+    data = dict(tf.data)
+    data.update({"refine_dir": ds.data_dir, "refine_fingerprint": ds.fingerprint})
+    refined = ThetaFile(features=tuple(tf.features), theta=tuple(float(t) for t in theta),
+                        lam=tf.lam, standardization=tf.standardization,
+                        solver=tf.solver if kept_moth else solver,
+                        certificates=certs, data=data, mothfit_version=__version__)
+    save_theta(refined, out / "theta.json")
+
+
+def _save_stationary(out: Path, reward, ev0, ev1) -> None:
+    with atomic_path(out / "stationary.npz") as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, reward=reward, pi_moth=ev0.pi, pi_refined=ev1.pi,
+                                damped_moth=ev0.p_damped, damped_refined=ev1.p_damped)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Refine ``--theta`` (``--method ac`` or ``exact``) and write the five outputs into ``--out``."""
+    args = _parser().parse_args(argv)
+    mine, other = (_AC_DEFAULTS, _EXACT_DEFAULTS) if args.method == "ac" else (_EXACT_DEFAULTS, _AC_DEFAULTS)
+    for name in other:
+        if getattr(args, name) is not None:
+            raise InputError(f"--{name.replace('_', '-')} applies to --method "
+                             f"{'exact' if args.method == 'ac' else 'ac'} only, not --method {args.method}")
+    for name, default in mine.items():
+        if getattr(args, name) is None:
+            setattr(args, name, default)
+    if args.method == "exact":
+        return _main_exact(args)
+    for name in ("runs", "steps", "top"):
+        if getattr(args, name) < 1:
+            raise InputError(f"--{name} must be an int >= 1. Got {getattr(args, name)} instead.")
+    if args.top > args.runs:
+        raise InputError(f"--top ({args.top}) exceeds --runs ({args.runs})")
+    out, t_start, theta_path, tf, ds, std, reward_cfg = _inputs(args, N_HEADINGS)
     ac_cfg = ActorCriticConfig(steps=args.steps, actor=args.actor,
                                record_every=max(1, args.steps // 200))
     check_memory(run_nbytes(ac_cfg, len(tf.features), args.runs, effective_n_jobs(args.n_jobs)),
@@ -147,19 +217,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "kept": res.kept, "n_diverged": res.n_diverged,
         **({"note": note} if kept_moth else {}),
     }
-    certs = {"refinement": provenance, "source_certificates": tf.certificates}
-    data = dict(tf.data)
-    data.update({"refine_dir": ds.data_dir, "refine_fingerprint": ds.fingerprint})
-    refined = ThetaFile(features=tuple(tf.features), theta=tuple(float(t) for t in res.theta),
-                        lam=tf.lam, standardization=tf.standardization,
-                        solver=tf.solver if kept_moth else "lstd-actor-critic",
-                        certificates=certs, data=data, mothfit_version=__version__)
-    save_theta(refined, out / "theta.json")
-
-    l1 = lambda t: np.abs(t) / np.abs(t).sum() if np.abs(t).sum() > 0 else np.zeros_like(t)  # noqa: E731
+    _save_refined(tf, res.theta, "lstd-actor-critic", kept_moth, provenance, ds, out)
     evaluation = {
-        "moth": {**ev0.to_dict(), "theta": list(theta0), "percentages": list(l1(theta0))},
-        "refined": {**ev1.to_dict(), "theta": list(best.theta), "percentages": list(l1(best.theta)),
+        "moth": {**ev0.to_dict(), "theta": list(theta0), "percentages": list(_l1(theta0))},
+        "refined": {**ev1.to_dict(), "theta": list(best.theta), "percentages": list(_l1(best.theta)),
                     "run": best.run, "estimate": best.estimate},
         "improvement_exact": ev1.exact / ev0.exact - 1.0 if ev0.exact != 0 else None,
         "kept": res.kept, "kept_theta": list(res.theta), "n_diverged": res.n_diverged,
@@ -185,10 +246,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     fig = plotting.estimates([r.trace for r in top], [f"run {r.run}" for r in top],
                              ac_cfg.record_every, reference=ev0.exact)
     plotting.save(fig, out / "estimates.png")
-    with atomic_path(out / "stationary.npz") as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, reward=res.reward, pi_moth=ev0.pi, pi_refined=ev1.pi,
-                                damped_moth=ev0.p_damped, damped_refined=ev1.p_damped)
+    _save_stationary(out, res.reward, ev0, ev1)
 
     print(f"moth policy:    exact {ev0.exact:.4f}  damped {ev0.damped:.4f}")
     print(f"{'best run:' if kept_moth else 'refined policy:':15s} exact {ev1.exact:.4f}  damped "
@@ -203,6 +261,124 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         print("kept the refined policy (exact reward >= the moth policy's)")
     print(f"wrote {out / 'theta.json'}, runs.csv, evaluation.json, estimates.png, stationary.npz")
+    return 0
+
+
+def _count(name: str, text: str) -> int:
+    try:
+        v = int(str(text))
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise InputError(f"--{name} must be an int >= 1. Got {text!r} instead.")
+    return v
+
+
+def _bound(text: str) -> float | None:
+    if str(text).strip().lower() == "none":
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (np.isfinite(v) and v > 0):
+        raise InputError(f"--bound must be a number > 0 or 'none'. Got {text!r} instead.")
+    return v
+
+
+def _main_exact(args) -> int:
+    """``--method exact``: L-BFGS-B on the exact Eq. (11) reward; the same outputs as ``ac``."""
+    import numba
+
+    from .._io import read_table
+    from ..refine_exact import ac_run_starts, refine_exact
+
+    k = _count("starts", args.starts)
+    cfg = OptimizeConfig(max_iter=_count("max-iter", args.max_iter), bound=_bound(args.bound))
+    if args.ac_runs is not None and k < 2:
+        raise InputError(f"--ac-runs gives the starts after the first: it needs --starts K >= 2. Got {k}.")
+    runs_csv = read_table(args.ac_runs) if args.ac_runs is not None else None
+    out, t_start, theta_path, tf, ds, std, reward_cfg = _inputs(args, 8)
+    ac = None if runs_csv is None else ac_run_starts(runs_csv, tf.features, k - 1, str(args.ac_runs))
+    numba.set_num_threads(max(1, min(effective_n_jobs(args.n_jobs), numba.config.NUMBA_NUM_THREADS)))
+    with warnings.catch_warnings():  # the moth-kept warning as a refine: line
+        warnings.simplefilter("always")
+        warnings.showwarning = lambda message, *a, **k_: _log(str(message))
+        res = refine_exact(ds, tf.features, tf.theta_array, std, k, ac, cfg, reward_cfg, seed=args.seed,
+                           max_memory=args.max_memory, log=_log)
+    a0, a1, best, theta0 = res.moth, res.refined, res.best, res.theta0
+    ev0, ev1 = a0.evaluation, a1.evaluation
+    kept_moth = res.kept == "moth"
+    origin = res.origins[best.start]
+    reason = (f"no exact optimum reached the moth policy's exact Eq. (11) reward (best start "
+              f"{best.start}, {origin}: {ev1.exact:.6g} < {ev0.exact:.6g})")
+    note = f"{reason}; the moth theta is kept" if kept_moth else None
+    write_table(res.runs_frame(), out / "runs.csv")
+    starts = [{"start": r.start, "origin": o, "J0": r.value0, "J": r.value, "pg_norm": r.pg_norm,
+               "n_iter": r.n_iter, "n_eval": r.n_eval, "converged": r.converged, "seconds": r.seconds,
+               "message": r.message} for r, o in zip(res.optimum.starts, res.origins)]
+    provenance = {
+        "source_theta": str(theta_path.resolve()), "source_solver": tf.solver,
+        "source_theta_values": list(tf.theta),
+        "method": "exact: L-BFGS-B (scipy) on the exact Eq. (11) reward with its exact gradient "
+                  "(mothfit.gradient), the best end point of the starts",
+        "starts": k, "start_origins": list(res.origins),
+        "ac_runs": None if args.ac_runs is None else str(Path(args.ac_runs).resolve()),
+        "seed": args.seed, "bound": cfg.bound, "optimizer": cfg.to_dict(),
+        "best_start": best.start, "best_origin": origin, "pg_norm": best.pg_norm,
+        "converged": best.converged, "n_iter": best.n_iter,
+        "reward": reward_cfg.to_dict(), "fog": FOG_EVAL,
+        "reward_exact": {"moth": ev0.exact, "refined": ev1.exact},
+        "reward_damped": {"moth": ev0.damped, "refined": ev1.damped},
+        "kept": res.kept, **({"note": note} if kept_moth else {}),
+    }
+    _save_refined(tf, res.theta, "exact-gradient", kept_moth, provenance, ds, out)
+    n_eval = sum(r.n_eval for r in res.optimum.starts)
+    evaluation = {
+        "method": "exact",
+        "moth": {**ev0.to_dict(), "theta": list(theta0), "percentages": list(_l1(theta0)),
+                 "gradient": list(a0.gradient)},
+        "refined": {**ev1.to_dict(), "theta": list(best.theta), "percentages": list(_l1(best.theta)),
+                    "gradient": list(a1.gradient), "start": best.start, "origin": origin,
+                    "pg_norm": best.pg_norm, "converged": best.converged, "n_iter": best.n_iter},
+        "improvement_exact": ev1.exact / ev0.exact - 1.0 if ev0.exact != 0 else None,
+        "kept": res.kept, "kept_theta": list(res.theta), **({"note": note} if kept_moth else {}),
+        "features": list(tf.features),
+        "starts": starts,
+        "stationary_method": "sparse direct LU (SuperLU, MMD_AT_PLUS_A) of (T' - I) pi = 0, pi_0 fixed",
+        "damped_method": "1000 steps of p <- 0.01 p + 0.99 T'p from 0.99 occupancy + 0.01 uniform",
+        "headings": "every 9th bin (0, 9, ..., 63); previous actions by symmetrized empirical frequencies",
+        "forest": {"data_dir": ds.data_dir, "fingerprint": ds.fingerprint, "n_trees": len(ds.forest),
+                   "grid": ds.grid.to_dict(), "fog": FOG_EVAL},
+        "reward": reward_cfg.to_dict(),
+        "optimizer": cfg.to_dict(), "ac_runs": provenance["ac_runs"], "seed": args.seed,
+        "seconds": {"table": res.seconds["table"], "optimize": res.seconds["optimize"],
+                    "per_evaluation_mean": res.seconds["optimize"] / max(n_eval, 1),
+                    "total": time.perf_counter() - t_start},
+        "mothfit_version": __version__,
+    }
+    write_json(evaluation, out / "evaluation.json")
+    fig = plotting.traces([r.trace_value for r in res.optimum.starts],
+                          [f"start {r.start} ({o})" for r, o in zip(res.optimum.starts, res.origins)],
+                          reference=ev0.exact)
+    plotting.save(fig, out / "traces.png")
+    _save_stationary(out, res.reward, ev0, ev1)
+
+    print(f"moth policy:    exact {ev0.exact:.4f}  damped {ev0.damped:.4f}")
+    print(f"{'best start:' if kept_moth else 'exact optimum:':15s} exact {ev1.exact:.4f}  damped "
+          f"{ev1.damped:.4f}  (start {best.start}, {origin}, {100 * (ev1.exact / ev0.exact - 1):+.1f}% exact, "
+          f"projected gradient {best.pg_norm:.1e}, {'converged' if best.converged else 'not converged'})")
+    for r, o in zip(res.optimum.starts, res.origins):
+        print(f"  start {r.start} ({o}): J {r.value0:.4f} -> {r.value:.4f} in {r.n_iter} iterations, "
+              f"{r.n_eval} evaluations, {r.seconds:.0f} s, projected gradient {r.pg_norm:.1e}")
+    for n, a, b in zip(tf.features, theta0, best.theta):
+        print(f"  {n:10s} {a:10.4f} {b:12.4f}")
+    if kept_moth:
+        print(f"kept the moth policy, not the exact optimum: {reason}; theta.json holds the moth "
+              f"theta (solver {tf.solver!r} unchanged)")
+    else:
+        print("kept the exact optimum (exact reward >= the moth policy's)")
+    print(f"wrote {out / 'theta.json'}, runs.csv, evaluation.json, traces.png, stationary.npz")
     return 0
 
 
