@@ -295,6 +295,41 @@ def render_moth(data: dict) -> str:
 
 
 # ------------------------------------------------------------------------------ refined
+#: The actor-critic of every result made before the variant and the protocol were recorded
+#: (``mothfit.refine`` and ``mothfit.forests`` then ran only today's natural variant, and chose
+#: as the paper protocol does; docs/refine.md).
+AC_DEFAULT = {"variant": "natural", "protocol": "paper"}
+_VARIANT_TEXT = {"natural": "the natural variant (`--variant natural`, the default; its critic takes the current "
+                            "trace and climbs; `docs/refine.md`)",
+                 "published": "the published variant (`--variant published`, the step-4 script's timing: a random "
+                              "search; `docs/refine.md`)"}
+_A0_TEXT = {"exact": "the moth policy's exact value", "damped": "the moth policy's damped value", "zero": "0"}
+
+
+def ac_label(variant: str | None = None, protocol: str | None = None) -> str:
+    """``"natural variant, paper protocol"``: the actor-critic that made a result (defaults:
+    :data:`AC_DEFAULT`, for results made before the two were recorded)."""
+    return f"{variant or AC_DEFAULT['variant']} variant, {protocol or AC_DEFAULT['protocol']} protocol"
+
+
+def refined_label(refined: dict) -> str:
+    """What made a refined policy, from the ``refined`` entry of a figure's json (``solver``,
+    ``variant``, ``protocol``; the actor-critic of :data:`AC_DEFAULT` when not recorded)."""
+    solver = refined.get("solver", "lstd-actor-critic")
+    if solver == "exact-gradient":
+        return "the exact optimizer, `--method exact`"
+    if solver != "lstd-actor-critic":
+        return f"solver `{solver}`"
+    return "actor-critic, " + ac_label(refined.get("variant"), refined.get("protocol"))
+
+
+def _protocol_name(p) -> str:
+    """The protocol's name from a summary (a dict with ``name``, a name, or None: the default)."""
+    if isinstance(p, dict):
+        return p.get("name") or AC_DEFAULT["protocol"]
+    return p or AC_DEFAULT["protocol"]
+
+
 def render_refined(ev: dict) -> str:
     """Table 1's refined column, the rewards (exact and damped) and the top runs."""
     names, m, r, c = ev["features"], ev["moth"], ev["refined"], ev["command"]
@@ -309,11 +344,16 @@ def render_refined(ev: dict) -> str:
           ["increase", f'"more than 60%" ({gain_p:+.1%})', f"{r['exact'] / m['exact'] - 1:+.1%}",
            f"{r['damped'] / m['damped'] - 1:+.1%}"]]
     top = ev["top_runs"]
-    t_rows = [[str(t["run"]), _f(t["estimate"]), _f(t["exact"]), "yes" if t["exact"] > m["exact"] else "no"]
-              for t in top]
+    ac = ev["actor_critic"]
+    variant = ac.get("variant") or AC_DEFAULT["variant"]
+    protocol = _protocol_name(ev.get("protocol"))
+    a0 = ac.get("a0") or ("exact" if variant == "natural" else "zero")
+    evaluated = [t for t in top if t.get("exact") is not None and np.isfinite(t["exact"])]
+    t_rows = [[str(t["run"]), _f(t["estimate"])] + ([_f(t["exact"]), "yes" if t["exact"] > m["exact"] else "no"]
+                                                   if t in evaluated else ["-", "-"]) for t in top]
     rw_, fo = ev["reward"], ev["forest"]
-    beat = sum(t["exact"] > m["exact"] for t in top)
-    zero = sum(t["exact"] < 1e-3 for t in top)
+    beat = sum(t["exact"] > m["exact"] for t in evaluated)
+    zero = sum(t["exact"] < 1e-3 for t in evaluated)
     sh_m, sh_r = np.asarray(m["percentages"]), np.asarray(r["percentages"])
     order = np.argsort(-sh_r)[:2]
     porder = np.argsort(-np.asarray(PAPER["refined_share"]))[:2]
@@ -323,22 +363,32 @@ def render_refined(ev: dict) -> str:
     paper_top = _join([f"{PAPER['features'][j]} {_pct(PAPER['refined_share'][j])}" for j in porder])
     kept_moth = ev.get("kept") == "moth"
     best = (f"run {r['run']} (final estimate {_f(r['estimate'])}), the best by exact reward of the top "
-            f"{c['top']} runs by final estimate")
+            f"{c['top']} runs by final estimate" if protocol == "paper" else
+            f"run {r['run']} (final estimate {_f(r['estimate'])}), the largest final estimate of the {c['runs']} "
+            "runs, no evaluation in the choice")
     kept = (f"the moth policy itself: no run reached its exact reward (the best run, {best}, is the "
             "column 'ours refined')" if kept_moth else best)
     nd = ev.get("n_diverged")
     diverged = ("" if nd is None else
                 f" Runs that diverged (non-finite theta; excluded): {nd} of {c['runs']}.")
+    opts = "".join(f" --{k} {c[k]}" for k in ("variant", "protocol", "a0") if c.get(k))
     out = [
         f"Written by `analysis/refine_experimental.py` from `figures/refine_experimental.json` (its "
         f"summary of `python -m mothfit.refine --theta {c['theta']} --runs {c['runs']} --steps "
-        f"{c['steps']} --top {c['top']} --seed {c['seed']} --out {c['out']}`). Moth "
+        f"{c['steps']} --top {c['top']} --seed {c['seed']}{opts} --out {c['out']}`). Moth "
         f"theta: `{c['theta']}`. Data: the forest of {fo['n_trees']} trees, grid {fo['n_x']} x "
         f"{fo['n_y']}, fog {fo['fog']}, reward alpha = {rw_['alpha']:g}, beta = {rw_['beta']:g}, "
-        f"P = {rw_['peak']:g}, f(0) = {rw_['f0']:g}. Actor rule: `{ev['actor_critic']['actor']}` "
-        "(the code's: theta += eta Gamma ||psi||^2 r), critic r = -A^{-1} b.",
+        f"P = {rw_['peak']:g}, f(0) = {rw_['f0']:g}. Actor-critic: {_VARIANT_TEXT.get(variant, variant)}"
+        + ("" if "variant" in ac else ", made before the variants had names, when it was the only one")
+        + f"; its estimate starts at {_A0_TEXT.get(a0, a0)} (`--a0 {a0}`); actor rule `{ac['actor']}`"
+        + (" (the code's: theta += eta Gamma ||psi||^2 r)" if ac["actor"] == "code" else "")
+        + ", critic r = -A^{-1} b; protocol "
+        + (f"`paper` (the top {c['top']} of {c['runs']} runs by final estimate evaluated exactly, the best kept)."
+           if protocol == "paper" else f"`{protocol}` (the largest final estimate of {c['runs']} runs kept, no "
+                                       "evaluation in the choice)."),
         "",
-        _table(["feature", "paper moth", "ours moth (share)", "paper refined (share)", "ours refined (share)"], rows),
+        _table(["feature", "paper moth", "ours moth (share)", "paper refined (share)",
+                f"ours refined, {variant} variant (share)"], rows),
         "",
         _table(["expected average reward (Eq. 3 on the reduced chain, Eq. 11)", "paper",
                 "ours, exact stationary", "ours, published damped iteration"], rw),
@@ -363,8 +413,9 @@ def render_refined(ev: dict) -> str:
         f"from the paper's a_0 = {PAPER['a0']} (and {m['damped'] / PAPER['reward_moth'] - 1:+.1%} from its "
         f"Table 1 reward {PAPER['reward_moth']}); its exact value {_f(m['exact'])} is "
         f"{m['exact'] / m['damped'] - 1:+.1%} from the damped one.",
-        f"* {beat} of the top {len(top)} runs beat the moth policy exactly; {zero} collapsed to a "
-        "reward below 0.001.",
+        (f"* {beat} of the top {len(top)} runs beat the moth policy exactly; {zero} collapsed to a "
+         "reward below 0.001." if evaluated else
+         f"* The kept run {'beats' if r['exact'] > m['exact'] else 'falls short of'} the moth policy exactly."),
         f"* The refined policy's two largest shares: {ours_top} (paper: {paper_top})."
         + (f" History's share falls from {_pct(sh_m[h])} to {_pct(sh_r[h])} (paper: from "
            f"{_pct(PAPER['moth_share'][h])} to {_pct(PAPER['refined_share'][h])})." if h is not None else "")
@@ -400,7 +451,8 @@ def render_fig6(d: dict) -> str:
                      _pct(s["mass_in_forest_box"]), f"{s['max_over_uniform']:,.1f}"])
     return "\n".join([
         "Written by `analysis/fig_stationary.py` from `figures/fig6_stationary.json` (its summary of "
-        "`out/real/refine/stationary.npz`).",
+        f"`{d.get('refine_out', 'out/real/refine')}/stationary.npz`). The refined policy: "
+        f"{refined_label(d.get('refined_by') or {})} (section refined).",
         "",
         _table(["", "exact R", "mass in the top 100 cells", "cells above 1e-6",
                 f"mass in the trees' bounding box ({_pct(d['box_share_cells'])} of the cells)",
@@ -520,7 +572,7 @@ def _fig8_head(run: dict, which: str) -> str:
     s = (f"Written by `analysis/fig_artificial_forests.py{' --layout code' if run['layout'] == 'code' else ''}` "
          f"({run['seconds']:.0f} s) to `figures/{which}.csv` and `.json`, from the moth theta "
          f"(`{run['moth']['path']}`) and the policy refined in the experimental forest "
-         f"(`{run['refined']['path']}`). Fog {run['fog']}, reward alpha = {run['reward']['alpha']:g}, "
+         f"(`{run['refined']['path']}`; {refined_label(run['refined'])}). Fog {run['fog']}, reward alpha = {run['reward']['alpha']:g}, "
          f"beta = {run['reward']['beta']:g}. R is the exact expected average reward of the reduced "
          f"chain (Eq. 11), {var} = {run['n'][0]}-{run['n'][1]}. ")
     if opt:
@@ -528,9 +580,12 @@ def _fig8_head(run: dict, which: str) -> str:
               f"{opt['bound']:g}, projected-gradient tolerance {opt['pgtol']:g}, at most {opt['max_iter']} "
               f"iterations, started from the moth theta and from the refined one, the better end point "
               f"({where('optimize_n')}). ")
-    s += (f"R_best AC search: the published code's search, {run['runs']} actor-critic runs of {run['steps']} steps "
-          f"from the moth policy, the top {run['top']} by final estimate evaluated exactly (the start policy a "
-          f"candidate too), repeated with {run.get('seeds', 1)} root seeds per forest (seed {run['seed']} + {var} + "
+    protocol = _protocol_name(run.get("protocol"))
+    choice = (f"the top {run['top']} by final estimate evaluated exactly (the start policy a candidate too)"
+              if protocol == "paper" else "the largest final estimate kept, no evaluation in the choice, its exact "
+                                          "reward reported")
+    s += (f"R_best AC search ({ac_label(run.get('variant'), protocol)}): {run['runs']} actor-critic runs of "
+          f"{run['steps']} steps from the moth policy, {choice}, repeated with {run.get('seeds', 1)} root seeds per forest (seed {run['seed']} + {var} + "
           f"1000 j) ({where('study_n')}): their mean, least and largest. ")
     if sim:
         s += (f"Simulated: the full MDP by {sim['agents']} independent agents starting uniformly over the block, "
@@ -758,8 +813,9 @@ def render_fig9(data: dict) -> str:
     out = [
         f"Written by `analysis/fig_artificial_forests.py` ({run['seconds']:.0f} s) to "
         f"`figures/fig9_reward_parameters.csv` and `.json`: the {run['layout']} layout's n = {run['n']} "
-        f"forest ({run['block_m']} m block), exact rewards, alpha varied with beta = 1 and beta "
-        "varied with alpha = 1"
+        f"forest ({run['block_m']} m block), exact rewards of the moth policy and of the policy refined in "
+        f"the experimental forest (R_AC: `{run['refined']['path']}`; {refined_label(run['refined'])}), alpha "
+        "varied with beta = 1 and beta varied with alpha = 1"
         + (f"; simulated in the full MDP as in Fig 8 ({sim['agents']} agents starting uniformly, "
            f"{sim['steps']:,} steps after a burn-in of {sim['burn_in']:,}, the same seeds for every reward, "
            "mean ± 95% interval)." if simulated and sim else "."),
@@ -887,7 +943,8 @@ def render_study(d: dict) -> str:
         f"* Simulated over exact lies between {min(p['simulated'] / p['exact'] for p in pols):.3f} and "
         f"{max(p['simulated'] / p['exact'] for p in pols):.3f}: "
         + _join([f"{p['label']} {p['simulated'] / p['exact']:.3f}" for p in pols]) + ".",
-        f"* The {ref}: J = {_f(ex['exact'])} (Eq. 11); the best actor-critic run (run {d['ac']['best_run']}, "
+        f"* The {ref}: J = {_f(ex['exact'])} (Eq. 11); the best actor-critic run "
+        f"({ac_label(d['ac'].get('variant'), _protocol_name(d['ac'].get('protocol')))}; run {d['ac']['best_run']}, "
         f"the best by exact reward of the top {d['ac']['top']} of {d['ac']['runs']} runs): J = {_f(ac['exact'])}, "
         f"{_pct(ac_share)} of the {ref}'s ({_f(abs(ex['exact'] - ac['exact']))} {'below' if ac_share < 1 else 'above'} "
         f"it); {top_beat} of those top runs reach it. In the MDP the {ref} scores {_f(ex['simulated'])} +- "

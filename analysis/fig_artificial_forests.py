@@ -5,9 +5,13 @@ R_AC the policy refined in the experimental forest; exact (Eq. 11) and simulated
 MDP (``mothfit.simulate``, agents starting uniformly, 95 % intervals).  Fig 8(b): R_moth /
 R_best, R_best the forest's best policy two ways: the exact optimizer (``mothfit.optimize``,
 L-BFGS-B on the exact J from the moth theta and from the refined theta, the better end point)
-and the published code's actor-critic search (400 runs of 5000 steps from the moth policy,
-the top 10 by final estimate evaluated exactly) repeated over ``--seeds`` root seeds (mean
-and min/max).  Fig 9: the 16 x 12 m forest (n = 4) with the reward's alpha varied (beta = 1)
+and the actor-critic search (400 runs of 5000 steps from the moth policy, the published
+artificial-forest script's numbers, the top 10 by final estimate evaluated exactly) repeated
+over ``--seeds`` root seeds (mean and min/max). The search's algorithm is ``--variant``
+(``natural``, the default, or ``published``; ``mothfit.actor_critic``) and its choice
+``--protocol`` (``paper``, the default: the top runs evaluated exactly, the start policy a
+candidate too; ``code``: the largest final estimate kept, no evaluation in the choice, with
+``--runs`` / ``--top`` then defaulting to the code protocol's 20 / 1).  Fig 9: the 16 x 12 m forest (n = 4) with the reward's alpha varied (beta = 1)
 and beta varied (alpha = 1), exact and simulated.  The computation is
 ``mothfit.forest_study.study_forest``; this script drives it and draws.
 
@@ -19,7 +23,8 @@ Usage::
 
     python analysis/fig_artificial_forests.py --moth out/real/theta.json \
         --refined out/real/refine/theta.json [--n 2:20] [--study-n 2:20] [--optimize-n 2:20|none]
-        [--seeds 3] [--runs 400] [--steps 5000] [--top 10] [--simulate 256:40000|none]
+        [--seeds 3] [--runs 400] [--steps 5000] [--top 10] [--variant natural|published]
+        [--protocol paper|code] [--simulate 256:40000|none]
         [--burn-in 20000] [--pgtol 1e-6] [--max-iter 300] [--layout paper|code] [--figs 8,9]
         [--seed 0] [--data DIR]
 
@@ -29,7 +34,9 @@ The committed files come from ``--study-n 2:8 --optimize-n 2:6`` (paper layout) 
 Writes ``docs/figures/fig8_artificial_forests.{png,csv,json}`` (``_code`` suffix with
 ``--layout code``) and ``docs/figures/fig9_reward_parameters.{png,csv,json}`` (always the
 paper's layout, n = 4): the csv holds one row per forest, the json the run's settings, the
-two policies' weights and the time taken. Then the sections ``fig8`` / ``fig8_code`` and
+two policies' weights (with the variant and protocol that refined the second, from its
+theta.json; ``natural`` / ``paper`` for refinements made before those were recorded), the
+search's variant and protocol and the time taken. Then the sections ``fig8`` / ``fig8_code`` and
 ``fig9`` of docs/reproduction.md, rendered from those files by ``analysis/_reprodoc.py``.
 ``R_mean_cells`` is the mean one-step reward over the forest's cells. ``--data`` (the samples
 giving the previous-action weights of Eq. 11) defaults to the published data beside the
@@ -58,7 +65,9 @@ from mothfit.features import Standardization
 from mothfit.forest_study import STUDY_SIMULATION, ratio_ci95, simulation_seed, study_forest, study_policies
 from mothfit.forests import artificial_forest, forest_features
 from mothfit.grid import FOG_SIM
+from mothfit.actor_critic import VARIANTS
 from mothfit.optimize import OptimizeConfig
+from mothfit.protocols import PROTOCOLS, Protocol
 from mothfit.reward import RewardConfig, reward_map
 from mothfit.simulate import parse_budget
 from mothfit.theta import load_theta
@@ -67,6 +76,9 @@ ROOT = Path(__file__).resolve().parent.parent
 ALPHAS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 BETAS = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
 DEFAULT_BUDGET = f"{STUDY_SIMULATION.agents}:{STUDY_SIMULATION.steps}"
+#: The searches' runs and top under the paper protocol: the artificial-forest script's 400 runs
+#: (``reference-conventions.md`` section 8), the top 10 evaluated.
+SEARCH = Protocol("paper", 400, 10, True, "400 runs; the top 10 evaluated; the best kept")
 
 
 def _log(msg: str) -> None:
@@ -89,9 +101,15 @@ def main(argv=None) -> int:
     ap.add_argument("--optimize-n", default=None,
                     help="sub-range of --study-n with the exact optimizer (default all; 'none' for none)")
     ap.add_argument("--seeds", type=int, default=3, help="root seeds of the actor-critic search per forest")
-    ap.add_argument("--runs", type=int, default=400)
+    ap.add_argument("--runs", type=int, default=None, help="runs of a search (default 400; 20 with --protocol code)")
     ap.add_argument("--steps", type=int, default=5000)
-    ap.add_argument("--top", type=int, default=10)
+    ap.add_argument("--top", type=int, default=None,
+                    help="final estimates a search chooses from (default 10; 1 with --protocol code)")
+    ap.add_argument("--variant", choices=VARIANTS, default="natural",
+                    help="the searches' actor-critic: natural (default) or published (mothfit.actor_critic)")
+    ap.add_argument("--protocol", choices=tuple(PROTOCOLS), default="paper",
+                    help="the searches' choice: paper (default; the top runs evaluated exactly) or code "
+                         "(the largest final estimate, no evaluation)")
     ap.add_argument("--pgtol", type=float, default=1e-6, help="the exact optimizer's projected-gradient tolerance")
     ap.add_argument("--max-iter", type=int, default=300, help="the exact optimizer's iterations per start")
     ap.add_argument("--simulate", default=DEFAULT_BUDGET, help="AGENTS:STEPS of the full-MDP simulation, or none")
@@ -105,12 +123,16 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default=str(real_data_dir()), help="the published data (default: beside the checkout)")
     ap.add_argument("--doc", default=str(_reprodoc.DOC), help="the document whose sections are written")
     args = ap.parse_args(argv)
+    search_defaults = SEARCH if args.protocol == "paper" else PROTOCOLS["code"]
+    args.runs = search_defaults.runs if args.runs is None else args.runs
+    args.top = search_defaults.top if args.top is None else args.top
     ns = _range(args.n)
     args.study = ns if args.study_n is None else [n for n in _range(args.study_n) if n in ns]
     args.opt = args.study if args.optimize_n is None else [n for n in _range(args.optimize_n) if n in args.study]
     args.sim = None if args.simulate == "none" else parse_budget(args.simulate, burn_in=args.burn_in, start="uniform")
     args.optimizer = OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol)
     moth, refined = load_theta(args.moth), load_theta(args.refined)
+    args.refined_by = refined_by(refined)
     if tuple(moth.features) != tuple(refined.features):
         raise SystemExit(f"{args.refined}: features {refined.features} differ from {args.moth}")
     std = Standardization.from_dict(moth.standardization)
@@ -156,7 +178,8 @@ def _fig8(args, ns, moth, thetas, std, weights, out: Path) -> None:
         if study:
             st = study_forest(af, thetas, moth.features, std, weights, search=(args.runs, args.steps, args.top),
                               n_seeds=args.seeds, optimize=args.optimizer if n in args.opt else None,
-                              simulation=args.sim, seed=args.seed, log=_log)
+                              simulation=args.sim, seed=args.seed, log=_log, variant=args.variant,
+                              protocol=args.protocol)
         else:  # exact and damped rewards of the two policies only: Eq. (11) needs 8 headings
             t1 = time.perf_counter()
             pf, R = forest_features(af, moth.features, std, headings=eval_headings())
@@ -180,6 +203,7 @@ def _fig8(args, ns, moth, thetas, std, weights, out: Path) -> None:
     write_json({**_run_info(args, moth, thetas), "layout": args.layout, "n": [int(f8["n"].min()), int(f8["n"].max())],
                 "study_n": _bounds(args.study), "optimize_n": _bounds(args.opt),
                 "runs": args.runs, "steps": args.steps, "top": args.top, "seeds": args.seeds, "seed": args.seed,
+                "variant": args.variant, "protocol": args.protocol,
                 "search_seeds": "seed + n + 1000 j, j = 0.." + str(args.seeds - 1),
                 "optimizer": {**args.optimizer.to_dict(), "starts": list(thetas)}, "simulation": sim,
                 "tree_radius": artificial_forest(2, layout=args.layout).tree[2],
@@ -243,7 +267,19 @@ def _run_info(args, moth, thetas) -> dict:
     return {"features": list(moth.features), "fog": FOG_SIM, "reward": {"alpha": RewardConfig().alpha,
                                                                          "beta": RewardConfig().beta},
             "moth": {"path": _reprodoc.rel(args.moth), "theta": [float(v) for v in thetas["moth"]]},
-            "refined": {"path": _reprodoc.rel(args.refined), "theta": [float(v) for v in thetas["AC"]]}}
+            "refined": {"path": _reprodoc.rel(args.refined), "theta": [float(v) for v in thetas["AC"]],
+                        **args.refined_by}}
+
+
+def refined_by(tf) -> dict:
+    """What refined a theta.json: its solver, and for the actor-critic its variant and protocol
+    (``natural`` / ``paper``, the only ones, for refinements made before they were recorded)."""
+    prov = (tf.certificates or {}).get("refinement") or {}
+    out = {"solver": tf.solver}
+    if tf.solver == "lstd-actor-critic":
+        out["variant"] = prov.get("variant") or (prov.get("actor_critic") or {}).get("variant") or "natural"
+        out["protocol"] = (prov.get("protocol") or {}).get("name", "paper")
+    return out
 
 
 def _fig9(args, moth, thetas, std, weights, out: Path) -> None:

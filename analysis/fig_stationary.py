@@ -5,7 +5,7 @@ Usage: ``python analysis/fig_stationary.py [--refine-out out/real/refine] [--dat
 ``python -m mothfit.refine`` and draws (a) the moth policy and (b) the refined policy on a log
 colour scale with the trees as black circles (axes in metres, centred on the grid). Writes
 ``fig6_stationary.png``, the summary ``fig6_stationary.json`` (how concentrated each
-distribution is) and from it the section ``fig6`` of docs/reproduction.md
+distribution is, and what refined the policy: solver, actor-critic variant and protocol) and from it the section ``fig6`` of docs/reproduction.md
 (``analysis/_reprodoc.py``).  ``--data`` (the forest drawn) defaults to the published data
 beside the checkout (``mothfit.data.real_data_dir()``, ``$MOTHFIT_REAL_DATA`` when set) and
 must be the data set the refinement ran on.
@@ -40,6 +40,17 @@ def concentration(pi: np.ndarray, grid, forest) -> dict:
             "max_over_uniform": float(pi.max() * pi.size), "total": float(pi.sum())}
 
 
+def refined_by(ev: dict) -> dict:
+    """What made the refined policy of an evaluation.json: ``{"solver": "exact-gradient"}`` for
+    ``--method exact``, else the actor-critic's variant and protocol (natural / paper, the only
+    ones, for refinements made before they were recorded)."""
+    if ev.get("method") == "exact":
+        return {"solver": "exact-gradient"}
+    ac = ev.get("actor_critic") or {}
+    return {"solver": "lstd-actor-critic", "variant": ev.get("variant") or ac.get("variant") or "natural",
+            "protocol": (ev.get("protocol") or {}).get("name", "paper")}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--refine-out", default=str(ROOT / "out" / "real" / "refine"))
@@ -60,7 +71,7 @@ def main(argv=None) -> int:
                                    suptitle="Fig 6: stationary distribution of the reduced chain (Eq. 11); trees in black")
     out = Path(args.out)
     plotting.save(fig, out / "fig6_stationary.png")
-    summary = {"n_cells": int(ds.grid.n_cells), "refine_out": _reprodoc.rel(src)}
+    summary = {"n_cells": int(ds.grid.n_cells), "refine_out": _reprodoc.rel(src), "refined_by": refined_by(ev)}
     for key in ("moth", "refined"):
         c = concentration(st[f"pi_{key}"], ds.grid, ds.forest)
         summary["box_share_cells"] = c.pop("box_share_cells")

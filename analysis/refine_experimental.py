@@ -1,7 +1,10 @@
 """Refine the moth policy in the experimental forest and fill in Table 1 / Figs 5-6.
 
 Usage: ``python analysis/refine_experimental.py [--data DIR] [--theta out/real/theta.json]
-[--runs 1000] [--steps 100000] [--top 10] [--seed 0] [--out out/real/refine] [--reuse]``.
+[--runs 1000] [--steps 100000] [--top 10] [--seed 0] [--variant natural|published]
+[--protocol paper|code] [--a0 zero|damped|exact] [--out out/real/refine] [--reuse]``
+(``--variant``, ``--protocol``, ``--a0`` are passed to the refine command when given; its
+defaults, natural / paper / the variant's, otherwise).
 
 1. The moth theta: ``--theta`` if given; else ``out/real/theta.json`` from
    ``python -m mothfit.path --lambdas --data DIR --bootstrap 200 --out out/real`` (run here
@@ -37,7 +40,8 @@ PAPER = _reprodoc.PAPER
 #: Keys of evaluation.json this summary reads; other scalar keys are passed on as "extra".
 _KNOWN = {"moth", "refined", "improvement_exact", "features", "top_runs", "stationary_method",
           "damped_method", "headings", "forest", "reward", "actor_critic", "runs", "seed",
-          "seconds", "mothfit_version", "kept", "kept_theta", "n_diverged", "diverged_runs", "note"}
+          "seconds", "mothfit_version", "kept", "kept_theta", "n_diverged", "diverged_runs", "note",
+          "variant", "a0", "a0_value", "protocol"}
 
 
 def _table1_theta(data: Path, path: Path) -> Path:
@@ -64,8 +68,12 @@ def _same_run(out: Path, theta: Path, args) -> bool:
         src = json.loads(theta.read_text())["theta"]
     except (OSError, KeyError, ValueError):
         return False
-    return (ev.get("runs") == args.runs and ev.get("seed") == args.seed
-            and ev["actor_critic"].get("steps") == args.steps and prov.get("top") == args.top
+    ac = ev["actor_critic"]
+    variant = ac.get("variant", "natural")
+    same_ac = (variant == (args.variant or "natural") and (ev.get("protocol") or {}).get("name", "paper")
+               == (args.protocol or "paper") and (args.a0 is None or ac.get("a0") == args.a0))
+    return (same_ac and ev.get("runs") == args.runs and ev.get("seed") == args.seed
+            and ac.get("steps") == args.steps and prov.get("top") == args.top
             and np.allclose(prov.get("source_theta_values", []), src, rtol=0, atol=0))
 
 
@@ -104,7 +112,9 @@ def summarize(ev: dict, command: dict, out: Path | None = None) -> dict:
         "forest": {"n_trees": ev["forest"]["n_trees"], "n_x": g["n_x"], "n_y": g["n_y"], "fog": ev["forest"]["fog"],
                    "fingerprint": ev["forest"]["fingerprint"]},
         "reward": {k: ev["reward"][k] for k in ("alpha", "beta", "peak", "f0", "gamma")},
-        "actor_critic": {"actor": ev["actor_critic"]["actor"], "steps": ev["actor_critic"]["steps"]},
+        "actor_critic": {k: ev["actor_critic"][k] for k in ("actor", "steps", "variant", "a0")
+                         if k in ev["actor_critic"]},  # variant, a0: recorded since they have names
+        **({"protocol": ev["protocol"]} if "protocol" in ev else {}),
         "seconds": {k: ev["seconds"][k] for k in ("table", "runs", "per_run_mean")},
         "extra": {k: v for k, v in ev.items() if k not in _KNOWN and isinstance(v, (int, float, str, bool))},
     }
@@ -118,6 +128,9 @@ def main(argv=None) -> int:
     ap.add_argument("--top", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--theta", default=None)
+    ap.add_argument("--variant", choices=("natural", "published"), default=None)
+    ap.add_argument("--protocol", choices=("paper", "code"), default=None)
+    ap.add_argument("--a0", choices=("zero", "damped", "exact"), default=None)
     ap.add_argument("--table1", action="store_true", help="start from the paper's Table 1 moth weights")
     ap.add_argument("--out", default=str(ROOT / "out" / "real" / "refine"))
     ap.add_argument("--reuse", action="store_true",
@@ -135,17 +148,19 @@ def main(argv=None) -> int:
         if not theta.exists():
             subprocess.run([py, "-m", "mothfit.path", "--lambdas", "--data", str(data), "--bootstrap", "200",
                             "--out", str(ROOT / "out" / "real")], check=True, cwd=ROOT)
+    ac = {k: getattr(args, k) for k in ("variant", "protocol", "a0") if getattr(args, k) is not None}
+    ac_opts = [a for k, v in ac.items() for a in (f"--{k}", v)]
     if args.reuse and _same_run(out, theta, args):
         print(f"reusing the refinement in {out}", file=sys.stderr)
     else:
         subprocess.run([py, "-m", "mothfit.refine", "--theta", str(theta), "--runs", str(args.runs),
                         "--steps", str(args.steps), "--top", str(args.top), "--seed", str(args.seed),
-                        "--out", str(out)], check=True, cwd=ROOT)
+                        *ac_opts, "--out", str(out)], check=True, cwd=ROOT)
     subprocess.run([py, str(ROOT / "analysis" / "fig_stationary.py"), "--refine-out", str(out),
                     "--out", args.figdir, "--doc", args.doc], check=True, cwd=ROOT)
     ev = json.loads((out / "evaluation.json").read_text())
     command = {"theta": _reprodoc.rel(theta), "runs": args.runs, "steps": args.steps, "top": args.top,
-               "seed": args.seed, "out": _reprodoc.rel(out)}
+               "seed": args.seed, **ac, "out": _reprodoc.rel(out)}
     figdir = Path(args.figdir)
     write_json(summarize(ev, command, out), figdir / "refine_experimental.json")
     _reprodoc.write("refined", figdir, Path(args.doc))

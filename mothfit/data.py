@@ -49,7 +49,7 @@ import scipy.io
 
 from . import cache
 from ._io import InputError
-from .grid import Grid
+from .grid import Grid, GridSpec
 from .tables import (ROW_COLUMNS, TABLE_FORMATS, content_fingerprint, read_tables, table_files,
                      tables_fingerprint, write_tables)
 
@@ -352,13 +352,17 @@ def load_raw(data_dir: str | Path) -> RawData:
 @lru_cache(maxsize=4)
 def _loaded(data_dir: str, key: tuple) -> tuple[RawData, "Dataset"]:
     raw = _read_raw(Path(data_dir), key[0])
-    allrows = raw.rows
-    grid = Grid.from_points([allrows["x"].to_numpy(), raw.forest["x"].to_numpy()],
-                            [allrows["y"].to_numpy(), raw.forest["y"].to_numpy()])
+    allrows, grid = raw.rows, _grid_of(raw, GridSpec())
     keep = ~allrows[list(_NAN_COLUMNS)].isna().any(axis=1).to_numpy()
     rows = allrows.loc[keep].reset_index(drop=True)
     ds = Dataset(rows, raw.forest, grid, int(len(allrows)), int((~keep).sum()), data_dir, raw.fingerprint)
     return raw, ds
+
+
+def _grid_of(raw: RawData, spec: GridSpec):
+    """The grid of a folder: over every position (NaN rows included) and tree, or ``spec``'s extent."""
+    x, y = raw.rows["x"].to_numpy(), raw.rows["y"].to_numpy()
+    return spec.build([x, raw.forest["x"].to_numpy()], [y, raw.forest["y"].to_numpy()], inside=(x, y))
 
 
 def convert(data_dir: str | Path, out: str | Path, fmt: str = "csv") -> tuple[RawData, list[Path]]:
@@ -401,7 +405,7 @@ class Dataset:
     forest : DataFrame
         Trees, columns ``x``, ``y``, ``r``.
     grid : Grid
-        The state-space grid over all trajectory positions (NaN rows included) and trees.
+        Over all trajectory positions (NaN rows included) and trees, or ``load_dataset``'s.
     n_raw : int
         Rows read before dropping.
     n_dropped : int
@@ -423,17 +427,17 @@ class Dataset:
         return int(self.rows["trial"].max()) + 1 if len(self.rows) else 0
 
 
-def load_dataset(data_dir: str | Path) -> Dataset:
+def load_dataset(data_dir: str | Path, grid: GridSpec | None = None) -> Dataset:
     """Read a data folder (``.mat`` files or tables) into a :class:`Dataset`.
 
-    Reading is memoized per folder and its files' modification times and sizes, so repeated
-    calls in one process are free, and kept across processes in the on-disk cache
-    (:mod:`mothfit.cache`, keyed by the files' content); the frames returned are copies.
+    ``grid``: cell size and extent (:class:`mothfit.grid.GridSpec`; default 0.23 m cells over
+    the data). Memoized per folder and its files' modification times and sizes, and kept
+    across processes in the on-disk cache (:mod:`mothfit.cache`); the frames are copies.
     """
     root = Path(data_dir).resolve()
-    ds = _loaded(str(root), _stat_key(root))[1]
-    return Dataset(ds.rows.copy(), ds.forest.copy(), ds.grid, ds.n_raw, ds.n_dropped,
-                   ds.data_dir, ds.fingerprint)
+    raw, ds = _loaded(str(root), _stat_key(root))
+    g = ds.grid if grid is None or grid.is_default else _grid_of(raw, grid)
+    return Dataset(ds.rows.copy(), ds.forest.copy(), g, ds.n_raw, ds.n_dropped, ds.data_dir, ds.fingerprint)
 
 
 if __name__ == "__main__":  # python -m mothfit.data: the command line lives in mothfit.cli.data

@@ -21,7 +21,7 @@ import pandas as pd
 from ._io import InputError
 from .data import DEFAULT_DATA_DIR, load_dataset
 from .features import Standardization, check_names, sample_features
-from .grid import Grid
+from .grid import Grid, GridSpec
 from .samples import SampleConfig, samples_from_dataset
 
 __all__ = ["Design", "load_design"]
@@ -89,6 +89,7 @@ def load_design(
     cross_trials: bool = True,
     *,
     standardization: Standardization | None = None,
+    grid: GridSpec | None = None,
 ) -> Design:
     """Build the design matrix of a data folder.
 
@@ -104,6 +105,9 @@ def load_design(
         Chain samples across trial boundaries as the published code does (section 3).
     standardization : Standardization, optional
         Apply this stored standardization instead of fitting one (it must cover the names).
+    grid : GridSpec, optional
+        Cell size and extent of the grid (default: the published 0.23 m cells over the data,
+        :func:`mothfit.data.load_dataset`).
 
     Returns
     -------
@@ -119,7 +123,6 @@ def load_design(
     """
     names = check_names(features)
     if data_dir is None:
-
         data_dir = DEFAULT_DATA_DIR
     data_dir = Path(data_dir).resolve()
     if not data_dir.is_dir():
@@ -128,7 +131,8 @@ def load_design(
     files = [p for pattern in ("*.mat", "trajectories.*", "obstacles.*", "source.json")
              for p in data_dir.glob(pattern)]
     key = tuple(sorted((p.name, p.stat().st_mtime_ns, p.stat().st_size) for p in files))
-    return _load_design_cached(str(data_dir), key, names, bool(cross_trials), standardization)
+    spec = None if grid is None or grid.is_default else grid
+    return _load_design_cached(str(data_dir), key, names, bool(cross_trials), standardization, spec)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -138,8 +142,8 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 
 @lru_cache(maxsize=8)
-def _cached(data_dir: str, key: tuple, names: tuple, cross_trials: bool) -> tuple:
-    ds = load_dataset(data_dir)
+def _cached(data_dir: str, key: tuple, names: tuple, cross_trials: bool, grid: GridSpec | None) -> tuple:
+    ds = load_dataset(data_dir, grid)
     samples = samples_from_dataset(ds, SampleConfig(cross_trials=cross_trials))
     n_total = len(samples)
     used = samples.loc[samples["prev_action"] >= 0].copy()
@@ -151,8 +155,8 @@ def _cached(data_dir: str, key: tuple, names: tuple, cross_trials: bool) -> tupl
     return ds, used, raw, n_total
 
 
-def _load_design_cached(data_dir, key, names, cross_trials, standardization):
-    ds, used, raw, n_total = _cached(data_dir, key, names, cross_trials)
+def _load_design_cached(data_dir, key, names, cross_trials, standardization, grid=None):
+    ds, used, raw, n_total = _cached(data_dir, key, names, cross_trials, grid)
     if standardization is None:
         std = Standardization.fit(raw, names)
     else:

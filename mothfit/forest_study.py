@@ -5,8 +5,9 @@ forest in one periodic artificial forest (``mothfit.forests``) four ways:
 
 * **exact**: the expected average reward of the reduced chain (Eq. 11) and the published
   damped iteration from the uniform distribution (``mothfit.evaluate``);
-* **AC search**: the published code's search for the forest's best policy, ``R_best`` of
-  Fig. 8b (runs from the moth theta, the top runs by final estimate evaluated exactly,
+* **AC search**: the actor-critic search for the forest's best policy, ``R_best`` of
+  Fig. 8b (runs from the moth theta in a variant, ``"natural"`` by default, and one chosen by
+  a protocol, by default ``"paper"``: the top runs by final estimate evaluated exactly;
   :func:`mothfit.forests.search_best`), repeated with several root seeds, so that its spread
   over seeds measures how noisy a search it is;
 * **exact optimum**: L-BFGS-B on the exact J with its exact gradient (``mothfit.optimize``),
@@ -125,7 +126,8 @@ class ForestStudy:
 def study_policies(pf, reward: np.ndarray, thetas: dict, weights, *, search: tuple[int, int, int] | None = None,
                    seeds=(), optimize: OptimizeConfig | None = None, simulation: SimulationConfig | None = None,
                    sim_seeds=(), simulate_best: bool = True, n_jobs: int = -1, label: str = "",
-                   log: Callable[[str], None] | None = None) -> ForestStudy:
+                   log: Callable[[str], None] | None = None, variant: str = "natural",
+                   protocol: str = "paper") -> ForestStudy:
     """:class:`ForestStudy` of named policies on compiled features ``pf`` and reward map ``reward``.
 
     Parameters
@@ -145,6 +147,8 @@ def study_policies(pf, reward: np.ndarray, thetas: dict, weights, *, search: tup
         Threads of the searches (the simulation and the gradient use numba's).
     label : str
         Names the forest in warnings and log lines.
+    variant, protocol : str
+        The searches' actor-critic variant and protocol (:func:`mothfit.forests.search_best`).
     """
     from .evaluate import evaluate_policy
 
@@ -162,7 +166,7 @@ def study_policies(pf, reward: np.ndarray, thetas: dict, weights, *, search: tup
     t0 = time.perf_counter()
     for s in seeds if search is not None else ():
         searches.append(search_best(pf, reward, weights, thetas[first], exact[first], search, seed=s,
-                                    n_jobs=n_jobs, label=f" ({label})"))
+                                    n_jobs=n_jobs, label=f" ({label})", variant=variant, protocol=protocol))
     seconds["search"] = time.perf_counter() - t0
     if searches:
         say(f"{label}: AC search R_best over {len(searches)} seeds "
@@ -190,12 +194,13 @@ def study_policies(pf, reward: np.ndarray, thetas: dict, weights, *, search: tup
 def study_forest(af: ArtificialForest, thetas: dict, features, standardization, weights, reward_config=None, *,
                  search: tuple[int, int, int] | None = None, n_seeds: int = 0, optimize: OptimizeConfig | None = None,
                  simulation: SimulationConfig | None = None, seed: int = 0, n_jobs: int = -1,
-                 log: Callable[[str], None] | None = None) -> ForestStudy:
+                 log: Callable[[str], None] | None = None, variant: str = "natural",
+                 protocol: str = "paper") -> ForestStudy:
     """:func:`study_policies` in the artificial forest ``af``, seeds from ``seed`` and ``af.n``.
 
     Builds the forest's features once (fog 6.6, all 72 headings) for every measurement: the
     searches use :func:`search_seeds` ``(seed, af.n, n_seeds)``, the simulations
-    :func:`simulation_seed` ``(seed, af.n, i)``.
+    :func:`simulation_seed` ``(seed, af.n, i)``; ``variant`` and ``protocol`` are the searches'.
     """
     t0 = time.perf_counter()
     pf, R = forest_features(af, features, standardization, reward_config)
@@ -203,6 +208,7 @@ def study_forest(af: ArtificialForest, thetas: dict, features, standardization, 
     st = study_policies(pf, R, thetas, weights, search=search, seeds=search_seeds(seed, af.n, n_seeds),
                         optimize=optimize, simulation=simulation,
                         sim_seeds=[simulation_seed(seed, af.n, i) for i in range(len(thetas) + 1)],
-                        n_jobs=n_jobs, label=f"{af.layout} {'k' if af.layout == 'code' else 'n'} = {af.n}", log=log)
+                        n_jobs=n_jobs, label=f"{af.layout} {'k' if af.layout == 'code' else 'n'} = {af.n}", log=log,
+                        variant=variant, protocol=protocol)
     st.seconds["table"] = table_s
     return st

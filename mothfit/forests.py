@@ -202,10 +202,13 @@ class SearchResult:
     value : float
         Exact reward of ``theta``.
     theta : ndarray
-        The top run with the highest exact reward, or the start policy if none reaches it.
+        The run the protocol chose (``"paper"``: the top run with the highest exact reward, or
+        the start policy if none reaches it; ``"code"``: the largest final estimate).
     from_runs : bool
         ``theta`` is a run's (False: the start policy was kept).
     n_runs, n_diverged : int
+    variant, protocol : str
+        The actor-critic variant of the runs and the protocol that chose among them.
     """
 
     seed: int
@@ -214,41 +217,59 @@ class SearchResult:
     from_runs: bool
     n_runs: int
     n_diverged: int
+    variant: str = "natural"
+    protocol: str = "paper"
 
 
 def search_best(pf, reward: np.ndarray, weights, theta0, value0: float, best_of: tuple[int, int, int],
-                seed: int = 0, n_jobs: int = -1, label: str = "") -> SearchResult:
-    """The actor-critic search of the published code in one forest.
+                seed: int = 0, n_jobs: int = -1, label: str = "", variant: str = "natural",
+                protocol: str = "paper") -> SearchResult:
+    """The actor-critic search for the best policy of one forest.
 
-    ``best_of = (runs, steps, top)``: ``runs`` runs of ``steps`` steps from ``theta0`` (exact
-    reward ``value0``), the ``top`` runs by final estimate evaluated exactly, the best kept;
-    the start policy is a candidate too. Runs that diverged (non-finite estimate or theta)
-    are excluded and counted, with a RuntimeWarning.
+    ``best_of = (runs, steps, top)``: ``runs`` runs of ``steps`` steps of the ``variant``
+    (``mothfit.actor_critic``; its estimate starts at the variant's default, ``value0`` for
+    ``"natural"``, 0 for ``"published"``) from ``theta0`` (exact reward ``value0``), one
+    chosen by the ``protocol`` (:func:`mothfit.protocols.select_runs`): ``"paper"`` (default)
+    evaluates exactly the ``top`` runs by final estimate and keeps the best, the start policy
+    a candidate too; ``"code"`` keeps the largest final estimate, no evaluation in the choice
+    (its exact reward is then evaluated to report it). Runs that diverged (non-finite
+    estimate or theta) are excluded and counted, with a RuntimeWarning; if all diverged, the
+    start policy is kept.
     """
     from .actor_critic import ActorCriticConfig, run_many
     from .evaluate import evaluate_policy
-    from .refine import diverged_runs
+    from .protocols import PROTOCOLS, diverged_runs, select_runs
 
+    if protocol not in PROTOCOLS:
+        raise InputError(f"The 'protocol' parameter must be one of {list(PROTOCOLS)}. Got {protocol!r} instead.")
     n_runs, steps, top = best_of
     theta0 = np.asarray(theta0, float)
-    runs = run_many(pf, theta0, reward, value0, n_runs, ActorCriticConfig(steps=steps), seed=seed, n_jobs=n_jobs)
-    bad = set(diverged_runs(runs))
+    cfg = ActorCriticConfig(steps=steps, variant=variant)
+    runs = run_many(pf, theta0, reward, value0, n_runs, cfg, seed=seed, n_jobs=n_jobs)
+    bad = diverged_runs(runs)
     if bad:
         warnings.warn(f"compare_in_forest{label}: {len(bad)} of {len(runs)} actor-critic runs "
                       "diverged (non-finite theta); they are excluded", RuntimeWarning, stacklevel=3)
-    finite = [r for i, r in enumerate(runs) if i not in bad]
-    cands = sorted(finite, key=lambda r: -r.estimate)[:top]
-    scored = [(evaluate_policy(pf, r.theta, reward, weights, damped=False).exact, r) for r in cands]
-    best_exact, best_run = max(scored, key=lambda t: t[0]) if scored else (-np.inf, None)
-    # the start policy is a candidate too: refinement never reports a worse "best"
-    if best_exact >= value0:
-        return SearchResult(int(seed), float(best_exact), np.asarray(best_run.theta, float), True, len(runs), len(bad))
-    return SearchResult(int(seed), float(value0), theta0.copy(), False, len(runs), len(bad))
+    tags = dict(variant=cfg.variant, protocol=protocol)
+    if len(bad) == len(runs):
+        return SearchResult(int(seed), float(value0), theta0.copy(), False, len(runs), len(bad), **tags)
+
+    def exact(theta) -> float:
+        return evaluate_policy(pf, theta, reward, weights, damped=False).exact
+
+    sel = select_runs(runs, protocol, evaluate=exact, top=top)
+    best_exact = sel.best_value if sel.protocol.evaluate else exact(sel.best.theta)
+    # the paper protocol counts the start policy as a candidate: it never reports a worse "best"
+    if best_exact >= value0 or not sel.protocol.evaluate:
+        return SearchResult(int(seed), float(best_exact), np.asarray(sel.best.theta, float), True, len(runs),
+                            len(bad), **tags)
+    return SearchResult(int(seed), float(value0), theta0.copy(), False, len(runs), len(bad), **tags)
 
 
 def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization, weights,
                       reward_config=None, best_of: tuple[int, int, int] | None = None,
-                      seed: int = 0, n_jobs: int = -1) -> ForestComparison:
+                      seed: int = 0, n_jobs: int = -1, variant: str = "natural",
+                      protocol: str = "paper") -> ForestComparison:
     """Evaluate named policies in an artificial forest, optionally refining the first one.
 
     Parameters
@@ -271,6 +292,10 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
         says how many).
     seed, n_jobs : int
         Seed and parallelism of the actor-critic runs.
+    variant, protocol : str
+        The actor-critic variant of the runs (``"natural"`` or ``"published"``) and how the
+        best is chosen (``"paper"``: as above; ``"code"``: the largest final estimate, no
+        evaluation in the choice, the start policy no candidate): :func:`search_best`.
 
     Returns
     -------
@@ -286,7 +311,8 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
     best, n_runs, n_bad = None, 0, 0
     if best_of is not None:
         first = next(iter(thetas))
-        s = search_best(pf, R, weights, thetas[first], exact[first], best_of, seed, n_jobs, f" (n = {af.n})")
+        s = search_best(pf, R, weights, thetas[first], exact[first], best_of, seed, n_jobs, f" (n = {af.n})",
+                        variant=variant, protocol=protocol)
         best, n_runs, n_bad = s.theta, s.n_runs, s.n_diverged
         if s.from_runs:
             ev = evaluate_policy(pf, best, R, weights)

@@ -11,15 +11,24 @@ published analysis (``reference-conventions.md`` sections 1-2) with 0-based indi
   hardest turn with negative control, action 9 the middle one (|u| < 0.001), action 18 the
   hardest turn with positive control (positive control increases the heading angle).
 
+The nominal cell side is the published 0.23 m (:data:`CELL_SIDE`) and the extent the
+bounding box of the data; :class:`GridSpec` sets either for another experiment, and
+:func:`add_grid_options` / :func:`grid_options` are the tools' ``--cell-size`` and
+``--extent`` options.
+
 Everything here is plain numpy; no function loops over samples.
 """
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass
 from typing import Iterable
 
 import numpy as np
+
+from ._io import InputError
 
 __all__ = [
     "DT",
@@ -35,7 +44,11 @@ __all__ = [
     "ACTION_EDGES",
     "ACTION_CENTRES",
     "KERNEL_ACTION_EDGES",
+    "MAX_CELLS",
     "Grid",
+    "GridSpec",
+    "add_grid_options",
+    "grid_options",
     "heading_bin",
     "heading_centre",
     "wrap_angle",
@@ -48,6 +61,8 @@ DT: float = 5.0 / 60.0
 SPEED: float = 2.0
 #: Nominal cell side floor(v * dt * sqrt(2) * 100) / 100 = 0.23 m (section 1).
 CELL_SIDE: float = float(np.floor(SPEED * DT * np.sqrt(2.0) * 100.0) / 100.0)
+#: Most cells a grid built from options may have (a guard against a mistyped --cell-size).
+MAX_CELLS: int = 10**8
 #: Number of heading bins (5 degrees each).
 N_HEADINGS: int = 72
 #: Width of one heading bin in degrees.
@@ -139,7 +154,11 @@ class Grid:
     x_min, x_max, y_min, y_max : float
         Extent (m): min and max over all trajectory positions and tree centres.
     n_x, n_y : int
-        Number of cells, ``ceil((max - min) / CELL_SIDE)`` per axis.
+        Number of cells, ``ceil((max - min) / cell_size)`` per axis.
+    cell_size : float
+        The nominal cell side (m) the grid was built with (``from_extent``'s ``cell_side``,
+        the tools' ``--cell-size``; default the published 0.23 m). The actual cell widths
+        are :attr:`width_x` and :attr:`width_y` (at most ``cell_size`` from ``from_extent``).
     """
 
     x_min: float
@@ -148,6 +167,7 @@ class Grid:
     y_max: float
     n_x: int
     n_y: int
+    cell_size: float = CELL_SIDE
 
     def __post_init__(self) -> None:
         for name in ("x_min", "x_max", "y_min", "y_max"):
@@ -160,6 +180,8 @@ class Grid:
             )
         if self.n_x < 1 or self.n_y < 1:
             raise ValueError(f"Grid: n_x and n_y must be >= 1. Got {self.n_x} x {self.n_y}.")
+        if not (np.isfinite(self.cell_size) and self.cell_size > 0):
+            raise ValueError(f"Grid: cell_size must be a finite number > 0. Got {self.cell_size!r}.")
 
     @classmethod
     def from_extent(
@@ -168,10 +190,12 @@ class Grid:
         """Grid covering an extent with cells of side at most ``cell_side`` (section 1)."""
         n_x = int(np.ceil((x_max - x_min) / cell_side))
         n_y = int(np.ceil((y_max - y_min) / cell_side))
-        return cls(float(x_min), float(x_max), float(y_min), float(y_max), max(n_x, 1), max(n_y, 1))
+        return cls(float(x_min), float(x_max), float(y_min), float(y_max), max(n_x, 1), max(n_y, 1),
+                   float(cell_side))
 
     @classmethod
-    def from_points(cls, xs: Iterable[np.ndarray], ys: Iterable[np.ndarray]) -> "Grid":
+    def from_points(cls, xs: Iterable[np.ndarray], ys: Iterable[np.ndarray],
+                    cell_side: float = CELL_SIDE) -> "Grid":
         """Grid over the bounding box of several point sets (trajectories and tree centres).
 
         NaN coordinates are ignored, so rows dropped later for a NaN heading still count.
@@ -180,7 +204,7 @@ class Grid:
         y = np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in ys])
         if not np.isfinite(x).any() or not np.isfinite(y).any():
             raise ValueError("Grid.from_points: no finite coordinates to span a grid")
-        return cls.from_extent(np.nanmin(x), np.nanmax(x), np.nanmin(y), np.nanmax(y))
+        return cls.from_extent(np.nanmin(x), np.nanmax(x), np.nanmin(y), np.nanmax(y), cell_side)
 
     @property
     def width_x(self) -> float:
@@ -221,3 +245,155 @@ class Grid:
 
     def to_dict(self) -> dict:
         return {k: getattr(self, k) for k in ("x_min", "x_max", "y_min", "y_max", "n_x", "n_y")}
+
+
+def _cell_size_error(value) -> InputError:
+    return InputError(f"--cell-size must be a finite number of metres > 0 (default {CELL_SIDE:g}). "
+                      f"Got {value!r} instead.")
+
+
+def _extent_error(value, why: str = "") -> InputError:
+    return InputError(f"--extent must be XMIN:XMAX:YMIN:YMAX, four finite numbers of metres with "
+                      f"XMAX > XMIN and YMAX > YMIN{why}. Got {value!r} instead.")
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """How the grid of a data set is built: the cell size and the extent.
+
+    Attributes
+    ----------
+    cell_size : float
+        Nominal cell side (m), default the published 0.23 m (:data:`CELL_SIDE`). Each axis
+        gets ``ceil(length / cell_size)`` cells, so the actual width is a little under it.
+    extent : tuple of 4 floats or None
+        ``(x_min, x_max, y_min, y_max)`` in metres; None (the default): the bounding box of
+        every trajectory position and tree centre (section 1).
+
+    Raises
+    ------
+    InputError
+        A cell size that is not a finite number > 0, or an extent that is not four finite
+        numbers with ``x_max > x_min`` and ``y_max > y_min``.
+    """
+
+    cell_size: float = CELL_SIDE
+    extent: tuple | None = None
+
+    def __post_init__(self) -> None:
+        c = self.cell_size
+        if isinstance(c, bool) or not isinstance(c, (int, float, np.floating, np.integer)) \
+                or not (math.isfinite(c) and c > 0):
+            raise _cell_size_error(c)
+        object.__setattr__(self, "cell_size", float(c))
+        if self.extent is not None:
+            e = tuple(self.extent)
+            if len(e) != 4 or not all(isinstance(v, (int, float, np.floating, np.integer))
+                                      and not isinstance(v, bool) and math.isfinite(v) for v in e) \
+                    or not (e[1] > e[0] and e[3] > e[2]):
+                raise _extent_error(self.extent)
+            object.__setattr__(self, "extent", tuple(float(v) for v in e))
+
+    @property
+    def is_default(self) -> bool:
+        """The published grid: 0.23 m cells over the data's bounding box."""
+        return self.extent is None and self.cell_size == CELL_SIDE
+
+    def build(self, xs: Iterable[np.ndarray], ys: Iterable[np.ndarray], inside=None) -> Grid:
+        """The grid over point sets (trajectories, trees): :meth:`Grid.from_points` with this
+        cell size, or :meth:`Grid.from_extent` over the extent set.
+
+        Parameters
+        ----------
+        xs, ys : iterables of arrays
+            Coordinates (m) the grid spans when no extent is set; NaN ignored.
+        inside : (x, y) arrays, optional
+            Points a set extent must contain (the trajectory positions; trees may lie outside).
+
+        Raises
+        ------
+        InputError
+            The grid would have more than :data:`MAX_CELLS` cells, or a point of ``inside``
+            lies outside the extent set.
+        """
+        if self.extent is not None and inside is not None:
+            px, py = (np.ravel(np.asarray(a, dtype=float)) for a in inside)
+            ok = np.isfinite(px) & np.isfinite(py)
+            px, py = px[ok], py[ok]
+            x0, x1, y0, y1 = self.extent
+            if px.size and (px.min() < x0 or px.max() > x1 or py.min() < y0 or py.max() > y1):
+                raise InputError(
+                    f"--extent {x0:g}:{x1:g}:{y0:g}:{y1:g}: must contain every trajectory position; "
+                    f"they span x [{px.min():.6g}, {px.max():.6g}], y [{py.min():.6g}, {py.max():.6g}]")
+        if self.extent is None:
+            xs = [np.ravel(np.asarray(a, dtype=float)) for a in xs]
+            ys = [np.ravel(np.asarray(a, dtype=float)) for a in ys]
+            x = np.concatenate(xs) if xs else np.zeros(0)
+            y = np.concatenate(ys) if ys else np.zeros(0)
+            fx, fy = x[np.isfinite(x)], y[np.isfinite(y)]
+            lengths = (np.ptp(fx) if fx.size else 0.0, np.ptp(fy) if fy.size else 0.0)
+        else:
+            x0, x1, y0, y1 = self.extent
+            lengths = (x1 - x0, y1 - y0)
+        n = float(np.ceil(lengths[0] / self.cell_size)) * float(np.ceil(lengths[1] / self.cell_size))
+        if not n <= MAX_CELLS:  # also a cell size so small that the count overflows
+            raise InputError(f"--cell-size {self.cell_size:g}: gives a grid of {n:.3g} cells over "
+                             f"{lengths[0]:.4g} x {lengths[1]:.4g} m; expected at most {MAX_CELLS:.0e} "
+                             "(a larger cell size, or a smaller --extent)")
+        if self.extent is None:
+            return Grid.from_points(xs, ys, self.cell_size)
+        return Grid.from_extent(*self.extent, cell_side=self.cell_size)
+
+    def to_dict(self) -> dict:
+        return {"cell_size": self.cell_size, "extent": None if self.extent is None else list(self.extent)}
+
+
+_NUM = r"(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|inf|infinity|nan)"
+#: What argparse takes for a value, not an option, when it starts with a minus sign: a number
+#: (``-1e-3``, ``-inf``) or a colon-separated list of them (``--extent -80:62:-82:57``).
+_NEGATIVE_VALUE = re.compile(rf"^-{_NUM}(?::-?{_NUM})*$", re.IGNORECASE)
+
+
+def add_grid_options(parser) -> None:
+    """Add ``--cell-size METRES`` and ``--extent XMIN:XMAX:YMIN:YMAX`` to an argparse parser
+    (see :func:`grid_options`).
+
+    The parser also takes ``-inf``, ``-1e-3`` or ``-80:62:-82:57`` as a value rather than an
+    unknown option, so that a bad or negative value is this module's one-line error.
+    """
+    parser.add_argument("--cell-size", default=None, metavar="METRES",
+                        help=f"side of the grid cells (default {CELL_SIDE:g}, the published grid)")
+    parser.add_argument("--extent", default=None, metavar="XMIN:XMAX:YMIN:YMAX",
+                        help="the area the grid covers, in metres (default: every trajectory position "
+                             "and tree)")
+    if hasattr(parser, "_negative_number_matcher"):  # argparse's own, for -1 and -.5 only
+        parser._negative_number_matcher = _NEGATIVE_VALUE
+
+
+def grid_options(args) -> GridSpec:
+    """The :class:`GridSpec` of parsed ``--cell-size`` / ``--extent`` options (defaults if absent).
+
+    Raises
+    ------
+    InputError
+        One line naming the option and what it expects.
+    """
+    size, extent = getattr(args, "cell_size", None), getattr(args, "extent", None)
+    cell = CELL_SIDE
+    if size is not None:
+        try:
+            cell = float(str(size).strip())
+        except ValueError:
+            raise _cell_size_error(size) from None
+        if not (math.isfinite(cell) and cell > 0):
+            raise _cell_size_error(size)
+    box = None
+    if extent is not None:
+        parts = str(extent).split(":")
+        try:
+            box = tuple(float(p) for p in parts)
+        except ValueError:
+            raise _extent_error(extent) from None
+        if len(box) != 4 or not all(math.isfinite(v) for v in box) or not (box[1] > box[0] and box[3] > box[2]):
+            raise _extent_error(extent)
+    return GridSpec(cell, box)

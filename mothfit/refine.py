@@ -9,14 +9,20 @@ The pipeline (paper, "Refining the moth control policy"):
 2. :func:`refine_policy`: from the data set's samples the action frequencies and occupancy
    of Eq. (11); the state-space feature table of the forest at fog 6.6 (all 72 heading bins)
    and the reward map (Eqs. 9-10); the moth policy evaluated exactly on the reduced chain of
-   Eq. (11) (its average reward of Eq. 3 is a_0); ``runs`` independent runs of Algorithm 1
-   (threads, seeds ``SeedSequence(seed).spawn(runs)``); the ``top`` runs with the highest
-   final average-reward estimate evaluated exactly, and the best of them evaluated again
-   with the published damped iteration.  Runs that diverged (non-finite estimate or theta)
-   are excluded, counted (:attr:`Refinement.n_diverged`) and reported by a RuntimeWarning.
-   The best run is kept only if its exact Eq. (11) reward is at least the moth policy's;
-   otherwise the moth theta is kept (:attr:`Refinement.kept` is ``"moth"``, with a
-   RuntimeWarning).  It returns a :class:`Refinement`.
+   Eq. (11) (its average reward of Eq. 3 starts the estimate, unless the configuration's
+   ``a0`` says 0 or the damped value); ``runs`` independent runs of Algorithm 1 in the
+   configuration's variant (threads, seeds ``SeedSequence(seed).spawn(runs)``); one run
+   chosen by a protocol (:func:`mothfit.protocols.select_runs`): ``"paper"`` (default)
+   evaluates exactly the ``top`` runs with the highest final average-reward estimate and
+   keeps the best, ``"code"`` keeps the largest final estimate with no evaluation in the
+   choice; the chosen run evaluated exactly and with the published damped iteration.  Runs
+   that diverged (non-finite estimate or theta) are excluded, counted
+   (:attr:`Refinement.n_diverged`) and reported by a RuntimeWarning.  Under a protocol that
+   evaluates, the best run is kept only if its exact Eq. (11) reward is at least the moth
+   policy's; otherwise the moth theta is kept (:attr:`Refinement.kept` is ``"moth"``, with a
+   RuntimeWarning).  Under ``"code"`` the chosen run is kept whatever its exact reward (a
+   RuntimeWarning says when it falls short of the moth policy's).  It returns a
+   :class:`Refinement`.
 
 The command line writes theta.json, runs.csv (:meth:`Refinement.runs_frame`),
 evaluation.json, estimates.png and stationary.npz from it.  The exact optimizer beside the
@@ -27,7 +33,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -39,6 +45,7 @@ from .actor_critic import ActorCriticConfig, RunResult, run_many
 from .chain import action_frequencies, empirical_occupancy
 from .evaluate import FOG_EVAL, Evaluation, evaluate_policy
 from .policy_features import PolicyFeatures
+from .protocols import PROTOCOLS, Protocol, diverged_runs, select_runs
 from .reward import RewardConfig, reward_map
 from .theta import ThetaFile
 
@@ -49,8 +56,12 @@ __all__ = ["STD_RTOL", "check_theta", "recorded_data_dir", "data_inputs", "Refin
 STD_RTOL: float = 1e-6
 
 
-def check_theta(tf: ThetaFile, src: str, data_dir: Path | None = None, fingerprint: str | None = None):
+def check_theta(tf: ThetaFile, src: str, data_dir: Path | None = None, fingerprint: str | None = None,
+                grid=None):
     """Refuse a theta the refiner cannot use; return its Standardization.
+
+    ``grid`` (a :class:`mothfit.grid.GridSpec`, default the published grid) is the grid the
+    standardization is recomputed on for the data set theta was fitted on.
 
     Raises
     ------
@@ -73,7 +84,7 @@ def check_theta(tf: ThetaFile, src: str, data_dir: Path | None = None, fingerpri
     if data_dir is not None and fingerprint is not None and fitted_fp == fingerprint:
         from .design import load_design
 
-        ref = load_design(data_dir, names).standardization
+        ref = load_design(data_dir, names, grid=grid).standardization
         for n, s, c, s0, c0 in zip(names, std.shift, std.scale, ref.shift, ref.scale):
             if not (np.isclose(s, s0, rtol=STD_RTOL, atol=1e-12) and np.isclose(c, c0, rtol=STD_RTOL, atol=0)):
                 raise InputError(
@@ -116,12 +127,6 @@ def data_inputs(ds, say: Callable[[str], None] | None = None):
     return samples, weights, occupancy
 
 
-def diverged_runs(runs: Sequence[RunResult]) -> list[int]:
-    """Indices (in ``runs``) of the runs whose final estimate or theta is not finite."""
-    return [i for i, r in enumerate(runs)
-            if not (np.isfinite(r.estimate) and np.isfinite(r.theta).all())]
-
-
 @dataclass(frozen=True)
 class Refinement:
     """The result of :func:`refine_policy`.
@@ -133,14 +138,15 @@ class Refinement:
     theta0 : ndarray of shape (p,)
         The moth policy the runs start from.
     moth, refined : Evaluation
-        Exact and damped evaluation (Eqs. 3 and 11) of the moth policy and of the best run.
+        Exact and damped evaluation (Eqs. 3 and 11) of the moth policy and of the chosen run.
     runs : tuple of RunResult
         Every actor-critic run, in run order (the diverged ones included).
     top : tuple of (float, RunResult)
         The exact average reward and the run of each of the top runs, in the order of their
-        final estimates (highest first).
+        final estimates (highest first); NaN for a protocol that does not evaluate.
     best : RunResult
-        The top run with the highest exact average reward.
+        The run the protocol chose: the top run with the highest exact average reward
+        (``"paper"``), or the run with the largest final estimate (``"code"``).
     reward : ndarray of shape (n_x, n_y)
         The one-step reward map.
     config : ActorCriticConfig
@@ -156,8 +162,10 @@ class Refinement:
     n_diverged : int
         Runs whose final estimate or theta is not finite; excluded from the top runs.
     kept : {"refined", "moth"}
-        ``"refined"`` if the best run's exact reward is >= the moth policy's, else ``"moth"``
-        (then :attr:`theta` is the moth theta).
+        ``"refined"`` if the best run's exact reward is >= the moth policy's or the protocol
+        does not evaluate, else ``"moth"`` (then :attr:`theta` is the moth theta).
+    protocol : Protocol
+        The protocol that chose the run (with ``runs`` and ``top`` as used).
     """
 
     features: tuple
@@ -176,6 +184,7 @@ class Refinement:
     seconds: dict
     n_diverged: int = 0
     kept: str = "refined"
+    protocol: Protocol = PROTOCOLS["paper"]
 
     @property
     def theta(self) -> np.ndarray:
@@ -183,11 +192,15 @@ class Refinement:
         return self.best.theta if self.kept == "refined" else self.theta0
 
     def runs_frame(self) -> pd.DataFrame:
-        """One row per run (runs.csv): run, seed, estimate, seconds, n_singular, diverged,
-        theta_<name>..., top, exact (the top runs' exact reward, else NaN), best."""
+        """One row per run (runs.csv): run, seed, variant, a0, protocol (the same in every
+        row), estimate, seconds, n_singular, diverged, theta_<name>..., top, exact (the top
+        runs' exact reward, else NaN; NaN throughout for a protocol that does not
+        evaluate), best."""
         runs = self.runs
         bad = set(diverged_runs(runs))
         rows = pd.DataFrame({"run": [r.run for r in runs], "seed": self.seed,
+                             "variant": self.config.variant, "a0": self.config.a0,
+                             "protocol": self.protocol.name,
                              "estimate": [r.estimate for r in runs],
                              "seconds": [r.seconds for r in runs],
                              "n_singular": [r.n_singular for r in runs],
@@ -206,7 +219,8 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
                   config: ActorCriticConfig = ActorCriticConfig(),
                   reward_config: RewardConfig = RewardConfig(), seed: int = 0, n_jobs: int = -1,
                   max_memory: int | str | None = None,
-                  log: Callable[[str], None] | None = None) -> Refinement:
+                  log: Callable[[str], None] | None = None,
+                  protocol: str | Protocol = "paper") -> Refinement:
     """Refine ``theta0`` by the actor-critic in the forest of ``ds`` and evaluate both exactly.
 
     Parameters
@@ -220,8 +234,11 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
     standardization : Standardization
         The fit's standardization of ``features`` (:func:`check_theta`).
     runs, top : int
-        Actor-critic runs, and how many of them (highest final estimate) are evaluated exactly.
+        Actor-critic runs, and how many of them (highest final estimate) the protocol
+        chooses from (``"paper"``: evaluated exactly; ``"code"``: the first is kept).
     config : ActorCriticConfig
+        Its ``variant`` chooses the algorithm; its ``a0`` the start of the estimate (the moth
+        policy's exact value, its damped value, or 0).
     reward_config : RewardConfig
     seed, n_jobs : int
         Root seed and threads of the runs.
@@ -229,18 +246,20 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
         Limit on the feature table and the runs' buffers (default the memory available).
     log : callable, optional
         Receives progress messages (and progress lines are printed on stderr); silent if None.
+    protocol : {"paper", "code"} or Protocol
+        How the run is chosen (:func:`mothfit.protocols.select_runs`, with ``top``).
 
     Raises
     ------
     InputError
-        Bad ``runs`` / ``top``, features or standardization the refiner cannot use, memory
-        beyond ``max_memory``, or every run diverged.
+        Bad ``runs`` / ``top`` / ``protocol``, features or standardization the refiner cannot
+        use, memory beyond ``max_memory``, or every run diverged.
 
     Warns
     -----
     RuntimeWarning
-        Some runs diverged (they are excluded); or no run reached the moth policy's exact
-        reward (the moth theta is kept).
+        Some runs diverged (they are excluded); or the chosen run falls short of the moth
+        policy's exact reward (under ``"paper"`` the moth theta is then kept).
     """
     from .features import state_space_table
 
@@ -249,6 +268,9 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
             raise InputError(f"The '{name}' parameter of refine_policy must be an int >= 1. Got {v!r} instead.")
     if top > runs:
         raise InputError(f"top ({top}) exceeds runs ({runs})")
+    if isinstance(protocol, str) and protocol not in PROTOCOLS:
+        raise InputError(f"The 'protocol' parameter of refine_policy must be one of {list(PROTOCOLS)}. "
+                         f"Got {protocol!r} instead.")
     say = log if log is not None else (lambda msg: None)
     features = tuple(str(n) for n in features)
     theta0 = np.asarray(theta0, dtype=float).ravel()
@@ -265,36 +287,44 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
         f"({sum(ev0.seconds.values()):.1f} s)")
 
     t0 = time.perf_counter()
-    results = run_many(pf, theta0, R, ev0.exact, runs, config, seed=seed, n_jobs=n_jobs,
+    a0 = ev0.damped if config.a0 == "damped" else ev0.exact  # ignored for a0 = "zero"
+    results = run_many(pf, theta0, R, a0, runs, config, seed=seed, n_jobs=n_jobs,
                        progress_desc="refine: actor-critic runs" if log is not None else None,
                        max_memory=max_memory)
     t_runs = time.perf_counter() - t0
-    bad = set(diverged_runs(results))
-    if len(bad) == len(results):
-        raise InputError(f"every one of the {len(results)} actor-critic runs diverged (non-finite theta)")
-    if bad:
-        warnings.warn(f"{len(bad)} of {len(results)} runs diverged (non-finite theta); they are "
+    protocol = replace(PROTOCOLS[protocol] if isinstance(protocol, str) else protocol, runs=runs)  # as used
+    evaluates = protocol.evaluate
+    n_eval = min(top, len(results) - len(diverged_runs(results)))
+    ticks = None
+    if log is not None and evaluates and n_eval > 0:
+        ticks = progress(range(n_eval), desc="refine: exact evaluation of the top runs")
+        next(ticks)  # starts the clock; each evaluation then moves it on
+
+    def exact(theta) -> float:
+        value = evaluate_policy(pf, theta, R, weights, start=occupancy, damped=False).exact
+        if ticks is not None:
+            next(ticks, None)
+        return value
+
+    sel = select_runs(results, protocol, evaluate=exact, top=top)  # InputError if all diverged
+    if sel.n_diverged:
+        warnings.warn(f"{sel.n_diverged} of {len(results)} runs diverged (non-finite theta); they are "
                       "excluded", RuntimeWarning, stacklevel=2)
-    finite = [r for i, r in enumerate(results) if i not in bad]
-    best_runs = sorted(finite, key=lambda r: -r.estimate)[:top]
-    if log is not None:
-        best_runs_iter = progress(best_runs, desc="refine: exact evaluation of the top runs")
-    else:
-        best_runs_iter = best_runs
-    top_eval = []
-    for r in best_runs_iter:
-        e = evaluate_policy(pf, r.theta, R, weights, start=occupancy, damped=False)
-        top_eval.append((e.exact, r))
-    _, best = max(top_eval, key=lambda t: t[0])
+    best = sel.best
     ev1 = evaluate_policy(pf, best.theta, R, weights, start=occupancy)
-    kept = "refined" if ev1.exact >= ev0.exact else "moth"
+    kept = "refined" if ev1.exact >= ev0.exact or not sel.protocol.evaluate else "moth"
     if kept == "moth":
         warnings.warn(f"no refined run reaches the moth policy's exact reward (best run {best.run}: "
                       f"{ev1.exact:.6f} < moth {ev0.exact:.6f}); the moth theta is kept",
                       RuntimeWarning, stacklevel=2)
-    return Refinement(features, theta0, ev0, ev1, tuple(results), tuple(top_eval), best, R,
+    elif ev1.exact < ev0.exact:
+        warnings.warn(f"the run kept by the {sel.protocol.name!r} protocol (run {best.run}, largest final "
+                      f"estimate) falls short of the moth policy's exact reward ({ev1.exact:.6f} < moth "
+                      f"{ev0.exact:.6f}); it is kept, as the protocol evaluates nothing", RuntimeWarning,
+                      stacklevel=2)
+    return Refinement(features, theta0, ev0, ev1, tuple(results), sel.top, best, R,
                       config, reward_config, int(seed), len(samples), int(table.nbytes),
-                      {"table": t_table, "runs": t_runs}, len(bad), kept)
+                      {"table": t_table, "runs": t_runs}, sel.n_diverged, kept, sel.protocol)
 
 
 if __name__ == "__main__":  # python -m mothfit.refine: the command line lives in mothfit.cli.refine

@@ -11,11 +11,17 @@ Schema (version 1), one JSON object::
       "solver": "clarabel",                     # which solver produced theta
       "certificates": {...},                    # kkt, gap, per-solver agreement, ...
       "data": {"dir": ..., "fingerprint": ...}, # the data set the fit used
-      "mothfit_version": "0.1.0"
+      "mothfit_version": "0.1.0",
+      "grid": {"cell_size": 0.23, "x_min": ..., "x_max": ..., "y_min": ..., "y_max": ...,
+               "n_x": ..., "n_y": ...}           # the grid of the fit (optional)
     }
 
 :func:`load_theta` validates every field and names the file and the field in a one-line
 :class:`mothfit._io.InputError`; :func:`save_theta` validates before writing (atomically).
+``grid`` (:func:`grid_record`) is the grid the samples and features were built on; a file
+without it (written before the grid options existed) was fitted on the default grid, the
+published 0.23 m cells over its data's bounding box. :func:`check_grid` refuses to refine or
+evaluate a theta on another grid.
 """
 
 from __future__ import annotations
@@ -30,20 +36,23 @@ import numpy as np
 
 from . import __version__
 from ._io import InputError, _json_default, write_json
+from .grid import CELL_SIDE, Grid
 
-__all__ = ["SCHEMA_VERSION", "ThetaFile", "load_theta", "save_theta"]
+__all__ = ["SCHEMA_VERSION", "ThetaFile", "load_theta", "save_theta", "grid_record", "check_grid"]
 
 #: Version of the theta.json layout written by :func:`save_theta`.
 SCHEMA_VERSION = 1
 _FIELDS = ("schema_version", "features", "theta", "lambda", "standardization", "solver",
            "certificates", "data", "mothfit_version")
+_EXTENT = ("x_min", "x_max", "y_min", "y_max")
 
 
 @dataclass(frozen=True)
 class ThetaFile:
     """The content of a theta.json file (see the module docstring for the schema).
 
-    ``lam`` is stored under the JSON key ``"lambda"``.
+    ``lam`` is stored under the JSON key ``"lambda"``; ``grid`` (:func:`grid_record`) is
+    written only when not empty (empty: the default grid).
     """
 
     features: tuple
@@ -55,6 +64,7 @@ class ThetaFile:
     data: dict = field(default_factory=dict)
     mothfit_version: str = __version__
     schema_version: int = SCHEMA_VERSION
+    grid: dict = field(default_factory=dict)
 
     @property
     def theta_array(self) -> np.ndarray:
@@ -73,6 +83,7 @@ class ThetaFile:
             "certificates": self.certificates,
             "data": self.data,
             "mothfit_version": self.mothfit_version,
+            **({"grid": self.grid} if self.grid else {}),
         }
 
 
@@ -106,10 +117,89 @@ def _validate(d, src) -> ThetaFile:
     for name in ("solver", "mothfit_version"):
         if not isinstance(d[name], str):
             _fail(src, name, "a string", d[name])
+    grid = d.get("grid", {})
+    _validate_grid(grid, src)
     return ThetaFile(features=tuple(feats), theta=tuple(float(t) for t in th), lam=float(lam),
                      standardization=d["standardization"], solver=d["solver"],
                      certificates=d["certificates"], data=d["data"],
-                     mothfit_version=d["mothfit_version"], schema_version=sv)
+                     mothfit_version=d["mothfit_version"], schema_version=sv, grid=grid)
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _validate_grid(g, src) -> None:
+    if not isinstance(g, dict):
+        _fail(src, "grid", "a JSON object", g)
+    if not g:
+        return
+    c = g.get("cell_size")
+    if not _number(c) or c <= 0:
+        _fail(src, "grid.cell_size", "a finite number > 0 (metres)", c)
+    for k in _EXTENT:
+        if k in g and not _number(g[k]):
+            _fail(src, f"grid.{k}", "a finite number (metres)", g[k])
+    for k in ("n_x", "n_y"):
+        if k in g and (not isinstance(g[k], int) or isinstance(g[k], bool) or g[k] < 1):
+            _fail(src, f"grid.{k}", "an integer >= 1", g[k])
+
+
+def grid_record(grid: Grid) -> dict:
+    """The ``grid`` field of theta.json for a grid: its cell size, extent and cells."""
+    return {"cell_size": float(grid.cell_size), **{k: float(getattr(grid, k)) for k in _EXTENT},
+            "n_x": int(grid.n_x), "n_y": int(grid.n_y)}
+
+
+def _describe(rec: dict) -> str:
+    where = (f" ({rec['n_x']} x {rec['n_y']} over x [{rec['x_min']:.6g}, {rec['x_max']:.6g}], "
+             f"y [{rec['y_min']:.6g}, {rec['y_max']:.6g}])") if "x_min" in rec and "n_x" in rec else ""
+    return f"{rec['cell_size']:.10g} m cells{where}"
+
+
+def check_grid(tf: ThetaFile, src: str, grid: Grid, fingerprint: str | None = None,
+               data_dir: str | os.PathLike | None = None, hint: str | None = None) -> None:
+    """Refuse to refine or evaluate ``tf`` on another grid than the one it was fitted on.
+
+    Parameters
+    ----------
+    tf : ThetaFile
+    src : str
+        The theta file's name, for the message.
+    grid : Grid
+        The grid this run builds (``--cell-size``, ``--extent``).
+    fingerprint : str, optional
+        The fingerprint of ``grid``'s data set. When it is the one theta was fitted on, the
+        whole grid must be the fit's (cell size, extent, cells); otherwise (another forest)
+        only the cell size, which fixes what the features measure.
+    data_dir : path, optional
+        That data set's folder: for a theta.json without a grid record, the default grid
+        over it is the fit's.
+    hint : str, optional
+        What to do, closing the message (default: the ``--cell-size`` or ``--extent`` to pass).
+
+    Raises
+    ------
+    InputError
+        One line naming both cell sizes (and grids).
+    """
+    rec = dict(tf.grid) if tf.grid else {"cell_size": CELL_SIDE}
+    same_data = fingerprint is not None and str(tf.data.get("fingerprint", "")) == str(fingerprint)
+    if same_data and not tf.grid and data_dir is not None:
+        from .data import load_dataset  # the default grid of the data theta was fitted on
+
+        rec = grid_record(load_dataset(data_dir).grid)
+    now = grid_record(grid)
+    size_differs = not math.isclose(rec["cell_size"], now["cell_size"], rel_tol=1e-9)
+    differ = size_differs
+    if not differ and same_data and all(k in rec for k in (*_EXTENT, "n_x", "n_y")):
+        differ = (any(not math.isclose(rec[k], now[k], rel_tol=1e-9, abs_tol=1e-9) for k in _EXTENT)
+                  or (rec["n_x"], rec["n_y"]) != (now["n_x"], now["n_y"]))
+    if differ:
+        hint = hint or (f"pass --cell-size {rec['cell_size']:.10g}" if size_differs
+                        else "pass the fit's --extent (none: the data's bounding box)")
+        raise InputError(f"{src}: fitted on a grid of {_describe(rec)}, but this run builds "
+                         f"{_describe(now)}; {hint}")
 
 
 def load_theta(path: str | os.PathLike) -> ThetaFile:

@@ -21,7 +21,7 @@ from .chain import action_frequencies, empirical_occupancy, eval_headings
 from .data import load_dataset
 from .evaluate import FOG_EVAL
 from .forests import artificial_forest
-from .grid import Grid
+from .grid import Grid, GridSpec
 from .reward import RewardConfig, reward_map
 from .samples import samples_from_dataset
 
@@ -76,7 +76,8 @@ class World:
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "data_dir": self.data_dir, "fingerprint": self.fingerprint,
-                "n_trees": int(len(self.trees)), "grid": self.grid.to_dict(), "fog": FOG_EVAL,
+                "n_trees": int(len(self.trees)), "grid": {**self.grid.to_dict(), "cell_size": self.grid.cell_size},
+                "fog": FOG_EVAL,
                 "start": self.start}
 
 
@@ -92,15 +93,19 @@ def parse_forest(spec: str) -> tuple[str, int]:
     return layout, size
 
 
-def _data_weights(data_dir):
-    ds = load_dataset(data_dir)
+def _data_weights(data_dir, grid: GridSpec | None = None):
+    ds = load_dataset(data_dir, grid)
     samples = samples_from_dataset(ds)
     return ds, samples, action_frequencies(samples["action"].to_numpy())
 
 
-def experimental_world(data_dir, reward_config: RewardConfig = RewardConfig()) -> World:
-    """The experimental forest of a data folder, with its weights and occupancy."""
-    ds, samples, w = _data_weights(data_dir)
+def experimental_world(data_dir, reward_config: RewardConfig = RewardConfig(),
+                       grid: GridSpec | None = None) -> World:
+    """The experimental forest of a data folder, with its weights and occupancy.
+
+    ``grid`` sets the cell size and extent (default: the published 0.23 m cells over the data).
+    """
+    ds, samples, w = _data_weights(data_dir, grid)
     occ = empirical_occupancy(samples["cell_x"].to_numpy(), samples["cell_y"].to_numpy(), ds.grid)
     return World("experimental", ds.grid, ds.forest, reward_map(ds.forest, ds.grid, reward_config), w, occ,
                  str(ds.data_dir), str(ds.fingerprint), reward_config)

@@ -68,9 +68,10 @@ def forest1():
     return af, pf, reward_map(af.forest, af.grid)
 
 
-def _compare(af, seed, monkeypatch, alter=None):
+def _compare(af, seed, monkeypatch, alter=None, **kw):
     """compare_in_forest of moth, away and toward with 8 runs of 2000 steps, top 3; returns
-    it and the runs it made (``alter`` may change them on their way back)."""
+    it and the runs it made (``alter`` may change them on their way back; ``kw`` go to
+    compare_in_forest)."""
     import mothfit.actor_critic as ac
     from forest_cases import AWAY, MOTH, STD, TOWARD
 
@@ -87,7 +88,7 @@ def _compare(af, seed, monkeypatch, alter=None):
 
     monkeypatch.setattr(ac, "run_many", spy)
     c = compare_in_forest(af, {"moth": MOTH, "away": AWAY, "toward": TOWARD}, DEFAULT_FEATURES,
-                          STD, W, best_of=(8, 2000, 3), seed=seed, n_jobs=1)
+                          STD, W, best_of=(8, 2000, 3), seed=seed, n_jobs=1, **kw)
     return c, seen
 
 
@@ -127,6 +128,36 @@ def test_compare_in_forest_values_are_independent_evaluations(forest1, monkeypat
     np.testing.assert_array_equal(c.best_theta, theta)
     assert c.exact["best"] == pytest.approx(e, rel=1e-12)
     assert (not np.array_equal(c.best_theta, MOTH)) == from_runs
+
+
+def test_compare_in_forest_published_variant_code_protocol(forest1, monkeypatch):
+    """variant="published", protocol="code": the runs are the published variant's (estimate from
+    0), the "best" is the run of largest final estimate whatever its exact reward (the start
+    policy no candidate: at seed 1 that run is worse than the moth policy and still kept), and
+    only that run is evaluated among the runs; the search's result says which variant and
+    protocol."""
+    import mothfit.evaluate as evaluate
+    from forest_cases import MOTH
+
+    from mothfit.forests import search_best
+
+    af, pf, R = forest1
+    c, runs = _compare(af, 1, monkeypatch, variant="published", protocol="code")
+    assert {r.variant for r in runs} == {"published"} and {r.a0 for r in runs} == {0.0}
+    top = max(runs, key=lambda r: r.estimate)
+    np.testing.assert_array_equal(c.best_theta, top.theta)
+    ev = evaluate.evaluate_policy(pf, top.theta, R, W)
+    assert c.exact["best"] == pytest.approx(ev.exact, rel=1e-12) and c.damped["best"] == pytest.approx(ev.damped, rel=1e-12)
+    assert c.exact["best"] < c.exact["moth"]  # kept though worse: nothing evaluated in the choice
+    calls, real = [], evaluate.evaluate_policy
+    monkeypatch.setattr(evaluate, "evaluate_policy", lambda pf_, th, *a, **k: calls.append(th) or real(pf_, th, *a, **k))
+    moth_exact = real(pf, MOTH, R, W, damped=False).exact
+    s = search_best(pf, R, W, MOTH, moth_exact, (8, 2000, 3), seed=1, n_jobs=1, variant="published", protocol="code")
+    assert len(calls) == 1 and s.from_runs and (s.variant, s.protocol) == ("published", "code")
+    np.testing.assert_array_equal(s.theta, top.theta)
+    assert s.value == pytest.approx(ev.exact, rel=1e-12)
+    with pytest.raises(InputError, match="'protocol' parameter must be one of"):
+        search_best(pf, R, W, MOTH, moth_exact, (2, 10, 1), protocol="best")
 
 
 def test_compare_in_forest_counts_and_warns_about_diverged_runs(forest1, monkeypatch):

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mothfit._io import run_cli
+from mothfit._io import InputError, run_cli
 from mothfit.data import load_dataset
 from mothfit.design import load_design
 from mothfit.cli.refine import main
@@ -322,10 +322,13 @@ def test_refine_policy_is_the_work_of_the_command_line(theta_file, world, monkey
     assert res.kept == ("refined" if res.refined.exact >= res.moth.exact else "moth")
     np.testing.assert_array_equal(res.theta, res.best.theta if res.kept == "refined" else res.theta0)
     rows = res.runs_frame()
-    assert list(rows.columns) == (["run", "seed", "estimate", "seconds", "n_singular", "diverged"]
+    assert list(rows.columns) == (["run", "seed", "variant", "a0", "protocol", "estimate", "seconds", "n_singular",
+                                   "diverged"]
                                   + [f"theta_{n}" for n in tf.features] + ["top", "exact", "best"])
     assert rows["top"].sum() == 2 and rows["best"].sum() == 1 and rows["exact"].notna().sum() == 2
     assert (rows["seed"] == 4).all() and not rows["diverged"].any()
+    assert (rows["variant"] == "natural").all() and (rows["a0"] == "exact").all() and (rows["protocol"] == "paper").all()
+    assert res.protocol.name == "paper" and res.protocol.runs == 4 and res.protocol.top == 2
 
 
 def test_refine_policy_warns_and_counts_diverged_runs(theta_file, world, monkeypatch):
@@ -357,3 +360,127 @@ def test_refine_policy_warns_and_counts_diverged_runs(theta_file, world, monkeyp
     spoil["which"] = {0, 1, 2, 3}
     with pytest.raises(InputError, match="every one of the 4 actor-critic runs diverged"):
         refine_policy(ds, tf.features, tf.theta_array, std, **kw)
+
+
+# ------------------------------------------------------------------ variant, a0, protocol
+def _count_evaluations(monkeypatch):
+    """Count the calls of evaluate_policy made by mothfit.refine (the choice and the report)."""
+    import mothfit.refine as refine
+
+    calls, real = [], refine.evaluate_policy
+
+    def spy(pf, theta, *a, **kw):
+        calls.append(np.array(theta, float))
+        return real(pf, theta, *a, **kw)
+
+    monkeypatch.setattr(refine, "evaluate_policy", spy)
+    return calls
+
+
+def test_cli_default_records_natural_exact_paper(theta_file, world, tmp_path, monkeypatch):
+    """Without the options: the natural variant from the moth policy's exact reward, the paper
+    protocol (top 2 of 3 evaluated), all three recorded in runs.csv, evaluation.json, theta.json."""
+    path, tf = theta_file
+    _reuse_table(monkeypatch, world)
+    out = tmp_path / "out"
+    code, stdout, stderr = _run(["--theta", str(path), "--runs", "3", "--steps", "400", "--top", "2",
+                                 "--seed", "2", "--out", str(out), "--n-jobs", "1"])
+    assert code == 0, stderr
+    ev = json.loads((out / "evaluation.json").read_text())
+    assert ev["variant"] == ev["actor_critic"]["variant"] == "natural"
+    assert ev["a0"] == ev["actor_critic"]["a0"] == "exact" and ev["a0_value"] == ev["moth"]["exact"]
+    assert ev["protocol"] == {"name": "paper", "runs": 3, "top": 2, "evaluate": True}
+    prov = load_theta(out / "theta.json").certificates["refinement"]
+    assert (prov["variant"], prov["a0"], prov["protocol"]["name"]) == ("natural", "exact", "paper")
+    runs = pd.read_csv(out / "runs.csv")
+    assert list(runs.columns[:5]) == ["run", "seed", "variant", "a0", "protocol"]
+    assert set(runs["variant"]) == {"natural"} and set(runs["a0"]) == {"exact"} and set(runs["protocol"]) == {"paper"}
+    assert runs["exact"].notna().sum() == 2
+    assert "variant natural" in stdout and "protocol paper (3 runs, top 2)" in stdout
+
+
+def test_cli_published_code_keeps_the_largest_estimate_unevaluated(theta_file, world, tmp_path, monkeypatch):
+    """--variant published --protocol code: 20 runs by default (the protocol's), the estimate from
+    0, the run of largest final estimate kept as theta.json, and evaluate_policy called only for
+    the moth policy and that run (nothing evaluated to choose)."""
+    path, tf = theta_file
+    _reuse_table(monkeypatch, world)
+    calls = _count_evaluations(monkeypatch)
+    out = tmp_path / "out"
+    code, stdout, stderr = _run(["--theta", str(path), "--variant", "published", "--protocol", "code",
+                                 "--steps", "300", "--seed", "5", "--out", str(out), "--n-jobs", "1"])
+    assert code == 0, stderr
+    runs = pd.read_csv(out / "runs.csv")
+    assert len(runs) == 20 and runs["top"].sum() == 1 and runs["exact"].isna().all()
+    assert set(runs["variant"]) == {"published"} and set(runs["a0"]) == {"zero"} and set(runs["protocol"]) == {"code"}
+    best = runs.loc[runs["estimate"].idxmax()]
+    assert bool(best["best"]) and runs["best"].sum() == 1
+    kept = load_theta(out / "theta.json")
+    np.testing.assert_array_equal(kept.theta, [best[f"theta_{n}"] for n in tf.features])
+    assert len(calls) == 2
+    np.testing.assert_array_equal(calls[0], MOTH)
+    np.testing.assert_array_equal(calls[1], kept.theta)
+    ev = json.loads((out / "evaluation.json").read_text())
+    assert ev["protocol"] == {"name": "code", "runs": 20, "top": 1, "evaluate": False}
+    assert ev["variant"] == "published" and ev["a0"] == "zero" and ev["a0_value"] == 0.0
+    assert ev["top_runs"] == [{"run": int(best["run"]), "estimate": best["estimate"], "exact": None}]
+    assert ev["kept"] == "refined" and ev["refined"]["run"] == int(best["run"])
+    prov = kept.certificates["refinement"]
+    assert prov["variant"] == "published" and prov["protocol"]["name"] == "code" and prov["runs"] == 20
+    assert "no evaluation in the choice" in prov["method"] and "largest final estimate" in stdout
+
+
+def test_cli_a0_damped_starts_the_estimate_at_the_damped_value(theta_file, world, tmp_path, monkeypatch):
+    path, tf = theta_file
+    _reuse_table(monkeypatch, world)
+    out = tmp_path / "out"
+    code, _, stderr = _run(["--theta", str(path), "--a0", "damped", "--runs", "2", "--steps", "200",
+                            "--top", "1", "--out", str(out), "--n-jobs", "1"])
+    assert code == 0, stderr
+    ev = json.loads((out / "evaluation.json").read_text())
+    assert ev["a0"] == "damped" and ev["a0_value"] == ev["moth"]["damped"] != ev["moth"]["exact"]
+    assert ev["variant"] == "natural" and ev["protocol"]["name"] == "paper"
+
+
+@pytest.mark.parametrize("option", [["--variant", "published"], ["--protocol", "code"], ["--a0", "zero"]])
+def test_ac_options_refused_with_method_exact(theta_file, tmp_path, capsys, option):
+    path, tf = theta_file
+    out = tmp_path / "out"
+    assert run_cli(main, ["--method", "exact", "--theta", str(path), *option, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith(f"error: {option[0]} applies to --method ac only, not --method exact")
+    assert not out.exists()
+
+
+def test_refine_policy_code_protocol_keeps_a_run_below_the_moth_policy(theta_file, world, monkeypatch):
+    """The code protocol evaluates nothing in the choice, not even against the moth policy: when
+    the run of largest final estimate is worse than the moth policy it is still kept (with a
+    RuntimeWarning), where the paper protocol keeps the moth theta."""
+    from mothfit.actor_critic import ActorCriticConfig, RunResult
+    from mothfit.features import Standardization
+    from mothfit.refine import refine_policy
+
+    path, tf = theta_file
+    _reuse_table(monkeypatch, world)
+    worse = np.array([1, 1, 1, -3, 1, 1])  # optic flow turned against the trees
+
+    def make(pf, theta0, R, a0, n_runs, config, seed, kw):
+        n_trace = config.steps // config.record_every
+        return [RunResult(i, seed, theta0 * (worse if i == 2 else 1.0), [0.1, 0.2, 0.9][i], np.full(n_trace, a0),
+                          0.0, 0) for i in range(n_runs)]
+
+    _fake_runs(monkeypatch, make)
+    ds = load_dataset(DEFAULT_DATA_DIR)
+    std = Standardization.from_dict(tf.standardization)
+    kw = dict(runs=3, top=1, config=ActorCriticConfig(steps=100), seed=0, n_jobs=1)
+    with pytest.warns(RuntimeWarning, match="kept by the 'code' protocol .* falls short of the moth policy"):
+        res = refine_policy(ds, tf.features, tf.theta_array, std, protocol="code", **kw)
+    assert res.best.run == 2 and res.kept == "refined" and res.refined.exact < res.moth.exact
+    np.testing.assert_array_equal(res.theta, tf.theta_array * worse)
+    assert res.protocol.name == "code" and res.protocol.runs == 3 and np.isnan(res.top[0][0])
+    with pytest.warns(RuntimeWarning, match="the moth theta is kept"):
+        paper = refine_policy(ds, tf.features, tf.theta_array, std, protocol="paper", **kw)
+    assert paper.best.run == 2 and paper.kept == "moth"
+    np.testing.assert_array_equal(paper.theta, tf.theta_array)
+    with pytest.raises(InputError, match="'protocol' parameter of refine_policy must be one of"):
+        refine_policy(ds, tf.features, tf.theta_array, std, protocol="best", **kw)

@@ -171,7 +171,8 @@ def test_fig8_files_consistent(name):
     np.testing.assert_allclose(s["R_best_AC_min"], v.min(axis=1), rtol=1e-12)
     np.testing.assert_allclose(s["R_best_AC_max"], v.max(axis=1), rtol=1e-12)
     np.testing.assert_allclose(s["R_best_AC_sd"], v.std(axis=1, ddof=1), rtol=1e-9)
-    assert (s["R_best_AC_min"] >= s["R_moth"] - 1e-12).all()
+    if run.get("protocol", "paper") == "paper":  # the start policy a candidate; "code" evaluates nothing
+        assert (s["R_best_AC_min"] >= s["R_moth"] - 1e-12).all()
     np.testing.assert_allclose(s["moth_over_best_AC"], s["R_moth"] / s["R_best_AC_mean"], rtol=1e-12)
     # the simulated ratio and its delta-method interval
     if run["simulation"]:
@@ -296,3 +297,38 @@ def test_real_data_dir_honours_the_environment(monkeypatch, tmp_path):
     assert real_data_dir() == tmp_path
     monkeypatch.delenv("MOTHFIT_REAL_DATA")
     assert real_data_dir().parts[-3:] == ("shared", "moth_navigation", "raw")
+
+
+# ------------------------------------------------------------------------------ variant labels
+def test_sections_name_the_variant_and_protocol_that_made_them():
+    """Every section with a refined number names the actor-critic variant and protocol: the
+    committed data, made before the variants had names, by the natural variant and the paper
+    protocol; data that record another variant or protocol are labelled with it."""
+    for name in ("fig6", "fig8", "fig8_code", "fig9"):
+        assert "actor-critic, natural variant, paper protocol" in rd.section(name), name
+    for name in ("fig8", "fig8_code"):
+        assert "R_best AC search (natural variant, paper protocol)" in rd.section(name)
+    refined = rd.section("refined")
+    assert "Actor-critic: the natural variant" in refined and "protocol `paper`" in refined
+    assert "made before the variants had names" in refined
+    data = rd.load_fig8()
+    run = data["run"]
+    data["run"] = {**run, "variant": "published", "protocol": "code",
+                   "refined": {**run["refined"], "solver": "lstd-actor-critic", "variant": "published",
+                               "protocol": "code"}}
+    text = rd.render_fig8(data)
+    assert "R_best AC search (published variant, code protocol)" in text and "no evaluation in the choice" in text
+    assert "actor-critic, published variant, code protocol" in text and "natural" not in text
+    data["run"]["refined"] = {**run["refined"], "solver": "exact-gradient"}
+    assert "the exact optimizer, `--method exact`" in rd.render_fig8(data)
+    ev = rd.load_refined()
+    ev = {**ev, "actor_critic": {**ev["actor_critic"], "variant": "published", "a0": "zero"},
+          "protocol": {"name": "code", "runs": 20, "top": 1, "evaluate": False},
+          "command": {**ev["command"], "runs": 20, "top": 1, "variant": "published", "protocol": "code"},
+          "top_runs": [{**ev["top_runs"][0], "run": ev["refined"]["run"], "exact": None}]}
+    text = rd.render_refined(ev)
+    assert "--seed 0 --variant published --protocol code --out" in text
+    assert "Actor-critic: the published variant" in text and "its estimate starts at 0 (`--a0 zero`)" in text
+    assert "protocol `code` (the largest final estimate of 20 runs kept" in text
+    assert "the largest final estimate of the 20 runs, no evaluation in the choice" in text
+    assert "made before the variants had names" not in text and "ours refined, published variant" in text

@@ -3,14 +3,14 @@
 Usage::
 
     python -m mothfit.data convert --data DIR --out DIR2 [--format csv|parquet] [--no-cache]
-    python -m mothfit.data info [--data DIR] [--no-cache]
+    python -m mothfit.data info [--data DIR] [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX] [--no-cache]
 
 ``convert`` writes any readable data folder (the published ``.mat`` files, or tables) as
 ``trajectories.<fmt>``, ``obstacles.<fmt>`` and ``source.json`` (:mod:`mothfit.tables`),
 reads them back and checks that they give the same rows, forest and fingerprint. ``info``
 prints what a folder holds: format, rows, NaN rows dropped, trials, trees, grid, fingerprint
-and whether it came from the parsed-data cache (:mod:`mothfit.cache`). Exit status 0, 2 on
-bad input.
+(with ``--cell-size`` / ``--extent``, the grid those build) and whether it came from the
+parsed-data cache (:mod:`mothfit.cache`). Exit status 0, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from typing import Sequence
 from .._io import prepare_output_dir, run_cli
 from ..cache import add_cache_option, apply_cache_option, cache_dir
 from ..data import DEFAULT_DATA_DIR, convert, load_dataset, load_raw
+from ..grid import add_grid_options, grid_options
 from ..tables import TABLE_FORMATS
 
 __all__ = ["main", "run"]
@@ -41,6 +42,7 @@ def _parser() -> argparse.ArgumentParser:
     info = sub.add_parser("info", help="what a data folder holds", description="Describe a data folder.")
     info.add_argument("--data", type=Path, default=None, metavar="DIR",
                       help="data folder (default: the embedded synthetic data set)")
+    add_grid_options(info)
     add_cache_option(info)
     return ap
 
@@ -50,7 +52,8 @@ def _describe(ds, raw) -> list[str]:
     where = "read from the parsed-data cache" if raw.from_cache else "parsed"
     return [f"data: {ds.data_dir} ({raw.format})",
             f"rows: {ds.n_raw} ({ds.n_dropped} dropped for a NaN); trials: {ds.n_trials}; animals: {n_animals}",
-            f"trees: {len(ds.forest)}; grid: {ds.grid.n_x} x {ds.grid.n_y} cells",
+            f"trees: {len(ds.forest)}; grid: {ds.grid.n_x} x {ds.grid.n_y} cells of {ds.grid.cell_size:g} m "
+            f"(x [{ds.grid.x_min:.6g}, {ds.grid.x_max:.6g}], y [{ds.grid.y_min:.6g}, {ds.grid.y_max:.6g}])",
             f"fingerprint: {ds.fingerprint}",
             f"{where} in {raw.seconds:.2f} s (cache: {cache_dir() or 'off'})"]
 
@@ -66,9 +69,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"wrote {', '.join(str(p) for p in paths)}")
         print(f"read back: same rows, forest and fingerprint {raw.fingerprint}")
         return 0
+    spec = grid_options(args)
     data = args.data if args.data is not None else DEFAULT_DATA_DIR
     raw = load_raw(data)
-    print("\n".join(_describe(load_dataset(data), raw)))
+    print("\n".join(_describe(load_dataset(data, spec), raw)))
     return 0
 
 

@@ -6,6 +6,7 @@ Usage::
         [--data DIR | --forest paper:N | --forest code:K] [--alpha A] [--beta B]
         [--f-zero code|paper] [--simulate [AGENTS:STEPS]] [--burn-in B] [--seed S]
         [--n-jobs J] [--out DIR] [--max-memory SIZE]
+        [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX] [--no-cache]
 
 Evaluates every policy three ways in one forest: the exact expected average reward of the
 reduced chain of Eq. (11), the published damped iteration, and (``--simulate``) a Monte
@@ -13,7 +14,10 @@ Carlo of the full MDP (``mothfit.simulate``), with the exact gradient of Eq. (11
 reward (``mothfit.gradient``). The forest is the experimental one of ``--data`` (default: the
 data set the first theta was fitted on) or an artificial one (``mothfit.forests``); the
 action frequencies of Eq. (11) always come from the data set. The state-space table is built
-once for all theta files. Writes in ``--out``: ``evaluation.json``, ``stationary.npz``
+once for all theta files. The grid of the experimental forest is built with ``--cell-size``
+and ``--extent`` (defaults: the published 0.23 m, the data's bounding box); a theta fitted on
+another grid is refused (:func:`mothfit.theta.check_grid`), and so is one whose cell size is
+not the 0.23 m of an artificial forest. Writes in ``--out``: ``evaluation.json``, ``stationary.npz``
 (reward, pi_i, damped_i) and ``stationary.png`` (Fig 6 style).
 """
 
@@ -30,13 +34,14 @@ import numpy as np
 from .. import __version__, plotting
 from .._io import (InputError, add_max_memory_option, atomic_path, check_memory, prepare_output_dir,
                    run_cli, write_json)
+from ..cache import add_cache_option, apply_cache_option
 from ..evaluate import FOG_EVAL, assess_policy
 from ..features import table_nbytes
-from ..grid import N_HEADINGS
+from ..grid import CELL_SIDE, N_HEADINGS, add_grid_options, grid_options
 from ..refine import check_theta, recorded_data_dir
 from ..reward import RewardConfig
 from ..simulate import DEFAULT_AGENTS, DEFAULT_BURN_IN, DEFAULT_STEPS, parse_budget, simulation_nbytes
-from ..theta import load_theta
+from ..theta import check_grid, load_theta
 from ..world import experimental_world, forest_world, parse_forest
 
 __all__ = ["main", "run"]
@@ -71,6 +76,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--n-jobs", type=int, default=None, help="threads of the simulation (default all cores)")
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})")
     add_max_memory_option(p)
+    add_grid_options(p)
+    add_cache_option(p)
     return p
 
 
@@ -82,6 +89,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise InputError(f"--n-jobs must be an int >= 1. Got {args.n_jobs} instead.")
     reward_cfg = RewardConfig(alpha=args.alpha, beta=args.beta, f_zero=args.f_zero)
     spec = parse_forest(args.forest) if args.forest else None
+    grid = grid_options(args)
+    if spec is not None and (args.cell_size is not None or args.extent is not None):
+        raise InputError(f"--cell-size and --extent set the grid of the experimental forest (--data); "
+                         f"--forest {args.forest} has its own grid of {CELL_SIDE:g} m cells")
+    apply_cache_option(args)
     out = prepare_output_dir(args.out)
     t_start = time.perf_counter()
     files = [Path(t) for t in args.theta]
@@ -89,11 +101,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     for tf, f in zip(tfs, files):
         check_theta(tf, str(f))  # features the evaluator computes, a standardization for them
     data_dir = args.data if args.data is not None else recorded_data_dir(tfs[0], files[0])
-    world = (experimental_world(data_dir, reward_cfg) if spec is None
+    world = (experimental_world(data_dir, reward_cfg, grid) if spec is None
              else forest_world(spec, data_dir, reward_cfg))
+    hint = None if spec is None else (f"an artificial forest (--forest) has {CELL_SIDE:g} m cells; "
+                                      "evaluate this theta in the forest of its data (--data)")
+    for tf, f in zip(tfs, files):  # the fit's grid (an artificial forest: its cell size), or refused
+        check_grid(tf, str(f), world.grid, world.fingerprint if spec is None else None, world.data_dir, hint)
     if spec is None:
         for tf, f in zip(tfs, files):
-            check_theta(tf, str(f), Path(world.data_dir), world.fingerprint)
+            check_theta(tf, str(f), Path(world.data_dir), world.fingerprint, grid=grid)
     headings = None if budget is not None else "eval"
     n_h = N_HEADINGS if budget is not None else 8
     check_memory(table_nbytes(world.grid, n_h), f"the state-space table ({world.grid.n_x} x {world.grid.n_y} "

@@ -7,7 +7,8 @@ table and the correlation matrix (:mod:`mothfit.features.audit`) and two figures
 (:mod:`mothfit.plotting`)::
 
     python -m mothfit.features [--data DIR] (--audit OUTDIR | --out FILE)
-      [--features NAMES] [--per-trial]
+      [--features NAMES] [--per-trial] [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX]
+      [--no-cache]
 
 Exit status 0, 2 on bad input.
 """
@@ -22,10 +23,11 @@ import pandas as pd
 
 from .. import plotting
 from .._io import InputError, atomic_path, prepare_output_dir, prepare_output_file, run_cli, write_table
+from ..cache import add_cache_option, apply_cache_option
 from ..design import load_design
 from ..features import FEATURE_NAMES, check_names
 from ..features.audit import audit_table, long_table
-from ..grid import N_ACTIONS
+from ..grid import N_ACTIONS, add_grid_options, grid_options
 
 __all__ = ["main", "run"]
 
@@ -48,6 +50,8 @@ def _parser() -> argparse.ArgumentParser:
                          "default: all registered")
     ap.add_argument("--per-trial", action="store_true",
                     help="do not chain samples across trial boundaries")
+    add_grid_options(ap)
+    add_cache_option(ap)
     return ap
 
 
@@ -56,13 +60,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.audit is None and args.out is None:
         raise InputError("give --audit OUTDIR and/or --out FILE")
+    spec = grid_options(args)
+    apply_cache_option(args)
     if args.out is not None:
         prepare_output_file(args.out, "--out", _SUFFIXES)
     if args.audit is not None:
         prepare_output_dir(args.audit, "--audit")
     names = check_names(args.features)
 
-    d = load_design(args.data, names, cross_trials=not args.per_trial)
+    d = load_design(args.data, names, cross_trials=not args.per_trial, grid=spec)
     print(f"data: {d.data_dir}")
     print(f"samples with features: {d.n_samples} (of {d.n_samples_total}; sample 0 has no previous action)")
     if args.out is not None:

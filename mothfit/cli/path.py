@@ -10,6 +10,10 @@ selection.csv (with ``--bootstrap``) and Figs 3-4 (:mod:`mothfit.plotting`)::
     python -m mothfit.path --lambdas 1e-4:10:40      # a log grid lo:hi:n
       [--data DIR] [--features NAMES...] [--solver fast|clarabel|bfgs] [--cv split:0.8 |
        kfold:K | moth | trial] [--seed S] [--out DIR] [--bootstrap B] [--n-jobs J]
+      [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX] [--no-cache]
+
+The grid the samples and features are built on (``--cell-size``, default the published
+0.23 m; ``--extent``, default the data's bounding box) is recorded in theta.json.
 
 Exit status 0, 1 when the solvers disagree beyond the stated tolerances, 2 on bad input.
 """
@@ -28,11 +32,13 @@ from .. import __version__, plotting
 from .._io import InputError, prepare_output_dir, run_cli, write_table
 from ..audit import (BOOTSTRAP_PERCENTILES, bootstrap, refit_all_solvers, solver_agreement,
                      standard_errors)
+from ..cache import add_cache_option, apply_cache_option
 from ..cv import DEFAULT_CV, cross_validate
 from ..design import load_design
+from ..grid import add_grid_options, grid_options
 from ..path import DEFAULT_OUT, _datafit, parse_lambdas
 from ..solvers import SOLVERS, ConvergenceWarning
-from ..theta import ThetaFile, save_theta
+from ..theta import ThetaFile, grid_record, save_theta
 
 __all__ = ["main", "run"]
 
@@ -57,12 +63,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--bootstrap", type=int, default=0, metavar="B",
                    help="B bootstrap replicates resampling whole trials (selection frequency, intervals)")
     p.add_argument("--n-jobs", type=int, default=2, help="parallel processes (default 2)")
+    add_grid_options(p)
+    add_cache_option(p)
     return p
 
 
-def _load(data, features):
-    """The design (F, y, names, groups, standardization) of a data folder and feature list."""
-    return load_design(data, features)
+def _load(data, features, grid=None):
+    """The design (F, y, names, groups, standardization) of a data folder, feature list, grid."""
+    return load_design(data, features, grid=grid)
 
 
 def _table(names, theta, se=None, boot=None) -> str:
@@ -108,10 +116,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise InputError(f"--bootstrap must be an int >= 0. Got {args.bootstrap} instead.")
     if args.n_jobs < 1:
         raise InputError(f"--n-jobs must be an int >= 1. Got {args.n_jobs} instead.")
+    spec = grid_options(args)
+    apply_cache_option(args)
     out = prepare_output_dir(args.out)  # before any data is read
     t_start = time.perf_counter()
     print(f"loading data ({args.data or 'embedded synthetic data set'}) ...", file=sys.stderr, flush=True)
-    design = _load(args.data, args.features)
+    design = _load(args.data, args.features, spec)
     names = tuple(design.names)
     df = _datafit(design.F, design.y, "the data set")
     print(f"{df.n_samples} samples x {df.n_actions} actions x {df.n_features} features; "
@@ -170,7 +180,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                    standardization=std_dict, solver="clarabel", certificates=certs,
                    data={"dir": str(design.data_dir), "fingerprint": str(design.fingerprint),
                          "n_samples": int(df.n_samples)},
-                   mothfit_version=__version__)
+                   mothfit_version=__version__, grid=grid_record(design.grid))
     save_theta(tf, out / "theta.json")
     if boot is not None:
         sel = pd.DataFrame({"feature": names, "theta": np.array(final.theta), "frequency": boot.frequency,
@@ -185,7 +195,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     plotting.save(fig4, out / "fig4", formats=("png", "pdf"))
 
     # ---- stdout -------------------------------------------------------------------------
-    print(f"data: {design.data_dir} ({df.n_samples} samples, fingerprint {design.fingerprint})")
+    g = design.grid
+    print(f"data: {design.data_dir} ({df.n_samples} samples, fingerprint {design.fingerprint}); "
+          f"grid {g.n_x} x {g.n_y} cells of {g.cell_size:g} m")
     print(f"cv {args.cv} (seed {args.seed}, {len(cvres.folds)} fold(s)); path solver {args.solver}")
     print(f"chosen lambda = {lam:.6g} (validation mean NLL {cvres.mean_val_nll[k]:.6f}; "
           f"lambda_max = {P.lambda_max:.4g})")

@@ -4,11 +4,18 @@ Usage::
 
     python -m mothfit.refine --theta theta.json --runs 1000 --steps 100000 --top 10 --out DIR
                              [--data DIR] [--seed S] [--n-jobs N] [--actor code|paper]
+                             [--variant natural|published] [--protocol paper|code] [--a0 zero|damped|exact]
                              [--alpha A] [--beta B] [--f-zero code|paper] [--max-memory SIZE]
+                             [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX] [--no-cache]
     python -m mothfit.refine --method exact --theta theta.json --out DIR [--starts K]
                              [--ac-runs RUNS_CSV] [--bound B|none] [--max-iter N] [...]
 
-``--method ac`` (the default, the paper's) is described below; ``--method exact`` climbs the
+``--method ac`` (the default, the paper's) is described below: ``--variant natural`` (default,
+climbs) or ``published`` (the step-4 script's timing), ``--a0`` the estimate's start (default
+the variant's: ``exact``, ``zero``), ``--protocol paper`` (default; the ``--top`` highest final
+estimates evaluated exactly, the best kept) or ``code`` (the largest final estimate kept, no
+evaluation in the choice, not even against the moth policy); ``--runs`` / ``--top`` default to
+the protocol's (:data:`mothfit.protocols.PROTOCOLS`: 1000 / 10, 20 / 1). ``--method exact`` climbs the
 exact Eq. (11) reward by L-BFGS-B (:func:`mothfit.refine_exact.refine_exact`) from the theta
 and K - 1 more starts (perturbations of it, seeded by ``--seed``, or the best K - 1 runs of an
 earlier ``--method ac`` refinement's runs.csv), and writes the same five kinds of output:
@@ -28,12 +35,13 @@ the exact evaluation of Eq. 11) and writes in ``--out``:
                       reaches the moth policy's exact Eq. (11) reward, the moth theta is
                       kept: same theta and ``solver``, ``certificates.refinement.kept`` is
                       ``"moth"`` with a note (and the command says so on stdout and stderr)
-``runs.csv``          one row per run: run, seed, estimate, seconds, n_singular, diverged,
-                      theta_<name>, top, exact, best
+``runs.csv``          one row per run: run, seed, variant, a0, protocol, estimate, seconds,
+                      n_singular, diverged, theta_<name>, top, exact, best
 ``evaluation.json``   exact and damped average reward of the starting policy and of the best
                       run (``"refined"``), which one was kept (``"kept"``), the number of
                       diverged runs (``"n_diverged"``), the top runs' exact rewards, forest,
-                      reward and actor-critic parameters
+                      reward and actor-critic parameters; ``variant``, ``a0``, ``a0_value``
+                      and ``protocol`` (also in ``certificates.refinement``)
 ``estimates.png``     the average-reward estimate a_k over steps of the top runs
 ``stationary.npz``    reward map and stationary distributions (for ``analysis/fig_stationary.py``)
 
@@ -64,19 +72,22 @@ from .._io import (
     write_json,
     write_table,
 )
-from ..actor_critic import ActorCriticConfig, run_nbytes
+from ..actor_critic import A0_RULES, VARIANTS, ActorCriticConfig, run_nbytes
 from ..data import load_dataset
 from ..evaluate import FOG_EVAL
 from ..features import table_nbytes
-from ..grid import N_HEADINGS
+from ..cache import add_cache_option, apply_cache_option
+from ..grid import N_HEADINGS, add_grid_options, grid_options
 from ..policy_features import PolicyFeatures
 from ..optimize import DEFAULT_BOUND, OptimizeConfig
+from ..protocols import PROTOCOLS
 from ..refine import check_theta, diverged_runs, recorded_data_dir, refine_policy
 from ..reward import RewardConfig
-from ..theta import ThetaFile, load_theta, save_theta
+from ..theta import ThetaFile, check_grid, grid_record, load_theta, save_theta
 
 #: Defaults of the options of one method only (None in the parser, to tell them apart).
-_AC_DEFAULTS = {"runs": 1000, "steps": 100_000, "top": 10, "actor": "code"}
+_AC_DEFAULTS = {"protocol": "paper", "variant": "natural", "a0": None, "runs": None, "steps": 100_000,
+                "top": None, "actor": "code"}  # runs, top: the protocol's; a0: the variant's
 _EXACT_DEFAULTS = {"starts": "1", "ac_runs": None, "bound": str(DEFAULT_BOUND), "max_iter": str(OptimizeConfig.max_iter)}
 
 __all__ = ["main", "run"]
@@ -95,9 +106,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=("ac", "exact"), default="ac",
                    help="ac: the LSTD actor-critic (paper Algorithm 1, default); exact: L-BFGS-B on "
                         "the exact Eq. (11) reward with its exact gradient")
-    p.add_argument("--runs", type=int, default=None, help="--method ac: actor-critic runs (default 1000)")
+    p.add_argument("--runs", type=int, default=None,
+                   help="--method ac: actor-critic runs (default the protocol's: paper 1000, code 20)")
     p.add_argument("--steps", type=int, default=None, help="--method ac: steps per run (default 100000)")
-    p.add_argument("--top", type=int, default=None, help="--method ac: runs evaluated exactly (default 10)")
+    p.add_argument("--top", type=int, default=None,
+                   help="--method ac: highest final estimates the run is chosen from (default the protocol's: "
+                        "paper 10, evaluated exactly; code 1)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--data", default=None, metavar="DIR",
                    help="forest and samples (default: the data set recorded in theta.json)")
@@ -106,6 +120,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--n-jobs", type=int, default=-1, help="parallel threads (default all cores)")
     p.add_argument("--actor", choices=("code", "paper"), default=None,
                    help="--method ac: actor update rule (default: the published code's)")
+    p.add_argument("--variant", choices=VARIANTS, default=None,
+                   help="--method ac: natural (default; the critic with the current trace, climbs) or "
+                        "published (the step-4 script's timing)")
+    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default=None,
+                   help="--method ac: paper (default; top runs by final estimate evaluated exactly, the "
+                        "best kept) or code (the largest final estimate kept, no evaluation)")
+    p.add_argument("--a0", choices=A0_RULES, default=None,
+                   help="--method ac: start of the average-reward estimate: 0, or the moth policy's "
+                        "damped or exact Eq. (11) reward (default: exact for natural, zero for published)")
     p.add_argument("--starts", default=None, metavar="K",
                    help="--method exact: K starts, the theta and K - 1 more (default 1)")
     p.add_argument("--ac-runs", default=None, metavar="RUNS_CSV",
@@ -120,6 +143,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--f-zero", choices=("code", "paper"), default="code",
                    help="f(0) = -1 (code, default) or -0.1 (paper)")
     add_max_memory_option(p)
+    add_grid_options(p)
+    add_cache_option(p)
     return p
 
 
@@ -129,19 +154,28 @@ def _l1(t) -> np.ndarray:
     return t / t.sum() if t.sum() > 0 else np.zeros_like(t)
 
 
+def _labels(ac_cfg: ActorCriticConfig, res) -> dict:
+    """What made a refinement: variant, a0 (label and the value the runs started from), protocol."""
+    a0_value = res.runs[0].a0 if res.runs else float("nan")
+    return {"variant": ac_cfg.variant, "a0": ac_cfg.a0, "a0_value": a0_value, "protocol": res.protocol.to_dict()}
+
+
 def _inputs(args, n_headings: int):
     """Output folder, start time, theta file, data set, checked standardization, reward config."""
+    spec = grid_options(args)  # a bad --cell-size / --extent is refused before anything is written
+    apply_cache_option(args)
     out = prepare_output_dir(args.out)
     t_start = time.perf_counter()
     theta_path = Path(args.theta)
     tf = load_theta(theta_path)
     PolicyFeatures.check_names(tf.features, str(theta_path))  # refuse before any heavy work
     data_dir = args.data or recorded_data_dir(tf, theta_path)
-    ds = load_dataset(data_dir)
+    ds = load_dataset(data_dir, spec)
+    check_grid(tf, str(theta_path), ds.grid, ds.fingerprint, ds.data_dir)  # the fit's grid, or refused
     g = ds.grid
     check_memory(table_nbytes(g, n_headings), f"the state-space table ({g.n_x} x {g.n_y} cells, "
                  f"{n_headings} headings)", "use a smaller forest (--data)", max_memory=args.max_memory)
-    std = check_theta(tf, str(theta_path), Path(ds.data_dir), ds.fingerprint)
+    std = check_theta(tf, str(theta_path), Path(ds.data_dir), ds.fingerprint, grid=spec)
     reward_cfg = RewardConfig(alpha=args.alpha, beta=args.beta, f_zero=args.f_zero)
     return out, t_start, theta_path, tf, ds, std, reward_cfg
 
@@ -154,7 +188,8 @@ def _save_refined(tf: ThetaFile, theta, solver: str, kept_moth: bool, provenance
     refined = ThetaFile(features=tuple(tf.features), theta=tuple(float(t) for t in theta),
                         lam=tf.lam, standardization=tf.standardization,
                         solver=tf.solver if kept_moth else solver,
-                        certificates=certs, data=data, mothfit_version=__version__)
+                        certificates=certs, data=data, mothfit_version=__version__,
+                        grid=grid_record(ds.grid))
     save_theta(refined, out / "theta.json")
 
 
@@ -178,13 +213,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             setattr(args, name, default)
     if args.method == "exact":
         return _main_exact(args)
+    for name in ("runs", "top"):
+        if getattr(args, name) is None:
+            setattr(args, name, getattr(PROTOCOLS[args.protocol], name))
     for name in ("runs", "steps", "top"):
         if getattr(args, name) < 1:
             raise InputError(f"--{name} must be an int >= 1. Got {getattr(args, name)} instead.")
     if args.top > args.runs:
         raise InputError(f"--top ({args.top}) exceeds --runs ({args.runs})")
     out, t_start, theta_path, tf, ds, std, reward_cfg = _inputs(args, N_HEADINGS)
-    ac_cfg = ActorCriticConfig(steps=args.steps, actor=args.actor,
+    ac_cfg = ActorCriticConfig(steps=args.steps, actor=args.actor, variant=args.variant, a0=args.a0,
                                record_every=max(1, args.steps // 200))
     check_memory(run_nbytes(ac_cfg, len(tf.features), args.runs, effective_n_jobs(args.n_jobs)),
                  f"the actor-critic buffers ({args.runs} runs of {args.steps} steps)",
@@ -195,7 +233,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.showwarning = lambda message, *a, **k: _log(str(message))
         res = refine_policy(ds, tf.features, tf.theta_array, std, args.runs, args.top, ac_cfg,
                             reward_cfg, seed=args.seed, n_jobs=args.n_jobs,
-                            max_memory=args.max_memory, log=_log)
+                            max_memory=args.max_memory, log=_log, protocol=args.protocol)
     ev0, ev1, best, theta0 = res.moth, res.refined, res.best, res.theta0
     kept_moth = res.kept == "moth"
     reason = (f"no refined run reached the moth policy's exact Eq. (11) reward (best run "
@@ -207,7 +245,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "source_theta": str(theta_path.resolve()),
         "source_solver": tf.solver,
         "source_theta_values": list(tf.theta),
-        "method": "LSTD actor-critic (paper Algorithm 1), best of the top runs by exact Eq. (11) reward",
+        "method": f"LSTD actor-critic (paper Algorithm 1, {ac_cfg.variant} variant), "
+                  + ("best of the top runs by exact Eq. (11) reward" if res.protocol.evaluate else
+                     "the run of largest final estimate (no evaluation in the choice)"),
+        **_labels(ac_cfg, res),
         "runs": args.runs, "steps": args.steps, "top": args.top, "seed": args.seed,
         "best_run": best.run,
         "best_seed_sequence": {"entropy": args.seed, "spawn_key": [best.run]},
@@ -227,14 +268,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         "diverged_runs": [res.runs[i].run for i in diverged_runs(res.runs)],
         **({"note": note} if kept_moth else {}),
         "features": list(tf.features),
-        "top_runs": [{"run": r.run, "estimate": r.estimate, "exact": e} for e, r in res.top],
+        "top_runs": [{"run": r.run, "estimate": r.estimate, "exact": e if res.protocol.evaluate else None}
+                     for e, r in res.top],
         "stationary_method": "sparse direct LU (SuperLU, MMD_AT_PLUS_A) of (T' - I) pi = 0, pi_0 fixed",
         "damped_method": "1000 steps of p <- 0.01 p + 0.99 T'p from 0.99 occupancy + 0.01 uniform",
         "headings": "every 9th bin (0, 9, ..., 63); previous actions by symmetrized empirical frequencies",
         "forest": {"data_dir": ds.data_dir, "fingerprint": ds.fingerprint, "n_trees": len(ds.forest),
                    "grid": ds.grid.to_dict(), "fog": FOG_EVAL},
         "reward": reward_cfg.to_dict(),
-        "actor_critic": ac_cfg.to_dict(),
+        "actor_critic": ac_cfg.to_dict(), **_labels(ac_cfg, res),
         "runs": args.runs, "seed": args.seed,
         "seconds": {"table": res.seconds["table"], "runs": res.seconds["runs"],
                     "per_run_mean": float(np.mean([r.seconds for r in res.runs])),
@@ -258,8 +300,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if kept_moth:
         print(f"kept the moth policy, not the refined one: {reason}; theta.json holds the moth "
               f"theta (solver {tf.solver!r} unchanged)")
-    else:
+    elif res.protocol.evaluate:
         print("kept the refined policy (exact reward >= the moth policy's)")
+    else:
+        print(f"kept the run of largest final estimate (protocol {res.protocol.name!r}: no evaluation in "
+              f"the choice; exact reward {'>=' if ev1.exact >= ev0.exact else '<'} the moth policy's)")
+    print(f"actor-critic: variant {ac_cfg.variant}, estimate from a0 = {ac_cfg.a0} ({res.runs[0].a0:.6g}), "
+          f"protocol {res.protocol.name} ({args.runs} runs, top {args.top})")
     print(f"wrote {out / 'theta.json'}, runs.csv, evaluation.json, estimates.png, stationary.npz")
     return 0
 

@@ -1,4 +1,10 @@
-"""``python -m mothfit.samples``: write the state-action samples of a data folder."""
+"""``python -m mothfit.samples``: write the state-action samples of a data folder.
+
+Usage::
+
+    python -m mothfit.samples --out FILE [--data DIR] [--per-trial]
+        [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX] [--no-cache]
+"""
 
 from __future__ import annotations
 
@@ -7,7 +13,9 @@ from pathlib import Path
 from typing import Sequence
 
 from .._io import prepare_output_file, run_cli, write_table
+from ..cache import add_cache_option, apply_cache_option
 from ..data import DEFAULT_DATA_DIR, load_dataset
+from ..grid import add_grid_options, grid_options
 from ..samples import SampleConfig, samples_from_dataset
 
 __all__ = ["main", "run"]
@@ -26,19 +34,24 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", type=Path, required=True, help="output table, .csv or .parquet")
     ap.add_argument("--per-trial", action="store_true",
                     help="do not merge runs or chain previous actions across trial boundaries")
+    add_grid_options(ap)
+    add_cache_option(ap)
     return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Write the sample table (columns: :data:`mothfit.samples.SAMPLE_COLUMNS`)."""
     args = _parser().parse_args(argv)
+    spec = grid_options(args)
+    apply_cache_option(args)
     prepare_output_file(args.out, "--out", _SUFFIXES)
-    ds = load_dataset(args.data if args.data is not None else DEFAULT_DATA_DIR)
+    ds = load_dataset(args.data if args.data is not None else DEFAULT_DATA_DIR, spec)
     samples = samples_from_dataset(ds, SampleConfig(cross_trials=not args.per_trial))
     write_table(samples, args.out)
     n_prev = int((samples["prev_action"] >= 0).sum())
     print(f"data: {ds.data_dir}")
-    print(f"grid: {ds.grid.n_x} x {ds.grid.n_y} cells of {ds.grid.width_x:.4f} x {ds.grid.width_y:.4f} m")
+    print(f"grid: {ds.grid.n_x} x {ds.grid.n_y} cells of {ds.grid.width_x:.4f} x {ds.grid.width_y:.4f} m "
+          f"(--cell-size {ds.grid.cell_size:g})")
     print(f"raw rows: {ds.n_raw}")
     print(f"NaN rows dropped: {ds.n_dropped}")
     print(f"samples: {len(samples)} ({n_prev} with a previous action)")
