@@ -1,0 +1,219 @@
+"""Where the units of a sweep run: in this process, on threads, on loky processes, on Dask.
+
+:func:`execute` takes the pending tasks (a function, a unit, its position, its seed and the
+common parameters) and yields what :func:`run_task` returns for each, in the order the units
+finish. Every backend calls the same :func:`run_task` on the same pickled arguments, so a
+unit's result does not depend on the backend, the number of workers or the order.
+
+``"dask"`` needs the optional extra ``distributed`` (``pip install 'mothfit[distributed]'``),
+imported only when asked for. Its ``scheduler`` is the address of a running
+``dask.distributed`` scheduler (``tcp://host:8786``), ``"local:N"`` (a ``LocalCluster`` of N
+single-threaded worker processes, started for the sweep and closed after it), a
+``distributed.Client`` of the caller, or None (the caller's current client).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .._io import InputError
+from .store import worker_name
+from .units import plain, unit_key
+
+__all__ = ["BACKENDS", "EXTRA_HINT", "run_task", "result_dict", "execute", "import_distributed",
+           "dask_client", "parse_local", "resolve_n_jobs"]
+
+#: Backends of :func:`~mothfit.sweep.run_sweep` (``"serial"``: in this process, one by one).
+BACKENDS = ("loky", "threads", "dask", "serial")
+#: How to install what ``--backend dask`` needs.
+EXTRA_HINT = "pip install 'mothfit[distributed]'"
+
+#: One task: (fn, unit, index, seed, params).
+Task = tuple[Callable, Any, int, np.random.SeedSequence, Mapping[str, Any]]
+
+
+def result_dict(out: Any) -> dict[str, Any]:
+    """A unit function's result as a dict of plain values, in its JSON form.
+
+    Accepts a dict, a :class:`pandas.Series` or a one-row :class:`pandas.DataFrame` of plain
+    values; numpy scalars become int / float, tuples become lists (as they read back from
+    the results store, so that a resumed sweep's table equals an uninterrupted one's).
+    """
+    if isinstance(out, pd.DataFrame):
+        if len(out) != 1:
+            raise TypeError(f"a sweep unit returns one row; its DataFrame has {len(out)}")
+        out = out.iloc[0]
+    if isinstance(out, pd.Series):
+        out = out.to_dict()
+    if not isinstance(out, Mapping):
+        raise TypeError(f"a sweep unit returns a dict (or one pandas row) of plain values; "
+                        f"got a {type(out).__name__}")
+    text = json.dumps(plain(dict(out), where="a sweep unit's result"), separators=(",", ":"), allow_nan=True)
+    return json.loads(text)  # the names keep their order: the table's column order
+
+
+def run_task(fn: Callable, unit: Any, index: int, seed: np.random.SeedSequence,
+             params: Mapping[str, Any]) -> tuple[int, dict, float, str]:
+    """Run one unit where it was sent: ``fn(unit, seed, **params)``.
+
+    Returns
+    -------
+    (index, result, seconds, worker)
+        The unit's position, its result (:func:`result_dict`), the wall time of ``fn`` and
+        ``host:pid`` of the process that ran it.
+    """
+    t0 = time.perf_counter()
+    try:
+        out = fn(unit, seed, **params) if params else fn(unit, seed)
+        result = result_dict(out)
+    except Exception as exc:
+        if hasattr(exc, "add_note"):  # Python >= 3.11: say which unit failed
+            exc.add_note(f"in the sweep unit {unit_key(unit)}")
+        raise
+    return index, result, time.perf_counter() - t0, worker_name()
+
+
+def resolve_n_jobs(n_jobs: int | None, n_tasks: int) -> int:
+    """Workers of the loky and threads backends: ``n_jobs`` (None or -1: every core), at most
+    one per task."""
+    if n_jobs is None or n_jobs == -1:
+        n = os.cpu_count() or 1
+    elif isinstance(n_jobs, (int, np.integer)) and not isinstance(n_jobs, bool) and n_jobs >= 1:
+        n = int(n_jobs)
+    else:
+        raise InputError(f"--n-jobs must be an int >= 1 (or -1: every core). Got {n_jobs!r} instead.")
+    return max(1, min(n, n_tasks))
+
+
+def import_distributed():
+    """The ``distributed`` module, or a one-line :class:`InputError` naming the extra."""
+    try:
+        import distributed
+    except ImportError:
+        raise InputError(f"--backend dask needs the optional extra 'distributed' ({EXTRA_HINT})") from None
+    return distributed
+
+
+def parse_local(scheduler: str) -> int | None:
+    """N of ``"local:N"`` (an int >= 1), None for anything else."""
+    text = str(scheduler)
+    if not text.startswith("local:"):
+        return None
+    try:
+        n = int(text[len("local:"):])
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise InputError(f"--scheduler local:N takes an int N >= 1. Got {text!r} instead.")
+    return n
+
+
+@contextmanager
+def dask_client(scheduler: Any = None) -> Iterator[Any]:
+    """A ``distributed.Client`` for ``scheduler`` (see the module's docstring).
+
+    A LocalCluster started here, and a client connected here, are closed on exit; a client
+    of the caller is left open.
+    """
+    distributed = import_distributed()
+    if scheduler is None:
+        try:
+            yield distributed.get_client()
+        except ValueError:
+            raise InputError("--backend dask needs --scheduler ADDRESS (a running dask scheduler, e.g. "
+                             "tcp://host:8786) or --scheduler local:N") from None
+        return
+    if not isinstance(scheduler, str):  # the caller's Client
+        yield scheduler
+        return
+    n = parse_local(scheduler)
+    if n is not None:
+        # dashboard on a free port: another user's cluster may hold the default 8787
+        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                           dashboard_address=":0")
+        client = distributed.Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+            cluster.close()
+        return
+    try:
+        client = distributed.Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError) as exc:
+        raise InputError(f"--scheduler {scheduler}: cannot reach a dask scheduler there ({exc})".replace("\n", " ")) from None
+    try:
+        yield client
+    finally:
+        client.close()
+
+
+def execute(tasks: Sequence[Task], backend: str = "loky", n_jobs: int | None = None,
+            scheduler: Any = None) -> Iterator[tuple[int, dict, float, str]]:
+    """Run ``tasks`` on ``backend`` and yield :func:`run_task`'s output of each as it finishes.
+
+    Closing the generator early (an exception in a unit, a KeyboardInterrupt) cancels the
+    tasks not yet started.
+    """
+    if backend not in BACKENDS:
+        raise InputError(f"--backend must be one of {', '.join(BACKENDS[:3])}. Got {backend!r} instead.")
+    if not tasks:
+        return
+    if backend == "serial":
+        for task in tasks:
+            yield run_task(*task)
+    elif backend == "threads":
+        yield from _threads(tasks, resolve_n_jobs(n_jobs, len(tasks)))
+    elif backend == "loky":
+        yield from _loky(tasks, resolve_n_jobs(n_jobs, len(tasks)))
+    else:
+        yield from _dask(tasks, scheduler)
+
+
+def _threads(tasks: Sequence[Task], n: int):
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="mothfit-sweep")
+    try:
+        futures = [pool.submit(run_task, *task) for task in tasks]
+        for future in as_completed(futures):
+            yield future.result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _loky(tasks: Sequence[Task], n: int):
+    import joblib
+
+    if n == 1:  # joblib would run them here anyway; skip its machinery
+        for task in tasks:
+            yield run_task(*task)
+        return
+    version = tuple(int(p) for p in joblib.__version__.split(".")[:2] if p.isdigit())
+    order = "generator_unordered" if version >= (1, 4) else "generator"
+    par = joblib.Parallel(n_jobs=n, backend="loky", return_as=order)
+    gen = par(joblib.delayed(run_task)(*task) for task in tasks)
+    try:
+        yield from gen
+    finally:
+        gen.close()
+
+
+def _dask(tasks: Sequence[Task], scheduler: Any):
+    distributed = import_distributed()
+    with dask_client(scheduler) as client:
+        futures = client.map(run_task, *zip(*tasks), pure=False)
+        try:
+            # batches: every result that has arrived, at once (less overhead than one by one)
+            for batch in distributed.as_completed(futures, with_results=True).batches():
+                for _, out in batch:
+                    yield out
+        finally:
+            client.cancel(futures)

@@ -1,0 +1,308 @@
+"""The sweep runner: same results on every backend and in any order, resumable, refusals.
+
+The unit functions live at the top of this module so that loky and dask workers import them
+by reference (pytest puts ``tests/`` on ``sys.path``, which the workers inherit).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mothfit._io import InputError, run_cli
+from mothfit.sweep import (SweepConfig, SweepStore, add_backend_options, clear_worker_cache, read_sweep,
+                           run_sweep, sweep_config, unit_key, unit_nbytes, unit_seed, worker_cache,
+                           worker_cache_info)
+from mothfit.sweep.store import RESULTS
+
+
+@dataclass(frozen=True)
+class Unit:
+    n: int
+    scale: float
+
+
+@dataclass(frozen=True)
+class ForestUnit:
+    layout: str
+    n: int
+    theta: tuple[float, ...]
+
+
+def draw(unit: Unit, seed: np.random.SeedSequence, offset: float = 0.0) -> dict:
+    """Numbers drawn from the unit's seed: any change of seed shows in every bit."""
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal(500) * unit.scale + offset
+    return {"mean": x.mean(), "ss": float(x @ x), "k": rng.integers(1 << 30), "pid": 0}
+
+
+FAIL_AT: int | None = None
+
+
+def draw_or_fail(unit: Unit, seed) -> dict:
+    if FAIL_AT is not None and unit.n == FAIL_AT:
+        raise RuntimeError("unit failed on purpose")
+    return draw(unit, seed)
+
+
+def slow_draw(unit: Unit, seed) -> dict:
+    time.sleep(0.1)
+    return draw(unit, seed)
+
+
+def forest_reward(unit: ForestUnit, seed) -> dict:
+    """A small real unit: the artificial forest's reward map (built once per worker), sampled
+    at cells drawn from the unit's seed and weighted by theta."""
+    from mothfit.forests import artificial_forest
+    from mothfit.reward import reward_map
+
+    def build():
+        af = artificial_forest(unit.n, layout=unit.layout)
+        return reward_map(af.forest, af.grid)
+
+    R = worker_cache(("reward", unit.layout, unit.n), build)
+    rng = np.random.default_rng(seed)
+    cells = rng.integers(0, R.size, size=64)
+    return {"reward": float(R.ravel()[cells].mean() * np.sum(unit.theta)), "cells": int(R.size)}
+
+
+def built_here(unit: Unit, seed) -> dict:
+    before = worker_cache_info()["builds"]
+    worker_cache(("thing",), lambda: np.arange(10))
+    info = worker_cache_info()
+    return {"built": info["builds"] - before, "pid": info["pid"]}
+
+
+UNITS = [Unit(n, 0.5 + n / 7) for n in range(12)]
+THETA = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)  # moth theta of Table 1
+
+
+def _straight(units=UNITS, fn=draw, **kw) -> pd.DataFrame:
+    return run_sweep(fn, units, seed=7, backend="serial", progress=False, **kw)
+
+
+def test_loky_threads_and_serial_agree_bit_for_bit():
+    serial = _straight()
+    for backend in ("threads", "loky"):
+        other = run_sweep(draw, UNITS, seed=7, backend=backend, n_jobs=2, progress=False)
+        pd.testing.assert_frame_equal(other, serial, check_exact=True)
+    assert list(serial.columns) == ["n", "scale", "mean", "ss", "k", "pid"]
+    assert serial["n"].tolist() == list(range(12))
+    assert serial["k"].dtype.kind == "i" and serial["mean"].dtype.kind == "f"
+    # another root seed changes every unit
+    assert not np.any(run_sweep(draw, UNITS, seed=8, backend="serial", progress=False)["ss"] == serial["ss"])
+
+
+def test_units_in_another_order_give_the_same_rows():
+    shuffled = UNITS.copy()
+    random.Random(3).shuffle(shuffled)
+    table = run_sweep(draw, shuffled, seed=7, backend="loky", n_jobs=2, progress=False)
+    assert table["n"].tolist() == [u.n for u in shuffled]  # ordered as the units given
+    pd.testing.assert_frame_equal(table.sort_values("n").reset_index(drop=True), _straight(), check_exact=True)
+
+
+def test_a_unit_can_be_run_by_hand_with_its_seed():
+    table = _straight()
+    u = UNITS[5]
+    assert draw(u, unit_seed(7, u))["ss"] == table.loc[5, "ss"]
+    by_index = _straight(seed_key="index")
+    assert by_index.loc[5, "ss"] == draw(u, np.random.SeedSequence(7, spawn_key=(5,)))["ss"]
+    by_fn = _straight(seed_key=lambda v: (v.n, 1))
+    assert by_fn.loc[5, "ss"] == draw(u, np.random.SeedSequence(7, spawn_key=(5, 1)))["ss"]
+
+
+def test_params_reach_the_function_and_results_are_plain():
+    table = _straight(params={"offset": 1.5})
+    assert table.loc[0, "mean"] == draw(UNITS[0], unit_seed(7, UNITS[0]), offset=1.5)["mean"]
+    dict_units = [{"a": i, "b": (i, 2.0)} for i in range(3)]
+    t = run_sweep(lambda u, s: pd.Series({"x": np.float32(0.5), "y": np.int64(u["a"])}), dict_units,
+                  seed=0, backend="serial", progress=False)
+    assert t["b"].tolist() == [(0, 2.0), (1, 2.0), (2, 2.0)] and t["y"].tolist() == [0, 1, 2]
+    with pytest.raises(ValueError, match="names its parameters"):
+        run_sweep(lambda u, s: {"a": 1}, dict_units, seed=0, backend="serial", progress=False)
+    with pytest.raises(InputError, match="are the same"):
+        run_sweep(draw, [UNITS[0], UNITS[0]], seed=0, backend="serial", progress=False)
+    assert run_sweep(draw, [], seed=0, progress=False).empty
+
+
+def test_a_failed_sweep_resumed_gives_the_uninterrupted_table(tmp_path, monkeypatch):
+    out = tmp_path / "sweep"
+    monkeypatch.setattr(sys.modules[__name__], "FAIL_AT", 5)
+    with pytest.raises(RuntimeError, match="on purpose") as err:
+        run_sweep(draw_or_fail, UNITS, seed=7, backend="threads", n_jobs=1, store=out, progress=False)
+    assert any('"n":5' in note for note in getattr(err.value, "__notes__", ['"n":5']))
+    assert len((out / RESULTS).read_text().splitlines()) == 5
+    with pytest.raises(InputError, match="--resume"):  # not without --resume
+        run_sweep(draw_or_fail, UNITS, seed=7, backend="serial", store=out, progress=False)
+    monkeypatch.setattr(sys.modules[__name__], "FAIL_AT", None)
+    resumed = run_sweep(draw_or_fail, UNITS, seed=7, backend="loky", n_jobs=2, store=out, resume=True,
+                        progress=False)
+    pd.testing.assert_frame_equal(resumed, _straight(), check_exact=True)
+    assert len((out / RESULTS).read_text().splitlines()) == len(UNITS)
+    pd.testing.assert_frame_equal(read_sweep(out), _straight(), check_exact=True)
+
+
+def test_a_torn_last_line_is_skipped_and_cut_off(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    full = run_sweep(draw, UNITS, seed=7, backend="serial", store=out, progress=False)
+    data = (out / RESULTS).read_bytes()
+    lines = data.splitlines(keepends=True)
+    (out / RESULTS).write_bytes(b"".join(lines[:-2]) + lines[-2][:17])  # killed while writing
+    with pytest.raises(InputError, match="10 of 12 units finished"):
+        read_sweep(out)
+    again = run_sweep(draw, UNITS, seed=7, backend="serial", store=out, resume=True, progress=False)
+    assert "torn" in capsys.readouterr().err
+    pd.testing.assert_frame_equal(again, full, check_exact=True)
+    rows = [json.loads(line) for line in (out / RESULTS).read_text().splitlines()]
+    assert len(rows) == len(UNITS) and {r["key"] for r in rows} == {unit_key(u) for u in UNITS}
+
+
+def test_a_sweep_killed_at_any_point_resumes_to_the_same_table(tmp_path):
+    out = tmp_path / "sweep"
+    script = textwrap.dedent(f"""
+        import sys; sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_sweep import UNITS, run_sweep, slow_draw
+        run_sweep(slow_draw, UNITS, seed=7, backend="serial", store={str(out)!r}, progress=False)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            store = out / RESULTS
+            if store.exists() and store.read_bytes().count(b"\n") >= 4:
+                break
+            time.sleep(0.01)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    n_done = (out / RESULTS).read_bytes().count(b"\n")
+    assert 4 <= n_done < len(UNITS)
+    resumed = run_sweep(slow_draw, UNITS, seed=7, backend="threads", n_jobs=2, store=out, resume=True, progress=False)
+    pd.testing.assert_frame_equal(resumed, _straight(), check_exact=True)
+
+
+def test_a_resumed_sweep_with_other_parameters_is_refused(tmp_path):
+    out = tmp_path / "sweep"
+    run_sweep(draw, UNITS, seed=7, params={"offset": 0.0}, backend="serial", store=out, progress=False)
+    cases = [
+        (dict(seed=8, params={"offset": 0.0}), "seed=7, not seed=8"),
+        (dict(seed=7, params={"offset": 1.0}), "offset=0.0, not offset=1.0"),
+        (dict(seed=7, params={}), r"offset=0.0, not offset=\(absent\)"),
+        (dict(seed=7, params={"offset": 0.0}, units=UNITS + [Unit(99, 1.0)]), "1 new, 0 missing"),
+        (dict(seed=7, params={"offset": 0.0}, name="other"), "named"),
+        (dict(seed=7, params={"offset": 0.0}, seed_key="index"), "unit seeds come from"),
+    ]
+    for kw, message in cases:
+        units = kw.pop("units", UNITS)
+        with pytest.raises(InputError, match=message) as err:
+            run_sweep(draw, units, backend="serial", store=out, resume=True, progress=False,
+                      **{"name": f"{draw.__module__}.draw", **kw})
+        assert "\n" not in str(err.value) and "another folder" in str(err.value)
+    # the store was not touched by the refusals
+    assert len((out / RESULTS).read_text().splitlines()) == len(UNITS)
+
+
+def test_fresh_folder_with_resume_runs_and_another_sweep_is_locked_out(tmp_path):
+    out = tmp_path / "fresh"
+    table = run_sweep(draw, UNITS[:3], seed=7, backend="serial", store=out, resume=True, progress=False)
+    assert len(table) == 3
+    with SweepStore(tmp_path / "busy") as store:
+        store.open({"name": "a", "params": {}, "seed": 0, "seed_key": "params", "units": []}, resume=False)
+        with pytest.raises(InputError, match="another sweep"):
+            run_sweep(draw, UNITS[:2], seed=7, backend="serial", store=tmp_path / "busy", progress=False)
+
+
+def test_missing_extra_is_one_line_naming_it(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    with pytest.raises(InputError, match=r"mothfit\[distributed\]"):
+        run_sweep(draw, UNITS[:2], seed=0, backend="dask", scheduler="local:2", progress=False)
+
+    def main(argv):
+        p = argparse.ArgumentParser()
+        add_backend_options(p)
+        sweep_config(p.parse_args(argv))
+
+    assert run_cli(main, ["--backend", "dask", "--scheduler", "local:2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "optional extra 'distributed'" in err[0] and "mothfit[distributed]" in err[0]
+
+
+def test_backend_options_parse_into_a_config():
+    p = argparse.ArgumentParser()
+    add_backend_options(p, n_jobs=True)
+    parse = lambda *a: sweep_config(p.parse_args(list(a)), check_extra=False)  # noqa: E731
+    assert parse() == SweepConfig("loky", None, None, False)
+    assert parse("--scheduler", "tcp://h:8786", "--resume") == SweepConfig("dask", "tcp://h:8786", None, True)
+    assert parse("--backend", "threads", "--n-jobs", "2").kwargs() == {
+        "backend": "threads", "scheduler": None, "n_jobs": 2, "resume": False}
+    for args, message in [(("--backend", "loky", "--scheduler", "local:2"), "is for --backend dask"),
+                          (("--scheduler", "local:0"), "local:N takes an int"),
+                          (("--backend", "dask"), "needs --scheduler"),
+                          (("--n-jobs", "0"), "--n-jobs must be")]:
+        with pytest.raises(InputError, match=message):
+            parse(*args)
+    assert SweepConfig("dask", "local:2").describe() == "dask on a LocalCluster of 2 workers"
+
+
+def test_worker_cache_builds_once_per_process():
+    clear_worker_cache()
+    t = run_sweep(built_here, UNITS, seed=0, backend="threads", n_jobs=4, progress=False)
+    assert t["built"].sum() == 1
+    t = run_sweep(built_here, UNITS, seed=0, backend="loky", n_jobs=2, progress=False)
+    assert t.groupby("pid")["built"].sum().max() <= 1  # once per worker process at most
+    built = []
+    for i in range(3):
+        worker_cache(("k", i % 2), lambda: built.append(i) or i)
+    assert built == [0, 1] and worker_cache_info()["hits"] >= 1
+    clear_worker_cache()
+
+
+def test_a_unit_ships_a_few_hundred_bytes():
+    unit = ForestUnit("paper", 8, THETA)
+    assert unit_nbytes(unit) < 400
+    assert unit_nbytes(unit) < unit_nbytes(unit, fn=forest_reward) < 1000
+
+
+def test_a_real_unit_agrees_across_backends():
+    units = [ForestUnit(layout, n, THETA) for layout in ("paper", "code") for n in (2, 3)]
+    serial = run_sweep(forest_reward, units, seed=3, backend="serial", progress=False)
+    loky = run_sweep(forest_reward, units, seed=3, backend="loky", n_jobs=2, progress=False)
+    pd.testing.assert_frame_equal(loky, serial, check_exact=True)
+    assert serial["reward"].notna().all()
+
+
+def test_dask_local_2_equals_loky():
+    pytest.importorskip("distributed")
+    config = sweep_config(argparse.Namespace(backend=None, scheduler="local:2", resume=False))
+    assert config.backend == "dask"
+    table = run_sweep(draw, UNITS, seed=7, progress=False, **config.kwargs())
+    loky = run_sweep(draw, UNITS, seed=7, backend="loky", n_jobs=2, progress=False)
+    pd.testing.assert_frame_equal(table, loky, check_exact=True)
+
+
+def test_a_local_dask_cluster_of_two_workers_runs_a_forest_sweep_as_loky_does():
+    pytest.importorskip("distributed")
+    from distributed import Client, LocalCluster
+
+    units = [ForestUnit(layout, n, THETA) for layout in ("paper", "code") for n in (2, 3)]
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
+            Client(cluster) as client:
+        forest = run_sweep(forest_reward, units, seed=3, backend="dask", scheduler=client, progress=False)
+        built = run_sweep(built_here, UNITS, seed=0, backend="dask", scheduler=client, progress=False)
+        assert client.status == "running"  # the caller's client is left open
+    loky = run_sweep(forest_reward, units, seed=3, backend="loky", n_jobs=2, progress=False)
+    pd.testing.assert_frame_equal(forest, loky, check_exact=True)
+    assert built.groupby("pid")["built"].sum().max() <= 1  # each worker built it at most once
