@@ -33,6 +33,9 @@ History term as ``G[u', u] = exp(H[u', u] - max_u H)``, so a step costs 19 produ
 and a short scan of the kernel's support (11 of the 288 outcomes on average, most probable
 first, :func:`kernel_support`); where the History weights span more
 than :data:`EXACT_SCORE_RANGE` nats the scores are exponentiated at every step instead.
+The table E (2 GB in the experimental forest) is far larger than the caches, and each step
+reads a row of it at a new place: a thread steps :data:`AGENT_BLOCK` agents in turn and
+prefetches each one's next row (``mothfit._prefetch``), so the reads overlap.
 """
 
 from __future__ import annotations
@@ -44,13 +47,14 @@ import numba
 import numpy as np
 
 from ._io import InputError, check_memory
+from ._prefetch import prefetch
 from .actor_critic import _draw
 from .grid import N_ACTIONS, N_HEADINGS
 from .kernel import MOVE_DX, MOVE_DY, transition_kernel
 from .policy_features import KIND_HISTORY, PolicyFeatures, _history_terms, _raw_feature
 
 __all__ = [
-    "DEFAULT_AGENTS", "DEFAULT_STEPS", "DEFAULT_BURN_IN", "EXACT_SCORE_RANGE", "Z_95",
+    "AGENT_BLOCK", "DEFAULT_AGENTS", "DEFAULT_STEPS", "DEFAULT_BURN_IN", "EXACT_SCORE_RANGE", "Z_95",
     "SimulationConfig", "Simulation", "parse_budget", "kernel_support", "simulate", "simulation_nbytes",
 ]
 
@@ -62,6 +66,8 @@ DEFAULT_STEPS: int = 100_000
 DEFAULT_BURN_IN: int = 10_000
 #: History weight span (nats) beyond which the scores are exponentiated at every step.
 EXACT_SCORE_RANGE: float = 60.0
+#: Agents one thread steps in turn (their memory reads overlap; see :func:`_agents`).
+AGENT_BLOCK: int = 32
 #: Two-sided 95 % quantile of the normal distribution.
 Z_95: float = 1.959963984540054
 
@@ -215,65 +221,88 @@ def _state_scores(osd, of, hidx, kinds, thr, coef, energy, as_exp, out):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _agents(E, as_exp, G, H, sup_idx, sup_cdf, sup_n, R, start_cdf, prev_cdf, root, burn_in, steps, out):
-    """Fly every agent (one prange iteration each); out[i] = its average reward."""
+def _agents(E, as_exp, G, H, sup_idx, sup_cdf, sup_n, R, start_cdf, prev_cdf, root, burn_in, steps, block, out):
+    """Fly every agent; out[i] = its average reward.
+
+    One prange iteration steps a block of ``block`` agents in turn, and each agent, once its
+    next state is known, prefetches the score row and reward it will read at its next turn,
+    so that the memory reads of one agent overlap the arithmetic of the others. Each agent
+    draws from its own stream and adds its rewards in step order: the block changes no bit.
+    """
     n_x, n_y, n_a = E.shape[0], E.shape[1], E.shape[3]
-    for i in numba.prange(out.shape[0]):
-        st = np.empty(4, dtype=np.uint64)
-        _seed_stream(root, i, st)
-        c = _draw(start_cdf, _uniform(st))
-        cx = c // n_y
-        cy = c - cx * n_y
-        w = min(int(_uniform(st) * N_HEADINGS), N_HEADINGS - 1)
-        up = _draw(prev_cdf, _uniform(st))
+    n = out.shape[0]
+    Ef = E.reshape(-1)
+    Rf = R.reshape(-1)
+    for blk in numba.prange((n + block - 1) // block):
+        i0 = blk * block
+        m = min(block, n - i0)
+        st = np.empty((m, 4), dtype=np.uint64)
+        state = np.empty((m, 4), dtype=np.int64)  # cell x, cell y, heading bin, previous action
+        total = np.zeros(m)
+        for b in range(m):
+            s = st[b]
+            _seed_stream(root, i0 + b, s)
+            c = _draw(start_cdf, _uniform(s))
+            state[b, 0] = c // n_y
+            state[b, 1] = c - state[b, 0] * n_y
+            state[b, 2] = min(int(_uniform(s) * N_HEADINGS), N_HEADINGS - 1)
+            state[b, 3] = _draw(prev_cdf, _uniform(s))
         pr = np.empty(n_a)
-        total = 0.0
         for k in range(burn_in + steps):
-            z = 0.0
-            if as_exp:
-                for u in range(n_a):
-                    pr[u] = E[cx, cy, w, u] * G[up, u]
-                    z += pr[u]
-            if not z > 1e-280:  # exact scores (large History span, or underflow)
-                m = -np.inf
-                for u in range(n_a):
-                    v = (np.log(E[cx, cy, w, u]) if as_exp else E[cx, cy, w, u]) + H[up, u]
-                    pr[u] = v
-                    if v > m:
-                        m = v
+            for b in range(m):
+                s = st[b]
+                cx, cy, w, up = state[b, 0], state[b, 1], state[b, 2], state[b, 3]
+                if k > burn_in:  # the reward of the cell moved into at step k - 1
+                    total[b] += R[cx, cy]
                 z = 0.0
-                for u in range(n_a):
-                    pr[u] = np.exp(pr[u] - m)
-                    z += pr[u]
-            x = _uniform(st) * z
-            u = n_a - 1
-            acc = 0.0
-            for v in range(n_a):
-                acc += pr[v]
-                if x < acc:
-                    u = v
-                    break
-            x = _uniform(st)
-            n_s = sup_n[w, u]
-            idx = sup_idx[w, u, n_s - 1]
-            for j in range(n_s - 1):  # support sorted by probability: a few comparisons
-                if x < sup_cdf[w, u, j]:
-                    idx = sup_idx[w, u, j]
-                    break
-            d = idx // N_HEADINGS
-            w = idx - d * N_HEADINGS
-            if d == 0:
-                cx = cx + 1 if cx + 1 < n_x else 0
-            elif d == 1:
-                cy = cy + 1 if cy + 1 < n_y else 0
-            elif d == 2:
-                cx = cx - 1 if cx > 0 else n_x - 1
-            else:
-                cy = cy - 1 if cy > 0 else n_y - 1
-            up = u
-            if k >= burn_in:
-                total += R[cx, cy]
-        out[i] = total / steps
+                if as_exp:
+                    for u in range(n_a):
+                        pr[u] = E[cx, cy, w, u] * G[up, u]
+                        z += pr[u]
+                if not z > 1e-280:  # exact scores (large History span, or underflow)
+                    mx = -np.inf
+                    for u in range(n_a):
+                        v = (np.log(E[cx, cy, w, u]) if as_exp else E[cx, cy, w, u]) + H[up, u]
+                        pr[u] = v
+                        if v > mx:
+                            mx = v
+                    z = 0.0
+                    for u in range(n_a):
+                        pr[u] = np.exp(pr[u] - mx)
+                        z += pr[u]
+                x = _uniform(s) * z
+                u = n_a - 1
+                acc = 0.0
+                for v in range(n_a):
+                    acc += pr[v]
+                    if x < acc:
+                        u = v
+                        break
+                x = _uniform(s)
+                n_s = sup_n[w, u]
+                idx = sup_idx[w, u, n_s - 1]
+                for j in range(n_s - 1):  # support sorted by probability: a few comparisons
+                    if x < sup_cdf[w, u, j]:
+                        idx = sup_idx[w, u, j]
+                        break
+                d = idx // N_HEADINGS
+                w = idx - d * N_HEADINGS
+                if d == 0:
+                    cx = cx + 1 if cx + 1 < n_x else 0
+                elif d == 1:
+                    cy = cy + 1 if cy + 1 < n_y else 0
+                elif d == 2:
+                    cx = cx - 1 if cx > 0 else n_x - 1
+                else:
+                    cy = cy - 1 if cy > 0 else n_y - 1
+                row = ((cx * n_y + cy) * N_HEADINGS + w) * n_a
+                prefetch(Ef, row)
+                prefetch(Ef, row + n_a - 1)
+                prefetch(Rf, cx * n_y + cy)
+                state[b, 0], state[b, 1], state[b, 2], state[b, 3] = cx, cy, w, u
+        for b in range(m):  # the reward of the cell moved into at the last step
+            total[b] += R[state[b, 0], state[b, 1]]
+            out[i0 + b] = total[b] / steps
 
 
 # ---------------------------------------------------------------------------------- public
@@ -367,7 +396,8 @@ def simulate(pf: PolicyFeatures, theta, reward: np.ndarray, weights, config: Sim
         E = np.empty((g.n_x, g.n_y, N_HEADINGS, N_ACTIONS), dtype=np.float32)
         _state_scores(pf.osd, pf.of, pf.heading_index, pf.kinds, pf.thresholds, coef, pf.energy, as_exp, E)
         out = np.empty(int(config.agents))
-        _agents(E, as_exp, G, H, sup_idx, sup_cdf, sup_n, R, start_cdf, prev_cdf, root, int(config.burn_in), int(config.steps), out)
+        _agents(E, as_exp, G, H, sup_idx, sup_cdf, sup_n, R, start_cdf, prev_cdf, root, int(config.burn_in),
+                int(config.steps), AGENT_BLOCK, out)
         seconds = time.perf_counter() - t0
     finally:
         numba.set_num_threads(threads)

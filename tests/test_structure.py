@@ -21,7 +21,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "mothfit"
 #: The stages of the data flow, in order (docs/architecture.md). Each entry is a top-level
 #: module or subpackage of ``mothfit``; "" is the package root (``__version__``, lazy API).
 STAGES: tuple[tuple[str, ...], ...] = (
-    ("", "_io", "plotting"),                        # shared helpers
+    ("", "_io", "_prefetch", "plotting"),           # shared helpers
+    ("sweep",),                                      # the sweep runner (imports only _io)
     ("grid",), ("kernel",), ("data", "tables", "cache"), ("samples",),  # trajectories -> samples
     ("visibility",), ("visibility_kernels",), ("features",), ("design",),  # -> features
     ("policy", "datafit", "penalty", "solvers"), ("path",), ("cv",), ("audit",),  # -> fit
