@@ -221,8 +221,8 @@ def _state_scores(osd, of, hidx, kinds, thr, coef, energy, as_exp, out):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _agents(E, as_exp, G, H, sup_idx, sup_cdf, sup_n, R, start_cdf, prev_cdf, root, burn_in, steps, block, out):
-    """Fly every agent; out[i] = its average reward.
+def _agents(E, as_exp, G, H, sup_idx, sup_cdf, sup_n, R, start_cdf, prev_cdf, root, first, burn_in, steps, block, out):
+    """Fly agents first, first + 1, ...; out[i] = the average reward of agent first + i.
 
     One prange iteration steps a block of ``block`` agents in turn, and each agent, once its
     next state is known, prefetches the score row and reward it will read at its next turn,
@@ -241,7 +241,7 @@ def _agents(E, as_exp, G, H, sup_idx, sup_cdf, sup_n, R, start_cdf, prev_cdf, ro
         total = np.zeros(m)
         for b in range(m):
             s = st[b]
-            _seed_stream(root, i0 + b, s)
+            _seed_stream(root, first + i0 + b, s)
             c = _draw(start_cdf, _uniform(s))
             state[b, 0] = c // n_y
             state[b, 1] = c - state[b, 0] * n_y
@@ -335,7 +335,8 @@ def _history_span(pf: PolicyFeatures, coef: np.ndarray) -> float:
 
 def simulate(pf: PolicyFeatures, theta, reward: np.ndarray, weights, config: SimulationConfig = SimulationConfig(),
              occupancy: np.ndarray | None = None, seed: int = 0, n_jobs: int | None = None,
-             kernel: np.ndarray | None = None, max_memory: int | str | None = None) -> Simulation:
+             kernel: np.ndarray | None = None, max_memory: int | str | None = None,
+             first_agent: int = 0) -> Simulation:
     """Average reward of mu_theta in the full MDP by independent agents.
 
     Parameters
@@ -353,6 +354,10 @@ def simulate(pf: PolicyFeatures, theta, reward: np.ndarray, weights, config: Sim
         ``config.start == "occupancy"``.
     seed : int
         Root seed; agent i's stream depends on (seed, i) alone.
+    first_agent : int
+        Index of the first agent: agents ``first_agent, ..., first_agent + config.agents - 1``
+        are flown, so that a sweep can split one simulation into chunks of agents whose
+        ``agent_means`` concatenate to those of the whole, bit for bit.
     n_jobs : int, optional
         Threads (numba); None keeps numba's setting. The result does not depend on it.
     max_memory : int or str, optional
@@ -363,6 +368,8 @@ def simulate(pf: PolicyFeatures, theta, reward: np.ndarray, weights, config: Sim
     Simulation
     """
     g = pf.grid
+    if not isinstance(first_agent, (int, np.integer)) or first_agent < 0:
+        raise InputError(f"first_agent must be an int >= 0. Got {first_agent!r} instead.")
     if (pf.heading_index < 0).any():
         raise InputError("the simulation needs a feature table over all 72 heading bins")
     R = np.ascontiguousarray(reward, dtype=np.float64)
@@ -396,8 +403,8 @@ def simulate(pf: PolicyFeatures, theta, reward: np.ndarray, weights, config: Sim
         E = np.empty((g.n_x, g.n_y, N_HEADINGS, N_ACTIONS), dtype=np.float32)
         _state_scores(pf.osd, pf.of, pf.heading_index, pf.kinds, pf.thresholds, coef, pf.energy, as_exp, E)
         out = np.empty(int(config.agents))
-        _agents(E, as_exp, G, H, sup_idx, sup_cdf, sup_n, R, start_cdf, prev_cdf, root, int(config.burn_in),
-                int(config.steps), AGENT_BLOCK, out)
+        _agents(E, as_exp, G, H, sup_idx, sup_cdf, sup_n, R, start_cdf, prev_cdf, root, int(first_agent),
+                int(config.burn_in), int(config.steps), AGENT_BLOCK, out)
         seconds = time.perf_counter() - t0
     finally:
         numba.set_num_threads(threads)

@@ -66,6 +66,12 @@ def test_seed_reproduces_bit_for_bit_whatever_the_threads(world):
     # agent i's stream depends on (seed, i) only: fewer agents give a prefix
     d = simulate(pf, MOTH, R, w, SimulationConfig(agents=20, steps=500, burn_in=10, start="uniform"), seed=11)
     np.testing.assert_array_equal(d.agent_means, a.agent_means[:20])
+    # chunks of agents (a sweep's units) concatenate to the whole, bit for bit
+    chunks = [simulate(pf, MOTH, R, w, SimulationConfig(agents=n, steps=500, burn_in=10, start="uniform"),
+                       seed=11, first_agent=f) for f, n in ((0, 5), (5, 31), (36, 1))]
+    np.testing.assert_array_equal(np.concatenate([ch.agent_means for ch in chunks]), a.agent_means)
+    with pytest.raises(InputError, match="first_agent"):
+        simulate(pf, MOTH, R, w, cfg, seed=11, first_agent=-1)
 
 
 def test_occupancy_start_and_budget_parsing(world):
