@@ -51,6 +51,7 @@ from .stationary import (
     damped_iteration,
     stationary_distribution,
     stationary_solve,
+    torus_dissection,
 )
 
 __all__ = [
@@ -73,6 +74,7 @@ __all__ = [
     "stationary_solve",
     "stationary_distribution",
     "damped_iteration",
+    "torus_dissection",
     "Evaluation",
     "damped_start",
     "evaluate_policy",
@@ -153,7 +155,7 @@ def evaluate_policy(pf: PolicyFeatures, theta, reward: np.ndarray, weights,
     t0 = time.perf_counter()
     T = reduced_chain(pf, theta, weights, kernel)
     t1 = time.perf_counter()
-    pi, res = stationary_distribution(T)
+    pi, res = stationary_distribution(T, g.shape)
     t2 = time.perf_counter()
     r = R.ravel()
     pd_ = damped_iteration(T, damped_start(start, g.n_cells)) if damped else np.full(g.n_cells, np.nan)

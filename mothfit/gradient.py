@@ -219,7 +219,7 @@ def average_reward_gradient(pf: PolicyFeatures, theta, reward: np.ndarray, weigh
     t0 = time.perf_counter()
     T, dT = chain_and_derivative(pf, theta, weights, kernel)
     t1 = time.perf_counter()
-    sol = stationary_solve(T)
+    sol = stationary_solve(T, g.shape)
     t2 = time.perf_counter()
     r = R.ravel()
     J = float(r @ sol.pi)

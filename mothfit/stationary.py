@@ -5,9 +5,15 @@ the reduced chain T of Eq. (11) (``mothfit.chain``).  Two ways to get pi, report
 side by ``mothfit.evaluate``; both take any row-stochastic ``scipy.sparse`` matrix and need
 no policy:
 
-* exact (:func:`stationary_distribution`): a sparse direct LU solve (SuperLU, minimum-degree
-  ordering on A + A') of ``(T' - I) pi = 0`` with pi_0 fixed, then normalized; the residual
-  ``||pi T - pi||_1`` is returned with it (about 1e-16 on the experimental forest).  A power
+* exact (:func:`stationary_distribution`): a sparse direct LU solve (SuperLU) of
+  ``(T' - I) pi = 0`` with pi_0 fixed, then normalized; the residual ``||pi T - pi||_1`` is
+  returned with it (about 1e-16 on the experimental forest). For a chain over the cells of a
+  periodic grid (give its ``shape``) the unknowns are ordered by nested dissection of the
+  torus (:func:`torus_dissection`) and factorized without pivoting, which is stable here:
+  ``(I - T)`` without a row and column is a nonsingular M-matrix, and Gaussian elimination
+  keeps that property. On the 605 x 599-cell experimental forest this cuts the fill by a
+  sixth and the factorization time by about three against SuperLU's minimum-degree ordering
+  (``docs/benchmarks.md``); any other chain uses that ordering (``MMD_AT_PLUS_A``).  A power
   method would need on the order of the chain's mixing time (tens of thousands of steps on a
   600 x 600 torus) and never converges for periodic chains (even-sized artificial forests
   make the 4-neighbour walk bipartite); the direct solve has neither problem.
@@ -33,6 +39,7 @@ __all__ = [
     "stationary_solve",
     "stationary_distribution",
     "damped_iteration",
+    "torus_dissection",
 ]
 
 #: Weight kept on p in the published damped iteration p <- 0.01 p + 0.99 T'p.
@@ -41,6 +48,8 @@ DAMPING: float = 0.01
 N_DAMPED: int = 1000
 #: Uniform share mixed into the empirical occupancy that starts the damped iteration.
 UNIFORM_MIX: float = 0.01
+#: Largest block of cells :func:`torus_dissection` leaves undivided.
+DISSECTION_LEAF: int = 16
 
 
 @dataclass(frozen=True)
@@ -53,9 +62,10 @@ class StationarySolve:
         ``pi T = pi``, summing to one.
     residual : float
         ``||pi T - pi||_1``.
-    lu : scipy.sparse.linalg.SuperLU or None
-        LU of ``(T' - I)`` without its first row and column (None for n = 1); reused by
-        :meth:`poisson` for the adjoint system.
+    lu : object with ``solve(b, trans="N"|"T")``, or None
+        LU of ``B = (T' - I)`` without its first row and column (a SuperLU, or one of B with
+        its unknowns reordered, answering for B), None for n = 1; reused by :meth:`poisson`
+        for the adjoint system.
     """
 
     pi: np.ndarray
@@ -75,19 +85,68 @@ class StationarySolve:
         return h
 
 
-def stationary_solve(T: sp.spmatrix) -> StationarySolve:
+def torus_dissection(n_x: int, n_y: int, leaf: int = DISSECTION_LEAF) -> np.ndarray:
+    """A nested-dissection order of the cells ``c = x * n_y + y`` of an n_x x n_y torus.
+
+    The lines x = 0 and y = 0 cut the torus into a plain (n_x - 1) x (n_y - 1) grid; that grid
+    is halved across its longer side again and again (the halves first, the cutting line
+    after them) down to blocks of at most ``leaf`` cells; the two wrap lines come last.
+    Eliminating the unknowns in this order keeps the fill of a 4-neighbour chain's LU near
+    ``n log n``.
+
+    Returns
+    -------
+    ndarray of shape (n_x * n_y,)
+        A permutation of ``range(n_x * n_y)``.
+    """
+    parts: list[np.ndarray] = []
+
+    def block(x0, x1, y0, y1):
+        return (np.arange(x0, x1)[:, None] * n_y + np.arange(y0, y1)[None, :]).ravel()
+
+    stack = [("split", 1, n_x, 1, n_y)]
+    while stack:  # an explicit stack: the depth-first order of the recursion, without its depth
+        kind, x0, x1, y0, y1 = stack.pop()
+        if kind == "emit" or (x1 - x0) * (y1 - y0) <= leaf:
+            parts.append(block(x0, x1, y0, y1))
+        elif x1 - x0 >= y1 - y0:
+            m = (x0 + x1) // 2
+            stack += [("emit", m, m + 1, y0, y1), ("split", m + 1, x1, y0, y1), ("split", x0, m, y0, y1)]
+        else:
+            m = (y0 + y1) // 2
+            stack += [("emit", x0, x1, m, m + 1), ("split", x0, x1, m + 1, y1), ("split", x0, x1, y0, m)]
+    parts += [np.arange(1, n_y), np.arange(n_x) * n_y]  # the wrap lines y = 0 (x > 0), x = 0
+    return np.concatenate(parts).astype(np.int64)
+
+
+def stationary_solve(T: sp.spmatrix, shape: tuple[int, int] | None = None) -> StationarySolve:
     """Exact stationary distribution pi = pi T of an irreducible chain (sparse direct solve).
 
-    Solves ``(T' - I) pi = 0`` with pi_0 = 1 by removing the first equation and unknown
-    (SuperLU, ``MMD_AT_PLUS_A`` ordering), then normalizes; the factorization is kept.
+    Solves ``(T' - I) pi = 0`` with pi_0 = 1 by removing the first equation and unknown, then
+    normalizes; the factorization is kept.
+
+    Parameters
+    ----------
+    T : scipy.sparse matrix of shape (n, n)
+        Row-stochastic.
+    shape : (n_x, n_y), optional
+        When T is a chain over the cells ``c = x * n_y + y`` of a periodic grid: the unknowns
+        are ordered by :func:`torus_dissection` and factorized without pivoting. Otherwise
+        SuperLU's ``MMD_AT_PLUS_A`` ordering with partial pivoting.
     """
     n = T.shape[0]
     if n == 1:
         return StationarySolve(np.ones(1), 0.0, None)
     A = (sp.csr_matrix(T).T - sp.identity(n, format="csr")).tocsc()
-    B = A[1:, 1:].tocsc()
     rhs = -A[1:, 0].toarray().ravel()
-    lu = sla.splu(B, permc_spec="MMD_AT_PLUS_A")
+    if shape is not None and int(shape[0]) * int(shape[1]) == n and min(shape) > 1:
+        order = torus_dissection(int(shape[0]), int(shape[1]))
+        order = order[order != 0] - 1  # the unknowns 1..n-1, as indices into B
+        B = A[1:, 1:][order][:, order].tocsc()
+        lu = _PermutedLU(sla.splu(B, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                                 options=dict(SymmetricMode=True)), order)
+    else:
+        lu = sla.splu(A[1:, 1:].tocsc(), permc_spec="MMD_AT_PLUS_A")
     x = lu.solve(rhs)
     pi = np.concatenate([[1.0], x])
     pi = np.maximum(pi, 0.0)
@@ -96,11 +155,23 @@ def stationary_solve(T: sp.spmatrix) -> StationarySolve:
     return StationarySolve(pi, residual, lu)
 
 
-def stationary_distribution(T: sp.spmatrix) -> tuple[np.ndarray, float]:
+class _PermutedLU:
+    """The LU of ``B[order][:, order]`` answering for B: ``solve(b, trans)`` solves B x = b."""
+
+    def __init__(self, lu, order: np.ndarray):
+        self.lu, self.order = lu, order
+
+    def solve(self, b: np.ndarray, trans: str = "N") -> np.ndarray:
+        x = np.empty_like(b, dtype=float)
+        x[self.order] = self.lu.solve(np.asarray(b, dtype=float)[self.order], trans=trans)
+        return x
+
+
+def stationary_distribution(T: sp.spmatrix, shape: tuple[int, int] | None = None) -> tuple[np.ndarray, float]:
     """Exact stationary distribution pi = pi T of an irreducible chain (sparse direct solve).
 
-    Solves ``(T' - I) pi = 0`` with pi_0 = 1 by removing the first equation and unknown
-    (SuperLU, ``MMD_AT_PLUS_A`` ordering), then normalizes (:func:`stationary_solve`).
+    Solves ``(T' - I) pi = 0`` with pi_0 = 1 by removing the first equation and unknown, then
+    normalizes (:func:`stationary_solve`, whose ``shape`` orders a grid chain's unknowns).
 
     Returns
     -------
@@ -109,7 +180,7 @@ def stationary_distribution(T: sp.spmatrix) -> tuple[np.ndarray, float]:
     residual : float
         ``||pi T - pi||_1``.
     """
-    sol = stationary_solve(T)
+    sol = stationary_solve(T, shape)
     return sol.pi, sol.residual
 
 

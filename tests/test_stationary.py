@@ -1,0 +1,55 @@
+"""The exact stationary solve: the torus ordering is a permutation and changes only rounding.
+
+A chain over the cells of a periodic grid is factorized with its unknowns in nested-dissection
+order (``torus_dissection``) and without pivoting; any other chain with SuperLU's ordering.
+Both must give the same pi (to rounding), a residual at machine precision, and a Poisson
+solve h with ``(I - T) h = g``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from mothfit.stationary import stationary_solve, torus_dissection
+
+
+def torus_chain(n_x: int, n_y: int, seed: int) -> sp.csr_matrix:
+    """A random 4-neighbour walk on an n_x x n_y torus (cells c = x * n_y + y)."""
+    rng = np.random.default_rng(seed)
+    n = n_x * n_y
+    x, y = np.divmod(np.arange(n), n_y)
+    nb = np.stack([((x + 1) % n_x) * n_y + y, x * n_y + (y + 1) % n_y,
+                   ((x - 1) % n_x) * n_y + y, x * n_y + (y - 1) % n_y], axis=1)
+    P = rng.dirichlet(np.full(4, 0.7), size=n)
+    return sp.csr_matrix((P.ravel(), nb.ravel(), np.arange(0, 4 * n + 1, 4)), shape=(n, n))
+
+
+@pytest.mark.parametrize("shape", [(2, 2), (3, 5), (8, 8), (40, 33), (17, 64)])
+def test_torus_dissection_is_a_permutation(shape):
+    order = torus_dissection(*shape)
+    np.testing.assert_array_equal(np.sort(order), np.arange(shape[0] * shape[1]))
+
+
+@pytest.mark.parametrize("shape", [(3, 5), (8, 8), (40, 33), (64, 17)])
+def test_grid_ordering_changes_only_rounding(shape):
+    T = torus_chain(*shape, seed=sum(shape))
+    plain = stationary_solve(T)
+    grid = stationary_solve(T, shape)
+    np.testing.assert_allclose(grid.pi, plain.pi, rtol=1e-10, atol=1e-15)
+    assert grid.residual < 1e-13 and plain.residual < 1e-13
+    g = np.random.default_rng(1).normal(size=T.shape[0])
+    g -= grid.pi @ g  # pi . g = 0
+    for sol in (plain, grid):
+        h = sol.poisson(g)
+        assert h[0] == 0.0
+        np.testing.assert_allclose(h - T @ h, g, atol=1e-10 * np.abs(g).max())
+    np.testing.assert_allclose(grid.poisson(g), plain.poisson(g), atol=1e-9 * np.abs(plain.poisson(g)).max())
+
+
+def test_shape_of_another_size_falls_back_to_the_general_ordering():
+    T = torus_chain(6, 7, seed=3)
+    a = stationary_solve(T, (5, 7))  # does not describe T: ignored
+    b = stationary_solve(T)
+    np.testing.assert_array_equal(a.pi, b.pi)
