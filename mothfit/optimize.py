@@ -135,7 +135,7 @@ def perturbed_starts(theta0, k: int, seed: int = 0, scale: float = 0.5) -> list[
             for _ in range(int(k))]
 
 
-def _one_start(pf, theta0, reward, weights, config, start, kernel) -> StartResult:
+def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None) -> StartResult:
     theta0 = np.asarray(theta0, dtype=float).copy()
     if config.bound is not None:
         theta0 = np.clip(theta0, -config.bound, config.bound)
@@ -162,6 +162,9 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel) -> StartResul
         J, g = evaluate(np.asarray(xk))
         trace_v.append(J)
         trace_pg.append(projected_gradient_norm(xk, g, config.bound))
+        if progress is not None:
+            progress(f"iteration {len(trace_v) - 1}: J {J:.6f}, projected gradient {trace_pg[-1]:.2e}, "
+                     f"{n_eval[0]} evaluations, {time.perf_counter() - t0:.0f} s")
 
     bounds = None if config.bound is None else [(-config.bound, config.bound)] * theta0.size
     t0 = time.perf_counter()
@@ -181,7 +184,8 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel) -> StartResul
 
 def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, weights,
                    config: OptimizeConfig = OptimizeConfig(), kernel: np.ndarray | None = None,
-                   log: Callable[[str], None] | None = None) -> ExactOptimum:
+                   log: Callable[[str], None] | None = None,
+                   progress: Callable[[str], None] | None = None) -> ExactOptimum:
     """Maximize J(theta) of Eq. (11) by L-BFGS-B with the exact gradient, from each start.
 
     Parameters
@@ -195,6 +199,8 @@ def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, wei
     config : OptimizeConfig
     log : callable, optional
         Receives one line per finished start.
+    progress : callable, optional
+        Receives one line per iteration (J, projected gradient norm, evaluations, seconds).
 
     Returns
     -------
@@ -210,7 +216,7 @@ def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, wei
             raise InputError("optimize_exact: a start holds non-finite values")
     out = []
     for i, s in enumerate(starts):
-        r = _one_start(pf, s, reward, weights, config, i, kernel)
+        r = _one_start(pf, s, reward, weights, config, i, kernel, progress)
         out.append(r)
         if log is not None:
             log(f"start {i + 1}/{len(starts)}: J {r.value0:.6f} -> {r.value:.6f}, projected gradient "

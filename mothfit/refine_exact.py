@@ -219,7 +219,8 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
     results = []
     for i, (label, s) in enumerate(labelled):
         say(f"start {i + 1}/{len(labelled)} ({label}): L-BFGS-B, at most {config.max_iter} iterations ...")
-        one = optimize_exact(pf, [s], R, weights, config, log=None)
+        one = optimize_exact(pf, [s], R, weights, config, log=None,
+                             progress=lambda line, i=i: say(f"start {i + 1}/{len(labelled)}: {line}"))
         r = replace(one.starts[0], start=i)
         results.append(r)
         say(f"start {i + 1}/{len(labelled)} ({label}): J {r.value0:.6f} -> {r.value:.6f}, projected "
