@@ -38,121 +38,119 @@ try:  # compiled kernels: one fused pass over the data per call
     import numba
 
     _HAVE_NUMBA = True
+    _njit = numba.njit
 except ImportError:  # pragma: no cover - numba is a dependency; numpy fallback kept
     _HAVE_NUMBA = False
+
+    def _njit(*args, **kwargs):  # the kernels are then plain (unused) Python functions
+        return lambda f: f
 
 #: Number of sample chunks the compiled kernels sum separately (pairwise-style summation,
 #: which keeps the rounding error of a mean over ~1e6 terms small).
 N_CHUNKS = 8
 
 
-def _kernels():
-    """Build the numba kernels (value; value + gradient + Hessian) lazily, cached on disk.
+# The kernels are module-level functions so that numba's on-disk cache (``cache=True``) finds
+# them again in the next process. Defined inside a function (a closure over the inlined
+# ``_row_scores`` dispatcher) they were keyed on the pickled closure, which differs in every
+# process: each process compiled them again (~10-20 s) and added new ``.nbc`` files. Nothing
+# is compiled at import: numba compiles (or loads from the cache) at the first call.
+#
+# The kernels are serial: on a shared 2-core machine a threaded kernel ran 3x slower than the
+# serial one whenever another process held a core (measured); parallelism is spent across
+# folds, chunks of lambdas and bootstrap replicates instead. N_CHUNKS is frozen into the
+# compiled code (and its cache) as a constant.
 
-    The kernels are serial: on a shared 2-core machine a threaded kernel ran 3x slower than
-    the serial one whenever another process held a core (measured); parallelism is spent
-    across folds, chunks of lambdas and bootstrap replicates instead.
-    """
-    njit = numba.njit
 
-    @njit(cache=True, inline="always")
-    def row_scores(F, i, theta, s):
-        # s[u] = F[i, u] @ theta for every action; returns max_u s[u] (for a stable lse)
-        m, p = F.shape[1], F.shape[2]
-        mx = -np.inf
-        for u in range(m):
-            v = 0.0
-            for j in range(p):
-                v += F[i, u, j] * theta[j]
-            s[u] = v
-            if v > mx:
-                mx = v
-        return mx
-
-    @njit(cache=True)
-    def value_kernel(F, y, w, theta):
-        n, m, p = F.shape
-        out = np.zeros(N_CHUNKS)
-        for c in range(N_CHUNKS):
-            acc = 0.0
-            s = np.empty(m)
-            for i in range(c * n // N_CHUNKS, (c + 1) * n // N_CHUNKS):
-                mx = row_scores(F, i, theta, s)
-                z = 0.0
-                for u in range(m):
-                    z += np.exp(s[u] - mx)
-                acc += w[i] * (mx + np.log(z) - s[y[i]])
-            out[c] = acc
-        return out.sum()
-
-    @njit(cache=True)
-    def deriv_kernel(F, y, w, theta, want_hess, negent, py):
-        # value, gradient, (Hessian), and per sample: sum_u p log p (negent) and p_{y_i} (py)
-        n, m, p = F.shape
-        vals = np.zeros(N_CHUNKS)
-        grads = np.zeros((N_CHUNKS, p))
-        hess = np.zeros((N_CHUNKS, p * p))
-        for c in range(N_CHUNKS):
-            s = np.empty(m)
-            e = np.empty(m)
-            fbar = np.empty(p)
-            g = np.zeros(p)
-            H = np.zeros(p * p)
-            acc = 0.0
-            for i in range(c * n // N_CHUNKS, (c + 1) * n // N_CHUNKS):
-                mx = row_scores(F, i, theta, s)
-                z = 0.0
-                for u in range(m):
-                    e[u] = np.exp(s[u] - mx)
-                    z += e[u]
-                lse = mx + np.log(z)
-                yi = y[i]
-                wi = w[i]
-                acc += wi * (lse - s[yi])
-                for j in range(p):
-                    fbar[j] = 0.0
-                ps = 0.0
-                for u in range(m):
-                    pu = e[u] / z
-                    e[u] = pu
-                    ps += pu * s[u]
-                    for j in range(p):
-                        fbar[j] += pu * F[i, u, j]
-                negent[i] = ps - lse
-                py[i] = e[yi]
-                for j in range(p):
-                    g[j] += wi * (fbar[j] - F[i, yi, j])
-                if want_hess:
-                    for u in range(m):
-                        wpu = wi * e[u]
-                        for j in range(p):
-                            a = wpu * F[i, u, j]
-                            for k in range(j + 1):
-                                H[j * p + k] += a * F[i, u, k]
-                    for j in range(p):
-                        a = wi * fbar[j]
-                        for k in range(j + 1):
-                            H[j * p + k] -= a * fbar[k]
-            vals[c] = acc
-            grads[c] = g
-            hess[c] = H
-        Ht = hess.sum(axis=0).reshape(p, p)
+@_njit(cache=True, inline="always")
+def _row_scores(F, i, theta, s):
+    # s[u] = F[i, u] @ theta for every action; returns max_u s[u] (for a stable lse)
+    m, p = F.shape[1], F.shape[2]
+    mx = -np.inf
+    for u in range(m):
+        v = 0.0
         for j in range(p):
-            for k in range(j):
-                Ht[k, j] = Ht[j, k]
-        return vals.sum(), grads.sum(axis=0), Ht
-
-    return value_kernel, deriv_kernel
-
-
-_KERNELS = None
+            v += F[i, u, j] * theta[j]
+        s[u] = v
+        if v > mx:
+            mx = v
+    return mx
 
 
-def _get_kernels():
-    global _KERNELS
-    if _KERNELS is None:
-        _KERNELS = _kernels()
-    return _KERNELS
+@_njit(cache=True)
+def _value_kernel(F, y, w, theta):
+    # L(theta): the weighted sum of the per-sample NLL, in N_CHUNKS partial sums
+    n, m, p = F.shape
+    out = np.zeros(N_CHUNKS)
+    for c in range(N_CHUNKS):
+        acc = 0.0
+        s = np.empty(m)
+        for i in range(c * n // N_CHUNKS, (c + 1) * n // N_CHUNKS):
+            mx = _row_scores(F, i, theta, s)
+            z = 0.0
+            for u in range(m):
+                z += np.exp(s[u] - mx)
+            acc += w[i] * (mx + np.log(z) - s[y[i]])
+        out[c] = acc
+    return out.sum()
+
+
+@_njit(cache=True)
+def _deriv_kernel(F, y, w, theta, want_hess, negent, py):
+    # value, gradient, (Hessian), and per sample: sum_u p log p (negent) and p_{y_i} (py)
+    n, m, p = F.shape
+    vals = np.zeros(N_CHUNKS)
+    grads = np.zeros((N_CHUNKS, p))
+    hess = np.zeros((N_CHUNKS, p * p))
+    for c in range(N_CHUNKS):
+        s = np.empty(m)
+        e = np.empty(m)
+        fbar = np.empty(p)
+        g = np.zeros(p)
+        H = np.zeros(p * p)
+        acc = 0.0
+        for i in range(c * n // N_CHUNKS, (c + 1) * n // N_CHUNKS):
+            mx = _row_scores(F, i, theta, s)
+            z = 0.0
+            for u in range(m):
+                e[u] = np.exp(s[u] - mx)
+                z += e[u]
+            lse = mx + np.log(z)
+            yi = y[i]
+            wi = w[i]
+            acc += wi * (lse - s[yi])
+            for j in range(p):
+                fbar[j] = 0.0
+            ps = 0.0
+            for u in range(m):
+                pu = e[u] / z
+                e[u] = pu
+                ps += pu * s[u]
+                for j in range(p):
+                    fbar[j] += pu * F[i, u, j]
+            negent[i] = ps - lse
+            py[i] = e[yi]
+            for j in range(p):
+                g[j] += wi * (fbar[j] - F[i, yi, j])
+            if want_hess:
+                for u in range(m):
+                    wpu = wi * e[u]
+                    for j in range(p):
+                        a = wpu * F[i, u, j]
+                        for k in range(j + 1):
+                            H[j * p + k] += a * F[i, u, k]
+                for j in range(p):
+                    a = wi * fbar[j]
+                    for k in range(j + 1):
+                        H[j * p + k] -= a * fbar[k]
+        vals[c] = acc
+        grads[c] = g
+        hess[c] = H
+    Ht = hess.sum(axis=0).reshape(p, p)
+    for j in range(p):
+        for k in range(j):
+            Ht[k, j] = Ht[j, k]
+    return vals.sum(), grads.sum(axis=0), Ht
 
 
 def _as_problem(F, y, sample_weight, where: str):
@@ -245,7 +243,7 @@ class ConditionalLogit:
         """The (weighted) mean negative log-likelihood L(theta)."""
         theta = np.ascontiguousarray(theta, dtype=np.float64)
         if _HAVE_NUMBA:
-            return float(_get_kernels()[0](self.F, self.y, self._w, theta))
+            return float(_value_kernel(self.F, self.y, self._w, theta))
         return float(self._w @ self.nll_per_sample(theta))
 
     def _pass(self, theta, want_hess: bool):
@@ -255,7 +253,7 @@ class ConditionalLogit:
             return c[1:]
         negent = np.empty(self.n_samples)
         py = np.empty(self.n_samples)
-        val, g, H = _get_kernels()[1](self.F, self.y, self._w, theta, want_hess, negent, py)
+        val, g, H = _deriv_kernel(self.F, self.y, self._w, theta, want_hess, negent, py)
         self._last = (theta.copy(), float(val), g, H if want_hess else None, negent, py)
         return self._last[1:]
 

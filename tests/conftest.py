@@ -20,7 +20,7 @@ def _real_dir() -> Path:
 
 
 #: The fixtures that read the published data.
-REAL_FIXTURES = frozenset({"real_data_dir", "real_dataset", "real_samples"})
+REAL_FIXTURES = frozenset({"real_data_dir", "real_dataset", "real_samples", "real_design"})
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
@@ -64,6 +64,18 @@ def real_samples(real_dataset):
     from mothfit.samples import samples_from_dataset
 
     return samples_from_dataset(real_dataset)
+
+
+@pytest.fixture(scope="session")
+def real_design(real_data_dir):
+    """The design matrix of the published data (Table 1's features, the defaults), built once.
+
+    ``load_design`` memoizes in-process too, but its cache holds 8 entries and the tests in
+    between load other designs; the arrays are read-only, so sharing them is safe.
+    """
+    from mothfit.design import load_design
+
+    return load_design(real_data_dir)
 
 
 # Property-based tests: the same examples on every run (derandomized), no deadline (speed is

@@ -11,8 +11,8 @@ from mothfit.features import DEFAULT_FEATURES, Standardization
 
 
 @pytest.mark.realdata
-def test_real_data_counts_and_layout(real_data_dir, real_samples):
-    d = load_design(real_data_dir)
+def test_real_data_counts_and_layout(real_data_dir, real_design, real_samples):
+    d = real_design
     assert d.n_samples == 38213 and d.n_samples_total == 38214
     assert d.F.shape == d.raw.shape == (38213, 19, 6) and d.F.dtype == np.float64
     assert d.names == DEFAULT_FEATURES

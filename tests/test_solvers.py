@@ -159,10 +159,8 @@ def test_clarabel_failure_names_lambda_and_status(df):
 
 @pytest.mark.realdata
 @pytest.mark.slow
-def test_fast_and_clarabel_agree_on_real_subsample(real_data_dir):
-    from mothfit.design import load_design
-
-    d = load_design(real_data_dir)
+def test_fast_and_clarabel_agree_on_real_subsample(real_design):
+    d = real_design
     idx = np.random.default_rng(0).choice(d.y.size, REAL_SUBSAMPLE, replace=False)
     sub = ConditionalLogit(d.F[idx], d.y[idx])
     slv = Clarabel()
@@ -178,17 +176,16 @@ def test_fast_and_clarabel_agree_on_real_subsample(real_data_dir):
 # (its defaults: split:0.8, seed 0, the paper grid) fast, BFGS and Clarabel agree
 # ---------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def real_chosen(real_data_dir):
+def real_chosen(real_design):
     """The CLI's selection and its three-solver refit on all real samples (one Clarabel solve)."""
     import mothfit.cli.path as mpath
     from mothfit.audit import refit_all_solvers
     from mothfit.cv import cross_validate
-    from mothfit.design import load_design
     from mothfit.path import parse_lambdas
 
     args = mpath._parser().parse_args([])  # the CLI's defaults, from its own parser
     assert (args.cv, args.seed, args.solver, args.lambdas) == ("split:0.8", 0, "fast", None)
-    d = load_design(real_data_dir)
+    d = real_design
     df = ConditionalLogit(d.F, d.y)
     cv = cross_validate(df, lambdas=parse_lambdas(args.lambdas), cv=args.cv, seed=args.seed,
                         solver=args.solver, moth=d.moth, trial=d.trial)
