@@ -182,6 +182,9 @@ class PolicyAssessment:
         dJ/dtheta of the exact value (``mothfit.gradient``).
     simulated : Simulation or None
         The full-MDP Monte Carlo (``mothfit.simulate``), when asked for.
+    condition : float
+        Conditioning of the reduced chain (``mothfit.gradient.ExactGradient.condition``):
+        above ``mothfit.optimize.MAX_CONDITION`` the exact value is not determined.
     """
 
     features: tuple
@@ -189,12 +192,14 @@ class PolicyAssessment:
     evaluation: Evaluation
     gradient: np.ndarray
     simulated: Simulation | None = None
+    condition: float = float("nan")
 
     def to_dict(self) -> dict:
         """The record of a policy in evaluation.json."""
         return {"features": list(self.features), "theta": list(map(float, self.theta)),
                 "exact": self.evaluation.exact, "damped": self.evaluation.damped,
-                "residual": self.evaluation.residual, "gradient": list(map(float, self.gradient)),
+                "residual": self.evaluation.residual, "condition": self.condition,
+                "gradient": list(map(float, self.gradient)),
                 "simulated": None if self.simulated is None else self.simulated.to_dict(),
                 "seconds": self.evaluation.seconds}
 
@@ -223,7 +228,7 @@ def assess(pf: PolicyFeatures, theta, reward: np.ndarray, weights, occupancy: np
         sim = simulate(pf, theta, reward, weights, cfg, occupancy=occupancy, seed=seed, n_jobs=n_jobs,
                        kernel=kernel, max_memory=max_memory)
         ev.seconds["simulated"] = sim.seconds
-    return PolicyAssessment(tuple(pf.names), theta, ev, eg.gradient, sim)
+    return PolicyAssessment(tuple(pf.names), theta, ev, eg.gradient, sim, eg.condition)
 
 
 def assess_policy(world, table, tf, simulation: SimulationConfig | None = None, seed: int = 0,

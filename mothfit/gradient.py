@@ -323,6 +323,14 @@ class ExactGradient:
         The compiled pass, the stationary solve and the adjoint step.
     chain : scipy.sparse.csr_matrix
         The reduced chain T of the pass (for the damped iteration of an evaluation).
+    condition : float
+        ``(max h - min h) / max |R - J|``: how many steps, in the reward's units, the chain
+        takes to forget where it started (the size of its group inverse on R). About 10^4 for
+        the moth policy in the experimental forest; when a policy nearly closes a set of cells
+        on itself it grows without bound, and pi (so J) is then not determined by the
+        arithmetic: J jumps between the values of the nearly closed sets as theta moves by
+        1e-3 (``docs/evaluate.md``). ``mothfit.optimize`` rejects points above
+        :data:`mothfit.optimize.MAX_CONDITION`.
     """
 
     value: float
@@ -332,6 +340,7 @@ class ExactGradient:
     residual: float
     seconds: dict
     chain: sp.csr_matrix = field(repr=False, default=None)
+    condition: float = float("nan")
 
 
 def average_reward_gradient(pf: PolicyFeatures, theta, reward: np.ndarray, weights,
@@ -366,5 +375,8 @@ def average_reward_gradient(pf: PolicyFeatures, theta, reward: np.ndarray, weigh
     hn = h[_neighbours(g)]  # (n_cells, 4): h of the cell each move goes to
     grad = np.einsum("c,cd,cdj->j", sol.pi, hn, dT)
     t3 = time.perf_counter()
+    spread = float(np.abs(r - J).max())
+    condition = float((h.max() - h.min()) / spread) if spread > 0 else 0.0
     return ExactGradient(J, grad, sol.pi.reshape(g.shape), h.reshape(g.shape), sol.residual,
-                         {"chain_and_derivative": t1 - t0, "stationary": t2 - t1, "adjoint": t3 - t2}, T)
+                         {"chain_and_derivative": t1 - t0, "stationary": t2 - t1, "adjoint": t3 - t2}, T,
+                         condition if np.isfinite(condition) else float("inf"))

@@ -22,12 +22,20 @@ from ._io import InputError
 from .gradient import average_reward_gradient
 from .policy_features import PolicyFeatures
 
-__all__ = ["DEFAULT_BOUND", "OptimizeConfig", "StartResult", "ExactOptimum", "projected_gradient_norm",
+__all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "OptimizeConfig", "StartResult", "ExactOptimum", "projected_gradient_norm",
            "perturbed_starts", "optimize_exact"]
 
 
 #: Default box |theta_j| <= 100 of the exact optimizer (the paper's refined weights reach 66.5).
 DEFAULT_BOUND: float = 100.0
+#: Largest conditioning ``ExactGradient.condition`` (steps for the chain to forget its start)
+#: at which J is trusted; beyond it pi is not determined by the arithmetic (the experimental
+#: forest's moth policy: about 10^4; an unguarded optimizer climbed to 2.5e16, where J jumped
+#: from 0.62 to 0.01 as theta moved by 1e-3).
+MAX_CONDITION: float = 1e10
+#: The value L-BFGS-B is given at a rejected point: below every reward (R >= -0.1), with a
+#: zero gradient, so that its line search steps back.
+REJECTED_VALUE: float = -1.0
 
 
 @dataclass(frozen=True)
@@ -46,12 +54,16 @@ class OptimizeConfig:
         where the gradient vanishes), and an unbounded run ends far out at a saturated policy.
     memory : int
         L-BFGS-B's number of stored corrections.
+    max_condition : float or None
+        Points whose chain's ``condition`` exceeds this are rejected (default
+        :data:`MAX_CONDITION`); None trusts every J.
     """
 
     max_iter: int = 300
     pgtol: float = 1e-8
     bound: float | None = DEFAULT_BOUND
     memory: int = 10
+    max_condition: float | None = MAX_CONDITION
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:
@@ -60,10 +72,12 @@ class OptimizeConfig:
             raise InputError(f"The 'pgtol' parameter must be a float > 0. Got {self.pgtol!r} instead.")
         if self.bound is not None and not (np.isfinite(self.bound) and self.bound > 0):
             raise InputError(f"The 'bound' parameter must be a float > 0 or None. Got {self.bound!r} instead.")
+        if self.max_condition is not None and not (self.max_condition > 0):
+            raise InputError(f"The 'max_condition' parameter must be a float > 0 or None. Got {self.max_condition!r} instead.")
 
     def to_dict(self) -> dict:
         return {"method": "L-BFGS-B (scipy)", "max_iter": int(self.max_iter), "pgtol": self.pgtol,
-                "bound": self.bound, "memory": int(self.memory)}
+                "bound": self.bound, "memory": int(self.memory), "max_condition": self.max_condition}
 
 
 @dataclass(frozen=True)
@@ -86,6 +100,10 @@ class StartResult:
         The projected gradient norm reached ``pgtol``.
     message : str
         scipy's message.
+    n_rejected : int
+        Evaluations rejected for their chain's conditioning (``OptimizeConfig.max_condition``).
+    condition : float
+        The conditioning of the end point's chain.
     """
 
     start: int
@@ -100,6 +118,8 @@ class StartResult:
     seconds: float
     converged: bool
     message: str
+    n_rejected: int = 0
+    condition: float = float("nan")
 
     @property
     def pg_norm(self) -> float:
@@ -140,15 +160,21 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
     if config.bound is not None:
         theta0 = np.clip(theta0, -config.bound, config.bound)
     cache: dict = {}
-    n_eval = [0]
+    n_eval, n_rejected, condition = [0], [0], {}
+    limit = np.inf if config.max_condition is None else float(config.max_condition)
 
     def evaluate(theta):
         key = theta.tobytes()
         if key not in cache:
             cache.clear()
             eg = average_reward_gradient(pf, theta, reward, weights, kernel)
-            cache[key] = (eg.value, eg.gradient)
             n_eval[0] += 1
+            condition[key] = eg.condition
+            if eg.condition <= limit:
+                cache[key] = (eg.value, eg.gradient)
+            else:  # J is not determined here: step back
+                n_rejected[0] += 1
+                cache[key] = (REJECTED_VALUE, np.zeros_like(eg.gradient))
         return cache[key]
 
     def fun(theta):
@@ -156,6 +182,9 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
         return -J, -g
 
     J0, g0 = evaluate(theta0)
+    if n_rejected[0]:
+        raise InputError(f"start {start}: the reduced chain of this theta is ill-conditioned (condition "
+                         f"{condition[theta0.tobytes()]:.1e} > max_condition {limit:.0e}): its J is not determined")
     trace_v, trace_pg = [J0], [projected_gradient_norm(theta0, g0, config.bound)]
 
     def callback(xk):
@@ -164,7 +193,7 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
         trace_pg.append(projected_gradient_norm(xk, g, config.bound))
         if progress is not None:
             progress(f"iteration {len(trace_v) - 1}: J {J:.6f}, projected gradient {trace_pg[-1]:.2e}, "
-                     f"{n_eval[0]} evaluations, {time.perf_counter() - t0:.0f} s")
+                     f"{n_eval[0]} evaluations ({n_rejected[0]} rejected), {time.perf_counter() - t0:.0f} s")
 
     bounds = None if config.bound is None else [(-config.bound, config.bound)] * theta0.size
     t0 = time.perf_counter()
@@ -179,7 +208,8 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
         trace_v.append(J)
         trace_pg.append(pg)
     return StartResult(int(start), theta0, theta, float(J0), float(J), np.array(trace_v), np.array(trace_pg),
-                       int(res.nit), int(n_eval[0]), seconds, bool(pg <= config.pgtol), str(res.message))
+                       int(res.nit), int(n_eval[0]), seconds, bool(pg <= config.pgtol), str(res.message),
+                       int(n_rejected[0]), float(condition.get(theta.tobytes(), np.nan)))
 
 
 def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, weights,

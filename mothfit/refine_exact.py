@@ -135,7 +135,9 @@ class ExactRefinement:
 
     def runs_frame(self) -> pd.DataFrame:
         """One row per start (runs.csv): start, origin, n_iter, n_eval, seconds, converged,
-        message, J0, J, pg_norm, theta0_<name> (the start), theta_<name> (the end point),
+        message, J0, J, pg_norm, n_rejected and condition (evaluations rejected for their
+        chain's conditioning, the end point's conditioning: ``mothfit.optimize``),
+        theta0_<name> (the start), theta_<name> (the end point),
         best, trace_J and trace_pg (J and the projected gradient norm at the start and after
         every iteration, ``;``-joined)."""
         s = self.optimum.starts
@@ -143,7 +145,8 @@ class ExactRefinement:
                              "n_iter": [r.n_iter for r in s], "n_eval": [r.n_eval for r in s],
                              "seconds": [r.seconds for r in s], "converged": [r.converged for r in s],
                              "message": [r.message for r in s], "J0": [r.value0 for r in s],
-                             "J": [r.value for r in s], "pg_norm": [r.pg_norm for r in s]})
+                             "J": [r.value for r in s], "pg_norm": [r.pg_norm for r in s],
+                             "n_rejected": [r.n_rejected for r in s], "condition": [r.condition for r in s]})
         for j, n in enumerate(self.features):
             rows[f"theta0_{n}"] = [float(r.theta0[j]) for r in s]
         for j, n in enumerate(self.features):
@@ -224,7 +227,8 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
         r = replace(one.starts[0], start=i)
         results.append(r)
         say(f"start {i + 1}/{len(labelled)} ({label}): J {r.value0:.6f} -> {r.value:.6f}, projected "
-            f"gradient {r.pg_norm:.2e}, {r.n_iter} iterations, {r.n_eval} evaluations, {r.seconds:.1f} s "
+            f"gradient {r.pg_norm:.2e}, {r.n_iter} iterations, {r.n_eval} evaluations ({r.n_rejected} rejected, "
+            f"end condition {r.condition:.1e}), {r.seconds:.1f} s "
             f"({r.message})")
     t_opt = time.perf_counter() - t0
     optimum = ExactOptimum(tuple(results), config)

@@ -135,3 +135,41 @@ def test_projected_gradient_ignores_pushes_out_of_the_box():
     g = np.array([1.0, -2.0, 0.5])
     assert projected_gradient_norm(theta, g, 5.0) == 0.5
     assert projected_gradient_norm(theta, g, None) == 2.0
+
+
+def test_condition_is_the_span_of_the_poisson_solution(small):
+    pf, R, w = small
+    eg = average_reward_gradient(pf, MOTH, R, w)
+    h = eg.h.ravel()
+    assert eg.condition == pytest.approx((h.max() - h.min()) / np.abs(R.ravel() - eg.value).max(), rel=1e-12)
+    assert 1.0 < eg.condition < 1e6  # a 7 x 5-cell torus forgets its start within a few hundred steps
+    # (I - T) h = R - J: the span of h is what the certificate measures
+    np.testing.assert_allclose(h - eg.chain @ h, R.ravel() - eg.value, atol=1e-12)
+
+
+def test_optimizer_rejects_ill_conditioned_points(small, monkeypatch):
+    """Points whose chain is ill-conditioned are rejected: here every theta whose J exceeds the
+    start's by 0.1 is made to report an infinite condition. The optimizer must end inside the
+    trusted region, having counted its rejections; a start above the limit is refused."""
+    from dataclasses import replace
+
+    import mothfit.optimize as om
+    from mothfit._io import InputError
+
+    pf, R, w = small
+    J0 = average_reward_gradient(pf, MOTH, R, w).value
+    real = om.average_reward_gradient
+
+    def fenced(*args, **kw):
+        eg = real(*args, **kw)
+        return replace(eg, condition=np.inf) if eg.value > J0 + 0.1 else eg
+
+    monkeypatch.setattr(om, "average_reward_gradient", fenced)
+    s = optimize_exact(pf, [MOTH], R, w, OptimizeConfig(bound=20.0)).starts[0]
+    assert J0 < s.value <= J0 + 0.1 and s.n_rejected >= 1 and np.isfinite(s.condition)
+    free = optimize_exact(pf, [MOTH], R, w, OptimizeConfig(bound=20.0, max_condition=None)).starts[0]
+    assert free.value > J0 + 0.2 and free.n_rejected == 0  # unguarded, it climbs through the fence
+    monkeypatch.setattr(om, "average_reward_gradient", real)
+    c0 = real(pf, MOTH, R, w).condition
+    with pytest.raises(InputError, match="ill-conditioned"):
+        optimize_exact(pf, [MOTH], R, w, OptimizeConfig(max_condition=0.5 * c0))

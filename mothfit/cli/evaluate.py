@@ -7,6 +7,7 @@ Usage::
         [--f-zero code|paper] [--simulate [AGENTS:STEPS]] [--burn-in B] [--seed S]
         [--n-jobs J] [--out DIR] [--max-memory SIZE]
         [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX] [--no-cache]
+        [--chunk-agents N] [--resume] [--backend loky|threads|dask] [--scheduler ADDRESS|local:N]
 
 Evaluates every policy three ways in one forest: the exact expected average reward of the
 reduced chain of Eq. (11), the published damped iteration, and (``--simulate``) a Monte
@@ -19,6 +20,15 @@ and ``--extent`` (defaults: the published 0.23 m, the data's bounding box); a th
 another grid is refused (:func:`mothfit.theta.check_grid`), and so is one whose cell size is
 not the 0.23 m of an artificial forest. Writes in ``--out``: ``evaluation.json``, ``stationary.npz``
 (reward, pi_i, damped_i) and ``stationary.png`` (Fig 6 style).
+
+The simulation is a sweep (:func:`mothfit.world.simulate_policies`) of chunks of
+``--chunk-agents`` agents of each policy, whose agent means concatenate to the whole
+simulation's bit for bit. Without ``--backend``, one unit per policy runs here on ``--n-jobs``
+numba threads (as one call of :func:`mothfit.simulate.simulate`); ``--backend loky|threads``
+spreads chunks (default 1/8 of the agents) over ``--n-jobs`` workers, ``dask`` over a cluster
+(its workers build the world and its table themselves, from the data folder at the same path).
+The finished chunks are kept in ``--out`` (``sweep.json``, ``sweep.jsonl``): ``--resume``
+continues an interrupted simulation; without it they are replaced.
 """
 
 from __future__ import annotations
@@ -26,6 +36,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
@@ -42,7 +53,9 @@ from ..refine import check_theta, recorded_data_dir
 from ..reward import RewardConfig
 from ..simulate import DEFAULT_AGENTS, DEFAULT_BURN_IN, DEFAULT_STEPS, parse_budget, simulation_nbytes
 from ..theta import check_grid, load_theta
-from ..world import experimental_world, forest_world, parse_forest
+from ..optimize import MAX_CONDITION
+from ..world import experimental_world, forest_world, parse_forest, simulate_policies, world_recipe
+from ._options import backend_config, backend_options, fresh_store
 
 __all__ = ["main", "run"]
 
@@ -73,11 +86,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--burn-in", type=int, default=DEFAULT_BURN_IN,
                    help=f"steps per agent discarded (default {DEFAULT_BURN_IN})")
     p.add_argument("--seed", type=int, default=0, help="root seed of the simulation (default 0)")
-    p.add_argument("--n-jobs", type=int, default=None, help="threads of the simulation (default all cores)")
+    p.add_argument("--n-jobs", type=int, default=None,
+                   help="threads of the simulation, or workers of --backend (default all cores)")
+    p.add_argument("--chunk-agents", type=int, default=None, metavar="N",
+                   help="agents per unit of the simulation (default all without --backend, else 1/8 of them)")
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})")
     add_max_memory_option(p)
     add_grid_options(p)
     add_cache_option(p)
+    backend_options(p, "serial", "one simulation per policy in this process, on --n-jobs numba threads")
     return p
 
 
@@ -87,6 +104,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     budget = None if args.simulate is None else parse_budget(args.simulate, burn_in=args.burn_in)
     if args.n_jobs is not None and args.n_jobs < 1:
         raise InputError(f"--n-jobs must be an int >= 1. Got {args.n_jobs} instead.")
+    if args.chunk_agents is not None and args.chunk_agents < 1:
+        raise InputError(f"--chunk-agents must be an int >= 1. Got {args.chunk_agents} instead.")
+    config = backend_config(args, "serial")
+    chunk = args.chunk_agents
+    if budget is not None and chunk is None and config.backend != "serial":
+        chunk = max(1, -(-budget.agents // 8))
     reward_cfg = RewardConfig(alpha=args.alpha, beta=args.beta, f_zero=args.f_zero)
     spec = parse_forest(args.forest) if args.forest else None
     grid = grid_options(args)
@@ -124,11 +147,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     _log(f"table {table.nbytes / 1e9:.2f} GB in {time.perf_counter() - t0:.1f} s")
     reports = []
     for i, (tf, f) in enumerate(zip(tfs, files)):
-        rep = assess_policy(world, table, tf, simulation=budget, seed=args.seed, n_jobs=args.n_jobs,
-                            max_memory=args.max_memory)
+        rep = assess_policy(world, table, tf, max_memory=args.max_memory)
         reports.append(rep)
-        sim = f", simulated {rep.simulated.mean:.5f} +- {rep.simulated.ci95:.5f}" if rep.simulated else ""
-        _log(f"{i + 1}/{len(files)} {f}: exact {rep.evaluation.exact:.5f}, damped {rep.evaluation.damped:.5f}{sim}")
+        _log(f"{i + 1}/{len(files)} {f}: exact {rep.evaluation.exact:.5f}, damped {rep.evaluation.damped:.5f}")
+    if budget is not None:
+        fresh_store(out, config.resume, _log, "chunks of agents")
+        sims = simulate_policies(world, table, [(tf.features, tf.standardization, tf.theta) for tf in tfs], budget,
+                                 args.seed, recipe=world_recipe(world, grid), chunk_agents=chunk, n_jobs=args.n_jobs,
+                                 backend=config.backend, scheduler=config.scheduler, store=out,
+                                 resume=config.resume, max_memory=args.max_memory)
+        for i, (rep, sim, f) in enumerate(zip(reports, sims, files)):
+            rep.evaluation.seconds["simulated"] = sim.seconds
+            reports[i] = replace(rep, simulated=sim)
+            _log(f"{i + 1}/{len(files)} {f}: simulated {sim.mean:.5f} +- {sim.ci95:.5f}")
+        if not rep.condition <= MAX_CONDITION:
+            _log(f"warning: {f}: the reduced chain is ill-conditioned (condition {rep.condition:.1e} > "
+                 f"{MAX_CONDITION:.0e}): its exact and damped values are not determined; see docs/evaluate.md")
 
     doc = {"forest": world.to_dict(), "reward": reward_cfg.to_dict(), "fog": FOG_EVAL,
            "policies": [dict(theta_file=str(f), **rep.to_dict()) for f, rep in zip(files, reports)],
