@@ -1,6 +1,6 @@
 """Benchmark: full-MDP simulation, the exact gradient and the exact optimizer (experimental forest).
 
-Usage: ``python analysis/bench_evaluate.py [--data DIR] [--theta theta.json] [--no-optimize]``.
+Usage: ``python analysis/bench_evaluate.py [--data DIR] [--theta theta.json] [--no-optimize] [--max-iter N]``.
 Times, in one run on this machine:
 
 * the Monte Carlo of the full MDP (``mothfit.simulate``): agent-steps per second of the
@@ -40,6 +40,7 @@ from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel  # noqa: E402
 from mothfit.optimize import OptimizeConfig, optimize_exact  # noqa: E402
 from mothfit.policy_features import PolicyFeatures, _history_terms  # noqa: E402
 from mothfit.simulate import SimulationConfig, _state_scores, simulate  # noqa: E402
+from mothfit.stationary import stationary_solve  # noqa: E402
 from mothfit.theta import load_theta  # noqa: E402
 from mothfit.world import experimental_world  # noqa: E402
 
@@ -76,6 +77,7 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default=str(real_data_dir()))
     ap.add_argument("--theta", default=None)
     ap.add_argument("--no-optimize", action="store_true", help="skip the exact optimization")
+    ap.add_argument("--max-iter", type=int, default=30, help="L-BFGS-B iterations of the optimization (default 30)")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
     world = experimental_world(args.data)
@@ -115,16 +117,25 @@ def main(argv=None) -> int:
     eg = average_reward_gradient(pfe, theta, R, w)
     print(f"evaluation {t_ev:.1f} s, gradient {t_gr:.1f} s ({eg.seconds})", flush=True)
 
+    # ---- the stationary solve: the torus ordering against SuperLU's minimum degree
+    T = eg.chain
+    t_torus = min(_timed(lambda: stationary_solve(T, pfe.grid.shape)) for _ in range(2))
+    t_mmd = min(_timed(lambda: stationary_solve(T)) for _ in range(2))
+    d_pi = float(np.abs(stationary_solve(T, pfe.grid.shape).pi - stationary_solve(T).pi).max())
+    print(f"LU: torus {t_torus:.1f} s, minimum degree {t_mmd:.1f} s, max |d pi| {d_pi:.1e}", flush=True)
+
     # ---- exact optimization
     opt_row = "| exact optimization from the moth theta (L-BFGS-B) | not run (--no-optimize) | | |"
     if not args.no_optimize:
         t0 = time.perf_counter()
-        opt = optimize_exact(pfe, [theta], R, w, OptimizeConfig(), log=print)
+        cfg_opt = OptimizeConfig(max_iter=args.max_iter)
+        opt = optimize_exact(pfe, [theta], R, w, cfg_opt, log=print, progress=print)
         t_opt = time.perf_counter() - t0
         b = opt.best
-        opt_row = (f"| exact optimization from the moth theta (L-BFGS-B, bound {OptimizeConfig().bound:g}) | "
-                   f"{t_opt:.0f} s | {b.n_iter} iterations, {b.n_eval} gradients; J {b.value0:.4f} -> {b.value:.4f}, "
-                   f"projected gradient {b.pg_norm:.1e} | goal < 600 s |")
+        opt_row = (f"| exact optimization from the moth theta (L-BFGS-B, bound {cfg_opt.bound:g}, at most "
+                   f"{cfg_opt.max_iter} iterations) | {t_opt:.0f} s | {b.n_iter} iterations, {b.n_eval} gradients "
+                   f"({b.n_rejected} rejected for conditioning); J {b.value0:.4f} -> {b.value:.4f}, projected gradient "
+                   f"{b.pg_norm:.1e} ({b.message}) | goal < 600 s |")
 
     body = f"""## evaluate: full-MDP simulation, exact gradient, exact optimizer (`analysis/bench_evaluate.py`)
 
@@ -132,12 +143,13 @@ Machine: {machine()}; numba threads {threads}; load average {load0:.1f} at the s
 {os.getloadavg()[0]:.1f} at the end (other jobs share the cores: times are upper bounds). Experimental forest ({world.grid.n_x} x {world.grid.n_y}
 cells), moth policy ({'--theta' if args.theta else 'Table 1 weights on our standardization'}).
 
-| what | ours | plain numpy | ratio / note |
+| what | ours | rival | ratio / note |
 | --- | ---: | ---: | --- |
-| simulation, agent-steps per second ({cfg.agents} agents x {cfg.steps:,} steps) | {rate:.3g} | {rate_np:.3g} ({n_ref} agents x {steps_ref} steps) | {rate / rate_np:.0f}x; 10^9 agent-steps in {1e9 / rate:.0f} s (goal < 180 s) |
+| simulation, agent-steps per second ({cfg.agents} agents x {cfg.steps:,} steps) | {rate:.3g} | {rate_np:.3g} (plain numpy, {n_ref} agents x {steps_ref} steps) | {rate / rate_np:.0f}x; 10^9 agent-steps in {1e9 / rate:.0f} s (goal < 180 s) |
 | default budget ({default.config.agents} agents x {default.config.steps:,} steps + {default.config.burn_in:,} burn-in) | {default.seconds:.1f} s | | {default.mean:.5f} +- {default.ci95:.5f}: interval {100 * default.ci95 / default.mean:.2f}% of the mean (goal < 1%) |
 | one exact evaluation (reduced chain + sparse LU) | {t_ev:.1f} s | | |
 | one exact gradient (chain and derivative in one pass + LU + adjoint) | {t_gr:.1f} s | | {t_gr / t_ev:.2f}x an evaluation (goal < 2x); pass {eg.seconds['chain_and_derivative']:.1f} s, LU {eg.seconds['stationary']:.1f} s, adjoint {eg.seconds['adjoint']:.2f} s |
+| stationary solve: LU with the torus's nested dissection, no pivoting | {t_torus:.1f} s | {t_mmd:.1f} s (SuperLU, minimum degree on A + A') | {t_mmd / t_torus:.1f}x; max difference in pi {d_pi:.1e} |
 {opt_row}
 """
     update_section("evaluate", body)

@@ -48,6 +48,28 @@ __all__ = ["KMS_SPAN", "ExactGradient", "chain_and_derivative", "average_reward_
 KMS_SPAN: float = 600.0
 
 
+@numba.njit(cache=True, inline="always")
+def _heading_scores(osd, of, cx, cy, h, kinds, thr, coef, energy, phi, base, E):
+    """For cell (cx, cy) and heading bin h: phi[u, f] (History's column 0), the score base[u]
+    of every feature but History, and E[u] = exp(base[u] - max_u base)."""
+    n_a, p = phi.shape[0], phi.shape[1]
+    mx = -np.inf
+    for u in range(n_a):
+        b = 0.0
+        for f in range(p):
+            if kinds[f] != 3:
+                v = _raw_feature(kinds[f], thr[f], osd[cx, cy, h, u], of[cx, cy, h, u], u, 0, energy)
+                phi[u, f] = v
+                b += coef[f] * v
+            else:
+                phi[u, f] = 0.0
+        base[u] = b
+        if b > mx:
+            mx = b
+    for u in range(n_a):
+        E[u] = np.exp(base[u] - mx)
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _chain_and_derivative(osd, of, hidx, headings, kinds, thr, coef, scale, energy, weights, H, G, K,
                           out, dout):
@@ -69,23 +91,9 @@ def _chain_and_derivative(osd, of, hidx, headings, kinds, thr, coef, scale, ener
         acc = np.zeros(4)
         dacc = np.zeros((4, p))
         for i in range(nh):
-            h = hidx[headings[i]]
-            mx = -np.inf
+            _heading_scores(osd, of, cx, cy, hidx[headings[i]], kinds, thr, coef, energy, phi, base, E)
             for u in range(n_a):
-                b = 0.0
-                for f in range(p):
-                    if kinds[f] != 3:
-                        v = _raw_feature(kinds[f], thr[f], osd[cx, cy, h, u], of[cx, cy, h, u], u, 0, energy)
-                        phi[u, f] = v
-                        b += coef[f] * v
-                    else:
-                        phi[u, f] = 0.0
-                base[u] = b
-                if b > mx:
-                    mx = b
                 mbar[u] = 0.0
-            for u in range(n_a):
-                E[u] = np.exp(base[u] - mx)
             for up in range(n_a):
                 w = weights[up]
                 if w == 0.0:
@@ -209,22 +217,8 @@ def _chain_and_derivative_kms(osd, of, hidx, headings, kinds, thr, coef, scale, 
         acc = np.zeros(4)
         dacc = np.zeros((4, p))
         for i in range(nh):
-            h = hidx[headings[i]]
-            mx = -np.inf
+            _heading_scores(osd, of, cx, cy, hidx[headings[i]], kinds, thr, coef, energy, phi, base, E)
             for u in range(n_a):
-                b = 0.0
-                for f in range(p):
-                    if kinds[f] != 3:
-                        v = _raw_feature(kinds[f], thr[f], osd[cx, cy, h, u], of[cx, cy, h, u], u, 0, energy)
-                        phi[u, f] = v
-                        b += coef[f] * v
-                    else:
-                        phi[u, f] = 0.0
-                base[u] = b
-                if b > mx:
-                    mx = b
-            for u in range(n_a):
-                E[u] = np.exp(base[u] - mx)
                 X[u, 0] = E[u]
                 for d in range(4):
                     X[u, 1 + d] = E[u] * K[i, u, d]
