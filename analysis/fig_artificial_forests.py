@@ -11,9 +11,15 @@ over ``--seeds`` root seeds (mean and min/max). The search's algorithm is ``--va
 (``natural``, the default, or ``published``; ``mothfit.actor_critic``) and its choice
 ``--protocol`` (``paper``, the default: the top runs evaluated exactly, the start policy a
 candidate too; ``code``: the largest final estimate kept, no evaluation in the choice, with
-``--runs`` / ``--top`` then defaulting to the code protocol's 20 / 1).  Fig 9: the 16 x 12 m forest (n = 4) with the reward's alpha varied (beta = 1)
-and beta varied (alpha = 1), exact and simulated.  The computation is
-``mothfit.forest_study.study_forest``; this script drives it and draws.
+``--runs`` / ``--top`` then defaulting to the code protocol's 20 / 1).  Fig 9: the 16 x 12 m
+forest (n = 4) with the reward's alpha varied (beta = 1) and beta varied (alpha = 1), exact
+and simulated.
+
+The computation is the package's: the study of ``python -m mothfit.forests``
+(``mothfit.forest_sweep.study_forests``, units run by ``mothfit.sweep`` on ``--backend``,
+default this machine's cores), whose stores and tables go to ``--work`` (``fig8_paper/`` or
+``fig8_code/``, ``fig9_alpha/``, ``fig9_beta/``; ``--resume`` continues an interrupted one).
+This script only turns its tables into the figures' csv, json and png.
 
 The costs grow with the forest's cells: ``--study-n`` limits the searches and simulations,
 ``--optimize-n`` the exact optimizer, to a sub-range of ``--n`` (the other forests get the
@@ -26,7 +32,8 @@ Usage::
         [--seeds 3] [--runs 400] [--steps 5000] [--top 10] [--variant natural|published]
         [--protocol paper|code] [--simulate 256:40000|none]
         [--burn-in 20000] [--pgtol 1e-6] [--max-iter 300] [--layout paper|code] [--figs 8,9]
-        [--seed 0] [--data DIR]
+        [--seed 0] [--data DIR] [--work DIR] [--resume] [--backend loky|threads|dask]
+        [--scheduler ADDRESS|local:N] [--n-jobs J]
 
 The committed files come from ``--study-n 2:8 --optimize-n 2:6`` (paper layout) and
 ``--layout code --figs 8 --optimize-n 2:10`` (docs/reproduction.md, at the top).
@@ -56,19 +63,20 @@ import pandas as pd
 
 import _reprodoc
 from mothfit import plotting
-from mothfit._io import write_json, write_table
-from mothfit.chain import eval_headings
-from mothfit.data import real_data_dir
-from mothfit.design import load_design
-from mothfit.evaluate import action_frequencies
-from mothfit.features import Standardization
-from mothfit.forest_study import STUDY_SIMULATION, ratio_ci95, simulation_seed, study_forest, study_policies
-from mothfit.forests import artificial_forest, forest_features
-from mothfit.grid import FOG_SIM
+from mothfit._io import run_cli, write_json, write_table
 from mothfit.actor_critic import VARIANTS
+from mothfit.cli._options import backend_config, backend_options, parse_range
+from mothfit.cli.forests import SEARCH_RUNS, SEARCH_TOP, data_weights
+from mothfit.data import real_data_dir
+from mothfit.features import Standardization
+from mothfit.forest_study import STUDY_SIMULATION, ratio_ci95
+from mothfit.forest_sweep import study_forests
+from mothfit.forest_units import ForestPlan
+from mothfit.forests import artificial_forest
+from mothfit.grid import FOG_SIM
 from mothfit.optimize import OptimizeConfig
-from mothfit.protocols import PROTOCOLS, Protocol
-from mothfit.reward import RewardConfig, reward_map
+from mothfit.protocols import PROTOCOLS
+from mothfit.reward import RewardConfig
 from mothfit.simulate import parse_budget
 from mothfit.theta import load_theta
 
@@ -76,9 +84,8 @@ ROOT = Path(__file__).resolve().parent.parent
 ALPHAS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 BETAS = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
 DEFAULT_BUDGET = f"{STUDY_SIMULATION.agents}:{STUDY_SIMULATION.steps}"
-#: The searches' runs and top under the paper protocol: the artificial-forest script's 400 runs
-#: (``reference-conventions.md`` section 8), the top 10 evaluated.
-SEARCH = Protocol("paper", 400, 10, True, "400 runs; the top 10 evaluated; the best kept")
+#: Columns of the study's table that the figures' csv leave out (one layout, Fig 8's reward).
+STUDY_ONLY = ("layout", "alpha", "beta")
 
 
 def _log(msg: str) -> None:
@@ -86,10 +93,7 @@ def _log(msg: str) -> None:
 
 
 def _range(text: str) -> list[int]:
-    if text in ("none", ""):
-        return []
-    lo, hi = (int(v) for v in text.split(":"))
-    return list(range(lo, hi + 1))
+    return parse_range(text, "--n", allow_none=True)
 
 
 def main(argv=None) -> int:
@@ -116,16 +120,20 @@ def main(argv=None) -> int:
     ap.add_argument("--burn-in", type=int, default=STUDY_SIMULATION.burn_in)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures"))
+    ap.add_argument("--work", default=str(ROOT / "out" / "forests"),
+                    help="the studies' stores and tables (python -m mothfit.forests --out), one folder each")
     ap.add_argument("--figs", default="8,9", help="which figures to make: 8, 9 or 8,9")
     ap.add_argument("--layout", choices=("paper", "code"), default="paper",
                     help="artificial forests of Fig 8: the paper's 4n x 3n m blocks (default) or "
                          "the code's 3k x 4k-cell blocks (files get a _code suffix)")
     ap.add_argument("--data", default=str(real_data_dir()), help="the published data (default: beside the checkout)")
     ap.add_argument("--doc", default=str(_reprodoc.DOC), help="the document whose sections are written")
+    backend_options(ap, "loky", "this machine's cores", n_jobs=True)
     args = ap.parse_args(argv)
-    search_defaults = SEARCH if args.protocol == "paper" else PROTOCOLS["code"]
-    args.runs = search_defaults.runs if args.runs is None else args.runs
-    args.top = search_defaults.top if args.top is None else args.top
+    args.sweep = backend_config(args, "loky").kwargs()
+    code = PROTOCOLS["code"]
+    args.runs = (code.runs if args.protocol == "code" else SEARCH_RUNS) if args.runs is None else args.runs
+    args.top = (code.top if args.protocol == "code" else SEARCH_TOP) if args.top is None else args.top
     ns = _range(args.n)
     args.study = ns if args.study_n is None else [n for n in _range(args.study_n) if n in ns]
     args.opt = args.study if args.optimize_n is None else [n for n in _range(args.optimize_n) if n in args.study]
@@ -136,22 +144,29 @@ def main(argv=None) -> int:
     if tuple(moth.features) != tuple(refined.features):
         raise SystemExit(f"{args.refined}: features {refined.features} differ from {args.moth}")
     std = Standardization.from_dict(moth.standardization)
-    design = load_design(args.data)
-    if design.fingerprint != moth.data.get("fingerprint"):
+    weights, ds = data_weights(args.data)
+    if ds.fingerprint != moth.data.get("fingerprint"):
         raise SystemExit(f"--data {args.data} is not the data set {args.moth} was fitted on "
-                         f"({design.fingerprint} vs {moth.data.get('fingerprint')})")
-    weights = action_frequencies(design.y)
+                         f"({ds.fingerprint} vs {moth.data.get('fingerprint')})")
     thetas = {"moth": moth.theta_array, "AC": refined.theta_array}
+    args.common = dict(thetas={k: tuple(float(t) for t in v) for k, v in thetas.items()},
+                       features=tuple(moth.features), standardization=std.to_dict(),
+                       weights=tuple(float(w) for w in weights))
     out = Path(args.out)
 
     figs = {f.strip() for f in args.figs.split(",")}
     t0 = time.perf_counter()
     if "8" in figs:
-        _fig8(args, ns, moth, thetas, std, weights, out)
+        _fig8(args, ns, moth, thetas, out)
     if "9" in figs:
-        _fig9(args, moth, thetas, std, weights, out)
+        _fig9(args, moth, thetas, out)
     _log(f"wrote figures {sorted(figs)} to {out} ({time.perf_counter() - t0:.0f} s)")
     return 0
+
+
+def _study(args, name: str, plan: ForestPlan):
+    """The package's study of ``plan`` (stored and tabled in ``--work``/name)."""
+    return study_forests(plan, seed=args.seed, out=Path(args.work) / name, **args.sweep)
 
 
 def _add_ratios(df: pd.DataFrame) -> pd.DataFrame:
@@ -168,35 +183,18 @@ def _add_ratios(df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
-def _fig8(args, ns, moth, thetas, std, weights, out: Path) -> None:
-    rows, secs = [], {}
+def _fig8(args, ns, moth, thetas, out: Path) -> None:
     t0 = time.perf_counter()
     suffix = "" if args.layout == "paper" else "_code"
-    for n in ns:
-        af = artificial_forest(n, layout=args.layout)
-        study = n in args.study
-        if study:
-            st = study_forest(af, thetas, moth.features, std, weights, search=(args.runs, args.steps, args.top),
-                              n_seeds=args.seeds, optimize=args.optimizer if n in args.opt else None,
-                              simulation=args.sim, seed=args.seed, log=_log, variant=args.variant,
-                              protocol=args.protocol)
-        else:  # exact and damped rewards of the two policies only: Eq. (11) needs 8 headings
-            t1 = time.perf_counter()
-            pf, R = forest_features(af, moth.features, std, headings=eval_headings())
-            st = study_policies(pf, R, thetas, weights)
-            st.seconds["table"] = time.perf_counter() - t1
-        for k, v in st.seconds.items():
-            secs[k] = secs.get(k, 0.0) + v
-        w, h = af.block_size
-        rows.append({"n": n, "block_m": f"{w:.2f} x {h:.2f}", "density": af.density, "cells": af.grid.n_cells,
-                     "R_mean_cells": float(reward_map(af.forest, af.grid, RewardConfig()).mean()),
-                     "studied": study, **st.row(moth.features)})
-        r = rows[-1]
-        _log(f"fig 8: n = {n:2d}: R_moth {r['R_moth']:.4f}  R_AC {r['R_AC']:.4f}  R_best exact "
+    plan = ForestPlan(layout=args.layout, ns=tuple(ns), study_n=tuple(args.study), optimize_n=tuple(args.opt),
+                      search=(args.runs, args.steps, args.top), seeds=args.seeds, variant=args.variant,
+                      protocol=args.protocol, optimizer=args.optimizer, simulation=args.sim, **args.common)
+    tables = _study(args, f"fig8_{args.layout}", plan)
+    f8 = tables.forests.drop(columns=list(STUDY_ONLY))
+    for r in f8.to_dict("records"):
+        _log(f"fig 8: n = {r['n']:2d}: R_moth {r['R_moth']:.4f}  R_AC {r['R_AC']:.4f}  R_best exact "
              f"{r.get('R_best_exact', np.nan):.4f}  AC search {r.get('R_best_AC_mean', np.nan):.4f} "
-             f"[{r.get('R_best_AC_min', np.nan):.4f}, {r.get('R_best_AC_max', np.nan):.4f}]  "
-             f"({time.perf_counter() - t0:.0f} s)")
-    f8 = _add_ratios(pd.DataFrame(rows))
+             f"[{r.get('R_best_AC_min', np.nan):.4f}, {r.get('R_best_AC_max', np.nan):.4f}]")
     write_table(f8, out / f"fig8_artificial_forests{suffix}.csv")
     sim = None if args.sim is None else {"agents": args.sim.agents, "steps": args.sim.steps,
                                          "burn_in": args.sim.burn_in, "start": args.sim.start}
@@ -207,7 +205,8 @@ def _fig8(args, ns, moth, thetas, std, weights, out: Path) -> None:
                 "search_seeds": "seed + n + 1000 j, j = 0.." + str(args.seeds - 1),
                 "optimizer": {**args.optimizer.to_dict(), "starts": list(thetas)}, "simulation": sim,
                 "tree_radius": artificial_forest(2, layout=args.layout).tree[2],
-                "seconds_by_part": secs, "seconds": time.perf_counter() - t0}, out / f"fig8_artificial_forests{suffix}.json")
+                "seconds_by_part": tables.seconds_by_part, "seconds": time.perf_counter() - t0},
+               out / f"fig8_artificial_forests{suffix}.json")
     _draw_fig8(f8, args.layout, out / f"fig8_artificial_forests{suffix}.png")
     _reprodoc.write("fig8" if args.layout == "paper" else "fig8_code", out, Path(args.doc))
 
@@ -282,27 +281,22 @@ def refined_by(tf) -> dict:
     return out
 
 
-def _fig9(args, moth, thetas, std, weights, out: Path) -> None:
-    rows = []
+def _fig9(args, moth, thetas, out: Path) -> None:
     t0 = time.perf_counter()
     af = artificial_forest(4)
-    pf, _ = forest_features(af, moth.features, std, headings=None if args.sim is not None else eval_headings())
-    seeds = [simulation_seed(args.seed, af.n, i) for i in range(len(thetas))]
-    for label, configs in (("alpha", [RewardConfig(alpha=a) for a in ALPHAS]),
-                           ("beta", [RewardConfig(beta=b) for b in BETAS])):
-        for cfg in configs:
-            R = reward_map(af.forest, af.grid, cfg)
-            st = study_policies(pf, R, thetas, weights, simulation=args.sim, sim_seeds=seeds)
-            row = {"vary": label, "alpha": cfg.alpha, "beta": cfg.beta, "R_moth": st.exact["moth"],
-                   "R_AC": st.exact["AC"], "R_mean_cells": float(R.mean()),
-                   "R_moth_damped": st.damped["moth"], "R_AC_damped": st.damped["AC"]}
-            for k, s in st.simulated.items():
-                row[f"R_{k}_sim"], row[f"R_{k}_sim_ci95"] = s.mean, s.ci95
-            rows.append(row)
-            _log(f"fig 9: alpha {cfg.alpha}, beta {cfg.beta}: R_moth/R_AC = {row['R_moth'] / row['R_AC']:.3f}"
-                 + (f", simulated {row['R_moth_sim'] / row['R_AC_sim']:.3f}" if st.simulated else "")
-                 + f" ({time.perf_counter() - t0:.0f} s)")
-    f9 = _add_ratios(pd.DataFrame(rows))
+    parts = []
+    for label, rewards in (("alpha", [(a, RewardConfig.beta) for a in ALPHAS]),
+                           ("beta", [(RewardConfig.alpha, b) for b in BETAS])):
+        plan = ForestPlan(layout="paper", ns=(af.n,), rewards=tuple(rewards), best=(), simulation=args.sim,
+                          **args.common)
+        t = _study(args, f"fig9_{label}", plan).forests
+        cols = ["alpha", "beta", "R_moth", "R_AC", "R_mean_cells", "R_moth_damped", "R_AC_damped"]
+        cols += [c for k in thetas for c in (f"R_{k}_sim", f"R_{k}_sim_ci95") if c in t]
+        parts.append(t[cols].assign(vary=label)[["vary", *cols]])
+    f9 = _add_ratios(pd.concat(parts, ignore_index=True))
+    for row in f9.to_dict("records"):
+        _log(f"fig 9: alpha {row['alpha']}, beta {row['beta']}: R_moth/R_AC = {row['R_moth'] / row['R_AC']:.3f}"
+             + (f", simulated {row['R_moth_sim'] / row['R_AC_sim']:.3f}" if "R_moth_sim" in row else ""))
     write_table(f9, out / "fig9_reward_parameters.csv")
     w, h = af.block_size
     sim = None if args.sim is None else {"agents": args.sim.agents, "steps": args.sim.steps,
@@ -339,4 +333,4 @@ def _draw_fig9(f9: pd.DataFrame, path: Path) -> None:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_cli(main))

@@ -51,9 +51,10 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
-from joblib import Parallel, delayed, effective_n_jobs
+from joblib import effective_n_jobs
 
 from ._io import InputError, check_memory
 from .actor_critic_kernels import _draw, run_natural, run_published  # noqa: F401 (_draw: simulate)
@@ -64,7 +65,7 @@ from .policy_features import PolicyFeatures
 __all__ = [
     "RHO", "C_ACTOR", "ETA_FIRST", "D_BOUND", "STEPS_EXPERIMENTAL", "STEPS_ARTIFICIAL",
     "START_PREV_ACTION", "ACTOR_RULES", "VARIANTS", "A0_RULES", "A0_DEFAULT", "ActorCriticConfig", "RunResult",
-    "run_actor_critic", "run_many", "run_seed_sequence", "run_draws", "run_nbytes",
+    "run_actor_critic", "run_many", "run_seed_sequence", "run_draws", "run_nbytes", "ACRun", "run_key", "ac_run",
 ]
 
 #: rho, the discount of the eligibility trace z (Algorithm 1).
@@ -348,33 +349,96 @@ def run_actor_critic(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float,
                      int(n_sing), r_fin, A_fin, b_fin, config.variant, start, *recorded)
 
 
+@dataclass(frozen=True)
+class ACRun:
+    """A unit of :func:`run_many`: the run ``run``, seeded by ``SeedSequence(seed, spawn_key=(run,))``."""
+
+    run: int
+
+
+def run_key(unit: ACRun) -> tuple[int]:
+    """The ``spawn_key`` of a run's seed, ``(run,)``: child ``run`` of ``SeedSequence(seed).spawn``."""
+    return (int(unit.run),)
+
+
+def ac_run(unit: ACRun, seed: np.random.SeedSequence, *, theta0, a0, config, record_at=None, recipe=None,
+           world=None) -> dict:
+    """One run as a sweep unit (:func:`run_many`): the fields of its :class:`RunResult`, plain.
+
+    ``world`` is ``(pf, reward, cdf)`` when the run goes in the caller's process; elsewhere
+    ``recipe`` builds ``(pf, reward)`` there (:func:`mothfit.sweep.worker_build`, once per process).
+    """
+    if world is None:
+        from .sweep import worker_build
+
+        pf, reward = worker_build(recipe)
+        world = (pf, reward, _move_cdf(transition_kernel()))
+    pf, reward, cdf = world
+    r = run_actor_critic(pf, np.asarray(theta0, float), reward, a0, ActorCriticConfig(**config), int(seed.entropy),
+                         int(seed.spawn_key[0]), _cdf=cdf, _checked=True, record_at=record_at)
+    out = {k: getattr(r, k) for k in ("theta", "estimate", "trace", "seconds", "n_singular", "critic", "A", "b", "a0")}
+    if record_at is not None:
+        out.update({k: getattr(r, k) for k in ("record_steps", "record_critic", "record_theta", "record_estimate")})
+    return out
+
+
+def _run_result(row: dict, seed: int, config: ActorCriticConfig, p: int, recorded: bool) -> RunResult:
+    arr = lambda k, shape=(-1,): np.asarray(row[k], dtype=float).reshape(shape)  # noqa: E731
+    rec = ((np.asarray(row["record_steps"], dtype=np.int64), arr("record_critic", (-1, p)),
+            arr("record_theta", (-1, p)), arr("record_estimate")) if recorded else (None,) * 4)
+    return RunResult(int(row["run"]), int(seed), arr("theta"), float(row["estimate"]), arr("trace"),
+                     float(row["seconds"]), int(row["n_singular"]), arr("critic"), arr("A", (p, p)), arr("b"),
+                     config.variant, float(row["a0"]), *rec)
+
+
 def run_many(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float, n_runs: int,
              config: ActorCriticConfig = ActorCriticConfig(), seed: int = 0, n_jobs: int = -1,
              kernel: np.ndarray | None = None, progress_desc: str | None = None,
-             max_memory: int | str | None = None, record_at=None) -> list[RunResult]:
-    """``n_runs`` independent runs (seeds ``SeedSequence(seed).spawn(n_runs)``) on threads.
+             max_memory: int | str | None = None, record_at=None, *, backend: str = "threads",
+             scheduler=None, recipe: dict | None = None, store=None, resume: bool = False) -> list[RunResult]:
+    """``n_runs`` independent runs (seeds ``SeedSequence(seed).spawn(n_runs)``), a sweep of :class:`ACRun`.
 
-    Results are in run order and do not depend on ``n_jobs``.  The runs' buffers
-    (:func:`run_nbytes`) are checked against ``max_memory`` (default the memory available)
-    before the first run starts.  ``a0`` and ``record_at`` as in :func:`run_actor_critic`.
+    The runs go through :func:`mothfit.sweep.run_sweep` (seed of run ``i``:
+    ``SeedSequence(seed, spawn_key=(i,))``); results are in run order and depend neither on
+    ``n_jobs`` nor on ``backend``. The runs' buffers (:func:`run_nbytes`) are checked against
+    ``max_memory`` (default the memory available) before the first run starts. ``a0`` and
+    ``record_at`` as in :func:`run_actor_critic`.
+
+    Parameters
+    ----------
+    backend : {"threads", "serial", "loky", "dask"}
+        ``threads`` (default): this process's threads share ``pf`` (the numba steps release
+        the GIL). ``loky`` (more than one worker) and ``dask`` run in other processes, which
+        build ``pf`` and ``reward`` from ``recipe`` (``{"builder": "module:function", "args":
+        {...}}`` returning ``(pf, reward)``, e.g. :func:`mothfit.refine.refine_world`'s).
+    scheduler, store, resume
+        Of :func:`mothfit.sweep.run_sweep` (``store``: a folder for the finished runs; a
+        store needs ``recipe``, which names the runs' world in its manifest).
     """
+    from .sweep import run_sweep
+    from .sweep.backends import resolve_n_jobs
+
     if n_runs < 1:
         raise InputError(f"The 'runs' parameter must be an int >= 1. Got {n_runs!r} instead.")
     n_rec = _record_steps(record_at, config.steps).size
     _check_run_memory(config, np.asarray(theta0).size, n_runs, effective_n_jobs(n_jobs), max_memory, n_rec)
-    cdf = _move_cdf(transition_kernel() if kernel is None else kernel)
-    # compile (or load from cache) once before the threads start
-    run_actor_critic(pf, theta0, reward, a0, ActorCriticConfig(steps=1, variant=config.variant),
-                     seed, 0, _cdf=cdf, _checked=True)
-    jobs = (delayed(run_actor_critic)(pf, theta0, reward, a0, config, seed, i, _cdf=cdf,
-                                      _checked=True, record_at=record_at)
-            for i in range(n_runs))
-    par = Parallel(n_jobs=n_jobs, prefer="threads", return_as="generator")
-    out = []
-    if progress_desc:
-        from ._io import progress
-        for res in progress(par(jobs), total=n_runs, desc=progress_desc):
-            out.append(res)
-    else:
-        out = list(par(jobs))
-    return out
+    here = backend in ("threads", "serial") or (backend == "loky" and resolve_n_jobs(n_jobs, n_runs) == 1)
+    if not here and (recipe is None or kernel is not None):
+        raise InputError(f"run_many: --backend {backend} runs in other processes, which build the runs' table "
+                         "from a recipe: pass recipe= (and the default kernel)")
+    if store is not None and recipe is None:
+        raise InputError("run_many: a store needs recipe= (it names the runs' world in the store's manifest)")
+    theta0 = np.asarray(theta0, dtype=float).ravel()
+    fn = ac_run
+    if here:
+        cdf = _move_cdf(transition_kernel() if kernel is None else kernel)
+        # compile (or load from cache) once before the threads start
+        run_actor_critic(pf, theta0, reward, a0, ActorCriticConfig(steps=1, variant=config.variant),
+                         seed, 0, _cdf=cdf, _checked=True)
+        fn = partial(ac_run, world=(pf, np.ascontiguousarray(reward, dtype=float), cdf))
+    rec = None if record_at is None else [int(k) for k in _record_steps(record_at, config.steps)]
+    params = {"theta0": theta0, "a0": float(a0), "config": config.to_dict(), "record_at": rec, "recipe": recipe}
+    table = run_sweep(fn, [ACRun(i) for i in range(int(n_runs))], seed=seed, params=params,
+                      name="actor-critic runs", backend=backend, n_jobs=n_jobs, scheduler=scheduler, store=store,
+                      resume=resume, progress=bool(progress_desc), seed_key=run_key)
+    return [_run_result(row, seed, config, theta0.size, rec is not None) for row in table.to_dict("records")]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from .solvers import make_solver
 
 __all__ = [
     "THETA_TOL_EXACT", "THETA_TOL_BFGS", "OBJECTIVE_RTOL", "BOOTSTRAP_PERCENTILES",
-    "SingularInformationWarning", "BootstrapResult", "standard_errors", "bootstrap",
+    "SingularInformationWarning", "BootstrapResult", "Replicate", "standard_errors", "bootstrap", "design_arrays",
     "refit_all_solvers", "solver_agreement",
 ]
 
@@ -117,27 +118,57 @@ class BootstrapResult:
     seed: int
 
 
-def _boot_chunk(F, y, group_index, n_groups, lam, theta0, seeds):
-    out = []
-    slv = make_solver("fast", tol=FAST_TOL)
-    for ss in seeds:
-        rng = np.random.default_rng(ss)
-        counts = np.bincount(rng.integers(0, n_groups, n_groups), minlength=n_groups)
-        w = counts[group_index].astype(np.float64)
-        df = ConditionalLogit(F, y, w)
-        out.append(np.array(slv.solve(df, L1(lam), theta0).theta))
-    return out
+@dataclass(frozen=True)
+class Replicate:
+    """A unit of :func:`bootstrap`: replicate ``replicate`` (seed ``SeedSequence(seed).spawn(B)[b]``)."""
+
+    replicate: int
+
+
+def replicate_key(unit: Replicate) -> tuple[int]:
+    """The ``spawn_key`` of a replicate's seed, ``(b,)``."""
+    return (int(unit.replicate),)
+
+
+def _boot_unit(unit: Replicate, seed, *, lam, theta0, n_groups, source, data=None) -> dict:
+    """One replicate: the groups drawn with replacement, each sample weighted by its group's count."""
+    from .sweep.shared import load_shared
+
+    a = load_shared(source)
+    rng = np.random.default_rng(seed)
+    counts = np.bincount(rng.integers(0, n_groups, n_groups), minlength=n_groups)
+    df = ConditionalLogit(a["F"], a["y"], counts[a["group_index"]].astype(np.float64))
+    start = None if theta0 is None else np.asarray(theta0, float)
+    return {"theta": np.array(make_solver("fast", tol=FAST_TOL).solve(df, L1(lam), start).theta)}
+
+
+def design_arrays(data_dir, features, grid=None, groups: str = "trial") -> dict:
+    """``{"F", "y", "group_index"}`` of a data folder's design (:func:`mothfit.design.load_design`), as
+    a worker of ``--backend dask`` builds them for :func:`bootstrap` (``groups``: ``"trial"`` or ``"moth"``)."""
+    from .cv import recipe_design
+
+    d, df = recipe_design(data_dir, features, grid)
+    return {"F": df.F, "y": df.y, "group_index": np.unique(getattr(d, groups), return_inverse=True)[1]}
 
 
 def bootstrap(F, y=None, groups=None, lam: float = 0.0, n_boot: int = 100, seed: int = 0,
-              n_jobs: int = 1, theta0=None, verbose: bool = False) -> BootstrapResult:
+              n_jobs: int = 1, theta0=None, verbose: bool = False, *, backend: str = "loky", scheduler=None,
+              recipe: dict | None = None, store=None, resume: bool = False) -> BootstrapResult:
     """Refit at ``lam`` on ``n_boot`` resamples of whole groups (trials) with replacement.
 
     Samples of one trial are correlated, so resampling samples would understate the
     variability; each replicate draws the groups with replacement and weights every sample
-    by its group's count (no copy of F). Seeded (``numpy.random.SeedSequence(seed)``),
-    replicates split over ``n_jobs`` processes.
+    by its group's count (no copy of F). Seeded (``numpy.random.SeedSequence(seed)``; replicate
+    ``b`` the child ``b``), the replicates are the units of a sweep
+    (:func:`mothfit.sweep.run_sweep`) over ``n_jobs`` workers of ``backend`` (``loky``, the
+    default: processes, each mapping F once; ``threads``; ``dask`` at ``scheduler``, whose
+    workers build F from ``recipe`` (:func:`design_arrays`) when given); the result does not
+    depend on either. ``store`` and ``resume`` are the sweep's (a folder for finished
+    replicates).
     """
+    from .sweep import run_sweep
+    from .sweep.shared import digest, share
+
     df = _datafit(F, y, "bootstrap")
     if not isinstance(n_boot, (int, np.integer)) or n_boot < 1:
         raise InputError(f"The 'n_boot' parameter of bootstrap must be an int >= 1. Got {n_boot!r} instead.")
@@ -145,20 +176,15 @@ def bootstrap(F, y=None, groups=None, lam: float = 0.0, n_boot: int = 100, seed:
     if groups is None:
         groups = np.arange(df.n_samples)
     uniq, group_index = np.unique(np.asarray(groups), return_inverse=True)
-    seeds = np.random.SeedSequence(seed).spawn(int(n_boot))
-    n_chunks = max(1, min(int(n_jobs), int(n_boot)))
-    chunks = [seeds[c::n_chunks] for c in range(n_chunks)]
-    if n_chunks > 1:
-        from joblib import Parallel, delayed
-
-        parts = Parallel(n_jobs=n_chunks)(
-            delayed(_boot_chunk)(df.F, df.y, group_index, uniq.size, lam, theta0, ch) for ch in chunks)
-    else:
-        parts = [_boot_chunk(df.F, df.y, group_index, uniq.size, lam, theta0, chunks[0])]
-    # undo the round-robin dealing so replicate b is seeds[b] whatever n_jobs
-    thetas = np.empty((int(n_boot), df.n_features))
-    for c, part in enumerate(parts):
-        thetas[c::n_chunks] = np.array(part)
+    arrays = {"F": df.F, "y": df.y, "group_index": group_index}
+    params = {"lam": lam, "theta0": None if theta0 is None else np.asarray(theta0, float), "n_groups": int(uniq.size),
+              "data": digest(arrays)}
+    with share(arrays, backend=backend, n_jobs=n_jobs, n_units=int(n_boot), recipe=recipe) as source:
+        table = run_sweep(partial(_boot_unit, source=source), [Replicate(b) for b in range(int(n_boot))],
+                          seed=seed, params=params, name="bootstrap", backend=backend, n_jobs=max(1, int(n_jobs)),
+                          scheduler=scheduler, store=store, resume=resume, progress=verbose,
+                          seed_key=replicate_key)
+    thetas = np.array(table["theta"].tolist(), dtype=np.float64).reshape(int(n_boot), df.n_features)
     lo, hi = np.percentile(thetas, BOOTSTRAP_PERCENTILES, axis=0)
     return BootstrapResult(lam=lam, thetas=thetas, frequency=(thetas != 0).mean(axis=0), lo=lo, hi=hi,
                            n_groups=int(uniq.size), seed=seed)

@@ -11,16 +11,17 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
-from ._io import InputError, progress
+from ._io import InputError
 from .datafit import ConditionalLogit
 from .path import FAST_TOL, PathResult, _check_lambdas, _datafit, fit_path
 from .penalty import L1
 from .solvers import SolverResult, make_solver
 
-__all__ = ["DEFAULT_CV", "CVResult", "make_folds", "cross_validate"]
+__all__ = ["DEFAULT_CV", "CVResult", "Fold", "make_folds", "cross_validate", "fold_arrays", "recipe_design"]
 
 #: Default cross-validation: one seeded 80/20 split (the paper's; the code used 70/30).
 DEFAULT_CV = "split:0.8"
@@ -121,13 +122,72 @@ def _fold_path(F, y, train, val, lambdas, solver, verbose=False, n_jobs=1):
     return path, val_nll
 
 
+@dataclass(frozen=True)
+class Fold:
+    """A unit of :func:`cross_validate`: the fold ``fold`` (its validation part, the rest its training)."""
+
+    fold: int
+
+
+def _fold_unit(unit: Fold, seed, *, lambdas, solver, source, data=None) -> dict:
+    """One fold's path: its training and validation NLL and coefficients at every lambda."""
+    from .sweep.shared import load_shared
+
+    a = load_shared(source)
+    train, val = np.flatnonzero(a["fold"] != unit.fold), np.flatnonzero(a["fold"] == unit.fold)
+    path, val_nll = _fold_path(a["F"], a["y"], train, val, np.asarray(lambdas, float), solver)
+    return {"train_nll": path.train_nll, "val_nll": val_nll, "coefs": path.coefs}
+
+
+def recipe_design(data_dir, features, grid=None):
+    """The design and datafit of a data folder for a worker's recipe (``grid``: ``GridSpec.to_dict()``)."""
+    from .design import load_design
+    from .grid import GridSpec
+
+    spec = None if grid is None else GridSpec(grid["cell_size"], None if grid["extent"] is None
+                                              else tuple(grid["extent"]))
+    d = load_design(data_dir, list(features), grid=spec)
+    return d, _datafit(d.F, d.y, "the data set")
+
+
+def fold_arrays(data_dir, features, grid=None, cv: str = DEFAULT_CV, seed: int = 0) -> dict:
+    """``{"F", "y", "fold"}`` (each sample's validation fold) of a data folder, as a worker of
+    ``--backend dask`` builds them for :func:`cross_validate`."""
+    d, df = recipe_design(data_dir, features, grid)
+    fold = np.full(df.n_samples, -1, dtype=np.int64)
+    for j, (_, va) in enumerate(make_folds(cv, df.n_samples, seed=seed, moth=d.moth, trial=d.trial)):
+        fold[va] = j
+    return {"F": df.F, "y": df.y, "fold": fold}
+
+
+def _fold_paths(F, y, folds, lambdas, solver, n_jobs, verbose, sweep, recipe=None) -> list:
+    """The folds of a partition (every sample validated once) as a sweep: (train_nll, val_nll, coefs)."""
+    from .sweep import run_sweep
+    from .sweep.shared import digest, share
+
+    fold = np.full(len(y), -1, dtype=np.int64)
+    for j, (_, va) in enumerate(folds):
+        fold[va] = j
+    arrays = {"F": F, "y": y, "fold": fold}
+    params = {"lambdas": lambdas, "solver": solver, "data": digest(arrays)}
+    with share(arrays, backend=sweep["backend"], n_jobs=n_jobs, n_units=len(folds), recipe=recipe) as source:
+        table = run_sweep(partial(_fold_unit, source=source), [Fold(j) for j in range(len(folds))], seed=0,
+                          params=params, name="cv folds", n_jobs=max(1, int(n_jobs)), progress=verbose, **sweep)
+    return [(np.asarray(r["train_nll"], float), np.asarray(r["val_nll"], float), np.asarray(r["coefs"], float))
+            for r in table.to_dict("records")]
+
+
 def cross_validate(F, y=None, lambdas=None, cv: str = DEFAULT_CV, seed: int = 0, moth=None,
-                   trial=None, solver: str = "fast", n_jobs: int = 1, verbose: bool = False) -> CVResult:
+                   trial=None, solver: str = "fast", n_jobs: int = 1, verbose: bool = False, *,
+                   backend: str = "loky", scheduler=None, recipe: dict | None = None, store=None,
+                   resume: bool = False) -> CVResult:
     """Choose lambda by held-out mean NLL and refit on all samples.
 
-    The folds are made once (:func:`make_folds`); each fold gets one warm-started path
-    (in parallel with joblib when ``n_jobs > 1`` and there are several folds); every
-    fold's train and validation NLL is kept. The chosen lambda is the one of least pooled
+    The folds are made once (:func:`make_folds`); each fold gets one warm-started path (with
+    several folds, the units of a sweep, :func:`mothfit.sweep.run_sweep`, on ``n_jobs``
+    workers of ``backend``: ``loky`` processes by default, ``threads``, ``dask`` at
+    ``scheduler``; the folds' numbers do not depend on where they ran); every fold's train
+    and validation NLL is kept. The chosen lambda is the one of least pooled
     validation NLL (unpenalized); the path on all samples gives the refit there.
 
     Parameters
@@ -143,6 +203,10 @@ def cross_validate(F, y=None, lambdas=None, cv: str = DEFAULT_CV, seed: int = 0,
         Solver of the fold paths and of the full path.
     n_jobs : int
     verbose : bool
+    backend, scheduler, store, resume
+        Of the folds' sweep (several folds only; ``store``: a folder for finished folds).
+    recipe : dict, optional
+        For ``dask``: how a worker builds F, y and the folds itself (:func:`fold_arrays`).
 
     Returns
     -------
@@ -154,19 +218,16 @@ def cross_validate(F, y=None, lambdas=None, cv: str = DEFAULT_CV, seed: int = 0,
     folds = make_folds(cv, df.n_samples, seed=seed, moth=moth, trial=trial)
     F_, y_ = df.F, df.y
     single = len(folds) == 1
-    if not single and n_jobs > 1:
-        from joblib import Parallel, delayed
-
-        out = Parallel(n_jobs=min(n_jobs, len(folds)))(
-            delayed(_fold_path)(F_, y_, tr, va, lambdas, solver) for tr, va in folds)
+    if single:
+        tr, va = folds[0]
+        out = [_fold_path(F_, y_, tr, va, lambdas, solver, verbose and solver != "fast", n_jobs)]
+        parts = [(out[0][0].train_nll, out[0][1], out[0][0].coefs)]
     else:
-        it = progress(folds, desc=f"cv folds ({cv})") if verbose and not single else folds
-        out = [_fold_path(F_, y_, tr, va, lambdas, solver, verbose and single and solver != "fast",
-                          n_jobs if single else 1)
-               for tr, va in it]
-    train_nll = np.stack([o[0].train_nll for o in out])
-    val_nll = np.stack([o[1] for o in out])
-    coefs = np.stack([o[0].coefs for o in out])
+        sweep = {"backend": backend, "scheduler": scheduler, "store": store, "resume": resume}
+        parts = _fold_paths(F_, y_, folds, lambdas, solver, n_jobs, verbose, sweep, recipe)
+    train_nll = np.stack([p[0] for p in parts])
+    val_nll = np.stack([p[1] for p in parts])
+    coefs = np.stack([p[2] for p in parts])
     n_val = np.array([va.size for _, va in folds], dtype=np.float64)
     mean_val = (n_val @ val_nll) / n_val.sum()
     mean_train = train_nll.mean(axis=0)

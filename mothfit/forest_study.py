@@ -19,7 +19,9 @@ forest in one periodic artificial forest (``mothfit.forests``) four ways:
 Seeds: search ``j`` of the forest of size ``n`` uses the root seed ``seed + n + 1000 j``
 (:func:`search_seeds`; ``j = 0`` is the single search of the earlier Fig 8), policy ``i``'s
 simulation the seed :func:`simulation_seed` ``(seed, n, i)``; every stream is independent.
-The functions return plain results; drawing and files are ``analysis/fig_artificial_forests.py``'s.
+The functions return plain results. The study of many forests, cut into units that run
+anywhere (:mod:`mothfit.forest_units`) and gathered into tables (:mod:`mothfit.forest_sweep`),
+is ``python -m mothfit.forests``; drawing is ``analysis/fig_artificial_forests.py``'s.
 """
 
 from __future__ import annotations

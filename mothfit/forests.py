@@ -320,3 +320,9 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
         else:
             exact["best"], damped["best"] = exact[first], damped[first]
     return ForestComparison(af, exact, damped, best, int(n_runs), n_bad)
+
+
+if __name__ == "__main__":  # python -m mothfit.forests: the command line lives in mothfit.cli.forests
+    from mothfit.cli.forests import run
+
+    raise SystemExit(run())

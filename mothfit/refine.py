@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -50,7 +50,7 @@ from .reward import RewardConfig, reward_map
 from .theta import ThetaFile
 
 __all__ = ["STD_RTOL", "check_theta", "recorded_data_dir", "data_inputs", "Refinement", "refine_policy",
-           "diverged_runs"]
+           "diverged_runs", "world_recipe", "refine_world"]
 
 #: Relative tolerance when comparing a stored standardization with the recomputed one.
 STD_RTOL: float = 1e-6
@@ -215,12 +215,45 @@ class Refinement:
         return rows
 
 
+def world_recipe(ds, features: Sequence[str], standardization, reward_config: RewardConfig) -> dict:
+    """How a worker rebuilds the runs' world of ``ds`` (:func:`refine_world`): plain values only."""
+    return {"builder": "mothfit.refine:refine_world",
+            "args": {"data_dir": str(ds.data_dir), "fingerprint": str(ds.fingerprint),
+                     "grid": {**ds.grid.to_dict(), "cell_size": float(ds.grid.cell_size)},
+                     "features": [str(n) for n in features], "standardization": standardization.to_dict(),
+                     "reward": {f.name: getattr(reward_config, f.name) for f in fields(reward_config)}}}
+
+
+def refine_world(data_dir: str, fingerprint: str, grid: dict, features, standardization: dict, reward: dict):
+    """The compiled features (fog 6.6, 72 headings) and reward map of a data set's forest, as
+    :func:`refine_policy` builds them: what a worker of ``--backend loky|dask`` builds itself.
+
+    Raises
+    ------
+    InputError
+        The folder holds another data set than the one the sweep was made with.
+    """
+    from .data import load_dataset
+    from .features import Standardization, state_space_table
+    from .grid import Grid
+
+    ds = load_dataset(data_dir)
+    if ds.fingerprint != fingerprint:
+        raise InputError(f"{data_dir}: holds the data set {ds.fingerprint} here, not {fingerprint}: give every "
+                         "worker the same data at the same path")
+    g = Grid(**grid)
+    table = state_space_table(ds.forest, g, fog=FOG_EVAL)
+    pf = PolicyFeatures.compile(table, tuple(features), Standardization.from_dict(standardization))
+    return pf, reward_map(ds.forest, g, RewardConfig(**reward))
+
+
 def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: int, top: int,
                   config: ActorCriticConfig = ActorCriticConfig(),
                   reward_config: RewardConfig = RewardConfig(), seed: int = 0, n_jobs: int = -1,
                   max_memory: int | str | None = None,
                   log: Callable[[str], None] | None = None,
-                  protocol: str | Protocol = "paper") -> Refinement:
+                  protocol: str | Protocol = "paper", *, backend: str = "threads", scheduler=None,
+                  store=None, resume: bool = False) -> Refinement:
     """Refine ``theta0`` by the actor-critic in the forest of ``ds`` and evaluate both exactly.
 
     Parameters
@@ -248,6 +281,13 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
         Receives progress messages (and progress lines are printed on stderr); silent if None.
     protocol : {"paper", "code"} or Protocol
         How the run is chosen (:func:`mothfit.protocols.select_runs`, with ``top``).
+    backend, scheduler : str
+        Where the runs go (:func:`mothfit.actor_critic.run_many`): ``threads`` (default) share
+        the table built here; ``loky`` / ``dask`` workers build it themselves
+        (:func:`world_recipe`, :func:`refine_world`).
+    store, resume
+        The runs' results store (a folder) and whether to continue the sweep it holds
+        (:func:`mothfit.sweep.run_sweep`).
 
     Raises
     ------
@@ -290,7 +330,8 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
     a0 = ev0.damped if config.a0 == "damped" else ev0.exact  # ignored for a0 = "zero"
     results = run_many(pf, theta0, R, a0, runs, config, seed=seed, n_jobs=n_jobs,
                        progress_desc="refine: actor-critic runs" if log is not None else None,
-                       max_memory=max_memory)
+                       max_memory=max_memory, backend=backend, scheduler=scheduler, store=store, resume=resume,
+                       recipe=world_recipe(ds, features, standardization, reward_config))
     t_runs = time.perf_counter() - t0
     protocol = replace(PROTOCOLS[protocol] if isinstance(protocol, str) else protocol, runs=runs)  # as used
     evaluates = protocol.evaluate

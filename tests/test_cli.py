@@ -19,6 +19,7 @@ COMMANDS = {
     "mothfit.features": ["--out", "{blocked}/features.csv"],
     "mothfit.synthetic": ["--out", "{blocked}/synthetic"],
     "mothfit.refine": ["--theta", "{missing}/theta.json", "--out", "{blocked}/refine"],
+    "mothfit.forests": ["--policies", "{missing}/moth.json", "--out", "{blocked}/forests"],
 }
 
 

@@ -150,6 +150,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         rep = assess_policy(world, table, tf, max_memory=args.max_memory)
         reports.append(rep)
         _log(f"{i + 1}/{len(files)} {f}: exact {rep.evaluation.exact:.5f}, damped {rep.evaluation.damped:.5f}")
+        if not rep.condition <= MAX_CONDITION:
+            _log(f"warning: {f}: the reduced chain is ill-conditioned (condition {rep.condition:.1e} > "
+                 f"{MAX_CONDITION:.0e}): its exact and damped values are not determined; see docs/evaluate.md")
     if budget is not None:
         fresh_store(out, config.resume, _log, "chunks of agents")
         sims = simulate_policies(world, table, [(tf.features, tf.standardization, tf.theta) for tf in tfs], budget,
@@ -160,9 +163,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             rep.evaluation.seconds["simulated"] = sim.seconds
             reports[i] = replace(rep, simulated=sim)
             _log(f"{i + 1}/{len(files)} {f}: simulated {sim.mean:.5f} +- {sim.ci95:.5f}")
-        if not rep.condition <= MAX_CONDITION:
-            _log(f"warning: {f}: the reduced chain is ill-conditioned (condition {rep.condition:.1e} > "
-                 f"{MAX_CONDITION:.0e}): its exact and damped values are not determined; see docs/evaluate.md")
 
     doc = {"forest": world.to_dict(), "reward": reward_cfg.to_dict(), "fog": FOG_EVAL,
            "policies": [dict(theta_file=str(f), **rep.to_dict()) for f, rep in zip(files, reports)],

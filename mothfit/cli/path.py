@@ -11,6 +11,14 @@ selection.csv (with ``--bootstrap``) and Figs 3-4 (:mod:`mothfit.plotting`)::
       [--data DIR] [--features NAMES...] [--solver fast|clarabel|bfgs] [--cv split:0.8 |
        kfold:K | moth | trial] [--seed S] [--out DIR] [--bootstrap B] [--n-jobs J]
       [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX] [--no-cache]
+      [--resume] [--backend loky|threads|dask] [--scheduler ADDRESS|local:N]
+
+The folds of ``--cv kfold:K | moth | trial`` and the ``--bootstrap`` replicates are the units
+of two sweeps (:func:`mothfit.sweep.run_sweep`) on ``--n-jobs`` workers of ``--backend``
+(default loky: processes of this machine, each mapping the design once; ``dask``: a
+cluster's workers, which build the design from the data folder at the same path); their
+stores are ``DIR/sweep_cv/`` and ``DIR/sweep_bootstrap/`` (``--resume`` skips their finished
+units; without it they are replaced). The numbers do not depend on the backend.
 
 The grid the samples and features are built on (``--cell-size``, default the published
 0.23 m; ``--extent``, default the data's bounding box) is recorded in theta.json.
@@ -39,6 +47,14 @@ from ..grid import add_grid_options, grid_options
 from ..path import DEFAULT_OUT, _datafit, parse_lambdas
 from ..solvers import SOLVERS, ConvergenceWarning
 from ..theta import ThetaFile, grid_record, save_theta
+from ._options import backend_config, backend_options, fresh_store
+
+#: Sub-folders of --out holding the sweeps' stores.
+CV_STORE, BOOT_STORE = "sweep_cv", "sweep_bootstrap"
+
+
+def _say(msg: str) -> None:
+    print(f"path: {msg}", file=sys.stderr, flush=True)
 
 __all__ = ["main", "run"]
 
@@ -62,9 +78,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
     p.add_argument("--bootstrap", type=int, default=0, metavar="B",
                    help="B bootstrap replicates resampling whole trials (selection frequency, intervals)")
-    p.add_argument("--n-jobs", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--n-jobs", type=int, default=2, help="parallel workers of the folds and replicates (default 2)")
     add_grid_options(p)
     add_cache_option(p)
+    backend_options(p, "loky", "processes of this machine, --n-jobs of them")
     return p
 
 
@@ -117,8 +134,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.n_jobs < 1:
         raise InputError(f"--n-jobs must be an int >= 1. Got {args.n_jobs} instead.")
     spec = grid_options(args)
+    config = backend_config(args, "loky")
     apply_cache_option(args)
     out = prepare_output_dir(args.out)  # before any data is read
+    stores = {name: out / name for name in (CV_STORE, BOOT_STORE)}  # made when their sweep starts
+    for folder in stores.values():
+        fresh_store(folder, config.resume, _say)
     t_start = time.perf_counter()
     print(f"loading data ({args.data or 'embedded synthetic data set'}) ...", file=sys.stderr, flush=True)
     design = _load(args.data, args.features, spec)
@@ -127,8 +148,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{df.n_samples} samples x {df.n_actions} actions x {df.n_features} features; "
           f"{lambdas.size} lambdas; solver {args.solver}; cv {args.cv}", file=sys.stderr, flush=True)
     folds_groups = {"moth": design.moth, "trial": design.trial}
+    where = {"data_dir": str(design.data_dir), "features": list(names), "grid": spec.to_dict()}
     cvres = cross_validate(df, lambdas=lambdas, cv=args.cv, seed=args.seed, solver=args.solver,
-                           n_jobs=args.n_jobs, verbose=True, **folds_groups)
+                           n_jobs=args.n_jobs, verbose=True, **folds_groups, backend=config.backend,
+                           scheduler=config.scheduler, store=stores[CV_STORE], resume=config.resume,
+                           recipe={"builder": "mothfit.cv:fold_arrays",
+                                   "args": {**where, "cv": args.cv, "seed": args.seed}})
     lam = cvres.best_lambda
     k = cvres.best_index
     print(f"path and cv: {cvres.seconds:.2f} s; refit at lambda={lam:.6g} with all three solvers ...",
@@ -150,7 +175,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.bootstrap:
         print(f"bootstrap: {args.bootstrap} replicates resampling whole trials ...", file=sys.stderr, flush=True)
         boot = bootstrap(df, groups=design.trial, lam=lam, n_boot=args.bootstrap, seed=args.seed,
-                         n_jobs=args.n_jobs, theta0=np.array(refits["fast"].theta))
+                         n_jobs=args.n_jobs, theta0=np.array(refits["fast"].theta), verbose=True,
+                         backend=config.backend, scheduler=config.scheduler, store=stores[BOOT_STORE],
+                         resume=config.resume, recipe={"builder": "mothfit.audit:design_arrays",
+                                                       "args": {**where, "groups": "trial"}})
 
     # ---- outputs ------------------------------------------------------------------------
     import pandas as pd

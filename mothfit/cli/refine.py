@@ -7,6 +7,7 @@ Usage::
                              [--variant natural|published] [--protocol paper|code] [--a0 zero|damped|exact]
                              [--alpha A] [--beta B] [--f-zero code|paper] [--max-memory SIZE]
                              [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX] [--no-cache]
+                             [--resume] [--backend threads|loky|dask] [--scheduler ADDRESS|local:N]
     python -m mothfit.refine --method exact --theta theta.json --out DIR [--starts K]
                              [--ac-runs RUNS_CSV] [--bound B|none] [--max-iter N] [...]
 
@@ -45,7 +46,15 @@ the exact evaluation of Eq. 11) and writes in ``--out``:
 ``estimates.png``     the average-reward estimate a_k over steps of the top runs
 ``stationary.npz``    reward map and stationary distributions (for ``analysis/fig_stationary.py``)
 
-Progress goes to stderr, with one line for runs that diverged (non-finite theta; they are
+``sweep.json``, ``sweep.jsonl`` the runs' store (:func:`mothfit.sweep.run_sweep`): one line per
+                      finished run; ``--resume`` continues an interrupted refinement (the
+                      same options, or refused); without it an earlier store is replaced
+
+The runs go through :func:`mothfit.actor_critic.run_many`: ``--backend threads`` (default)
+shares the table built here between ``--n-jobs`` threads; ``loky`` (processes of this machine)
+and ``dask`` (``--scheduler``, ``docs/cluster.md``) workers build the table themselves from
+the data folder (at the same path), once per process; the runs' results are the same bit for
+bit. Progress goes to stderr, with one line for runs that diverged (non-finite theta; they are
 excluded); the summary to stdout. Exit status 0, or 2 on bad input.
 """
 
@@ -54,7 +63,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -84,6 +92,9 @@ from ..protocols import PROTOCOLS
 from ..refine import check_theta, diverged_runs, recorded_data_dir, refine_policy
 from ..reward import RewardConfig
 from ..theta import ThetaFile, check_grid, grid_record, load_theta, save_theta
+from ._options import backend_config, backend_options, fresh_store, warnings_as_lines
+from ._options import bound as _bound
+from ._options import count as _count
 
 #: Defaults of the options of one method only (None in the parser, to tell them apart).
 _AC_DEFAULTS = {"protocol": "paper", "variant": "natural", "a0": None, "runs": None, "steps": 100_000,
@@ -117,7 +128,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="forest and samples (default: the data set recorded in theta.json)")
     p.add_argument("--seed", type=int, default=0,
                    help="root seed of the runs, or of the perturbed starts of --method exact (default 0)")
-    p.add_argument("--n-jobs", type=int, default=-1, help="parallel threads (default all cores)")
+    p.add_argument("--n-jobs", type=int, default=-1, help="parallel workers of threads or loky (default all cores)")
     p.add_argument("--actor", choices=("code", "paper"), default=None,
                    help="--method ac: actor update rule (default: the published code's)")
     p.add_argument("--variant", choices=VARIANTS, default=None,
@@ -145,6 +156,7 @@ def _parser() -> argparse.ArgumentParser:
     add_max_memory_option(p)
     add_grid_options(p)
     add_cache_option(p)
+    backend_options(p, "threads", "they share the table built here, --n-jobs of them")
     return p
 
 
@@ -211,7 +223,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, default in mine.items():
         if getattr(args, name) is None:
             setattr(args, name, default)
+    config = backend_config(args, "threads")
     if args.method == "exact":
+        if config.backend != "threads" or config.resume:
+            raise InputError("--backend, --scheduler and --resume apply to --method ac (its runs), not --method exact")
         return _main_exact(args)
     for name in ("runs", "top"):
         if getattr(args, name) is None:
@@ -228,12 +243,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                  f"the actor-critic buffers ({args.runs} runs of {args.steps} steps)",
                  "fewer --runs or fewer --steps", max_memory=args.max_memory)
 
-    with warnings.catch_warnings():  # warnings (diverged runs, moth kept) as refine: lines
-        warnings.simplefilter("always")
-        warnings.showwarning = lambda message, *a, **k: _log(str(message))
+    fresh_store(out, config.resume, _log, "runs")
+    with warnings_as_lines(_log):  # warnings (diverged runs, moth kept) as refine: lines
         res = refine_policy(ds, tf.features, tf.theta_array, std, args.runs, args.top, ac_cfg,
-                            reward_cfg, seed=args.seed, n_jobs=args.n_jobs,
-                            max_memory=args.max_memory, log=_log, protocol=args.protocol)
+                            reward_cfg, seed=args.seed, n_jobs=args.n_jobs, max_memory=args.max_memory, log=_log,
+                            protocol=args.protocol, backend=config.backend, scheduler=config.scheduler,
+                            store=out, resume=config.resume)
     ev0, ev1, best, theta0 = res.moth, res.refined, res.best, res.theta0
     kept_moth = res.kept == "moth"
     reason = (f"no refined run reached the moth policy's exact Eq. (11) reward (best run "
@@ -311,28 +326,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def _count(name: str, text: str) -> int:
-    try:
-        v = int(str(text))
-    except ValueError:
-        v = 0
-    if v < 1:
-        raise InputError(f"--{name} must be an int >= 1. Got {text!r} instead.")
-    return v
-
-
-def _bound(text: str) -> float | None:
-    if str(text).strip().lower() == "none":
-        return None
-    try:
-        v = float(text)
-    except ValueError:
-        v = float("nan")
-    if not (np.isfinite(v) and v > 0):
-        raise InputError(f"--bound must be a number > 0 or 'none'. Got {text!r} instead.")
-    return v
-
-
 def _main_exact(args) -> int:
     """``--method exact``: L-BFGS-B on the exact Eq. (11) reward; the same outputs as ``ac``."""
     import numba
@@ -348,9 +341,7 @@ def _main_exact(args) -> int:
     out, t_start, theta_path, tf, ds, std, reward_cfg = _inputs(args, 8)
     ac = None if runs_csv is None else ac_run_starts(runs_csv, tf.features, k - 1, str(args.ac_runs))
     numba.set_num_threads(max(1, min(effective_n_jobs(args.n_jobs), numba.config.NUMBA_NUM_THREADS)))
-    with warnings.catch_warnings():  # the moth-kept warning as a refine: line
-        warnings.simplefilter("always")
-        warnings.showwarning = lambda message, *a, **k_: _log(str(message))
+    with warnings_as_lines(_log):  # the moth-kept warning as a refine: line
         res = refine_exact(ds, tf.features, tf.theta_array, std, k, ac, cfg, reward_cfg, seed=args.seed,
                            max_memory=args.max_memory, log=_log)
     a0, a1, best, theta0 = res.moth, res.refined, res.best, res.theta0

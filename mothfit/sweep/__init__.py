@@ -31,13 +31,13 @@ See ``docs/cluster.md`` for running a sweep on a Dask cluster.
 
 from .backends import BACKENDS, EXTRA_HINT, import_distributed
 from .options import SweepConfig, add_backend_options, sweep_config
-from .runner import read_sweep, run_sweep
+from .runner import check_sweep, read_sweep, run_sweep
 from .store import SweepStore
 from .units import spawn_key, unit_key, unit_nbytes, unit_params, unit_seed
-from .worker import clear_worker_cache, worker_cache, worker_cache_info
+from .worker import clear_worker_cache, worker_build, worker_cache, worker_cache_info
 
 __all__ = [
-    "run_sweep", "read_sweep", "SweepConfig", "add_backend_options", "sweep_config", "SweepStore",
+    "run_sweep", "check_sweep", "read_sweep", "SweepConfig", "add_backend_options", "sweep_config", "SweepStore",
     "BACKENDS", "EXTRA_HINT", "import_distributed", "unit_key", "unit_params", "unit_seed", "spawn_key",
-    "unit_nbytes", "worker_cache", "clear_worker_cache", "worker_cache_info",
+    "unit_nbytes", "worker_cache", "worker_build", "clear_worker_cache", "worker_cache_info",
 ]

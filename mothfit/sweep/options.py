@@ -76,7 +76,13 @@ class SweepConfig:
         return f"{self.backend} ({self.n_jobs} worker{'s' * (self.n_jobs != 1)})"
 
 
-def add_backend_options(parser, *, resume: bool = True, n_jobs: bool = False) -> None:
+#: What each backend is, for ``--help``.
+_BACKEND_HELP = {"loky": "loky: processes of this machine", "threads": "threads: threads of this process",
+                 "dask": "dask: a dask.distributed cluster (--scheduler; needs pip install 'mothfit[distributed]')"}
+
+
+def add_backend_options(parser, *, resume: bool = True, n_jobs: bool = False, default: str = "loky",
+                        default_help: str | None = None) -> None:
     """Add ``--backend``, ``--scheduler`` (and ``--resume``, ``--n-jobs``) to an argparse parser.
 
     Parameters
@@ -86,11 +92,18 @@ def add_backend_options(parser, *, resume: bool = True, n_jobs: bool = False) ->
         Add ``--resume`` (commands with an output folder).
     n_jobs : bool
         Add ``--n-jobs J`` (commands that do not have one already).
+    default : {"loky", "threads", "serial"}
+        The backend without ``--backend`` (pass the same to :func:`sweep_config`); ``"serial"``
+        runs the units in this process, as one (e.g. a simulation on numba's threads).
+    default_help : str, optional
+        What the default does, for ``--help`` (e.g. "threads sharing the table built here").
     """
     g = parser.add_argument_group("where the units run") if hasattr(parser, "add_argument_group") else parser
-    g.add_argument("--backend", choices=CLI_BACKENDS, default=None,
-                   help="loky: processes of this machine (default); threads; dask: a dask.distributed "
-                        "cluster (--scheduler; needs pip install 'mothfit[distributed]')")
+    said = [_BACKEND_HELP[b] + (f" (default{': ' + default_help if default_help else ''})" if b == default else "")
+            for b in CLI_BACKENDS]
+    if default not in CLI_BACKENDS:
+        said.insert(0, f"without --backend: {default_help or default}")
+    g.add_argument("--backend", choices=CLI_BACKENDS, default=None, help="; ".join(said))
     g.add_argument("--scheduler", default=None, metavar="ADDRESS|local:N",
                    help="for --backend dask (implied by it): a running scheduler's address, e.g. "
                         "tcp://host:8786, or local:N to start N local worker processes")
@@ -103,11 +116,12 @@ def add_backend_options(parser, *, resume: bool = True, n_jobs: bool = False) ->
                        help="workers of loky and threads (default every core)")
 
 
-def sweep_config(args, *, check_extra: bool = True) -> SweepConfig:
+def sweep_config(args, *, check_extra: bool = True, default: str = "loky") -> SweepConfig:
     """The :class:`SweepConfig` of parsed arguments (from :func:`add_backend_options`).
 
-    ``--scheduler`` alone implies ``--backend dask``. With ``check_extra``, ``--backend
-    dask`` without the ``distributed`` extra installed is refused here, before any work.
+    ``--scheduler`` alone implies ``--backend dask``; neither gives ``default``. With
+    ``check_extra``, ``--backend dask`` without the ``distributed`` extra installed is refused
+    here, before any work.
 
     Raises
     ------
@@ -118,7 +132,7 @@ def sweep_config(args, *, check_extra: bool = True) -> SweepConfig:
     backend = getattr(args, "backend", None)
     scheduler = getattr(args, "scheduler", None)
     if backend is None:
-        backend = "dask" if scheduler is not None else "loky"
+        backend = "dask" if scheduler is not None else default
     config = SweepConfig(backend=backend, scheduler=scheduler, n_jobs=getattr(args, "n_jobs", None),
                          resume=bool(getattr(args, "resume", False)))
     if backend == "dask":

@@ -23,7 +23,7 @@ from .backends import BACKENDS, execute, import_distributed
 from .store import MANIFEST, RESULTS, SweepStore, manifest_of, read_results
 from .units import canonical, check_root_seed, plain, spawn_key, unit_params
 
-__all__ = ["run_sweep", "read_sweep", "sweep_table", "PROGRESS_EVERY"]
+__all__ = ["run_sweep", "check_sweep", "read_sweep", "sweep_table", "PROGRESS_EVERY"]
 
 #: Seconds between two progress lines.
 PROGRESS_EVERY = 5.0
@@ -205,6 +205,25 @@ def run_sweep(fn: Callable[..., Any], units: Iterable[Any], *, seed: int, params
         if sweep_store is not None:
             sweep_store.close()
     return sweep_table(unit_dicts, [results[k] for k in keys])
+
+
+def check_sweep(units: Iterable[Any], *, seed: int, store: str | Path, name: str, params: Mapping | None = None,
+                resume: bool = False, seed_key: str | Callable[[Any], Sequence[int]] = "params") -> None:
+    """Refuse now what :func:`run_sweep` with these arguments would refuse at its start.
+
+    A command calls it before its heavy work (building tables, loading data): a folder
+    holding a sweep without ``resume``, or a resumed sweep with other parameters, costs one
+    line and nothing else. Nothing is written.
+
+    Raises
+    ------
+    InputError
+        As :meth:`SweepStore.open <mothfit.sweep.SweepStore.open>`.
+    """
+    unit_dicts, _ = _check_units(list(units))
+    common = dict(params or {})
+    manifest = manifest_of(name, common, check_root_seed(seed), _seed_key_name(seed_key), unit_dicts)
+    (store if isinstance(store, SweepStore) else SweepStore(store)).check(manifest, resume)
 
 
 def read_sweep(folder: str | Path, complete: bool = True) -> pd.DataFrame:

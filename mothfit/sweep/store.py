@@ -118,20 +118,7 @@ class SweepStore:
         prepare_output_dir(self.folder, self.option)
         self._take_lock()
         try:
-            done, end, skipped = read_results(self.results_path)
-            old = self._read_manifest()
-            where = f"{self.option} {self.folder}"
-            if old is None and done:
-                raise InputError(f"{where}: {RESULTS} holds results but {MANIFEST} is missing, so what they were "
-                                 "run with cannot be checked; move them away or choose another folder")
-            if old is not None and done and not resume:
-                n = sum(canonical(u) in done for u in old.get("units", []))
-                raise InputError(f"{where} already holds a sweep ({n} of {len(old.get('units', []))} units done); "
-                                 "pass --resume to continue it, or choose another folder")
-            if resume and old is not None:
-                self._check_same(old, manifest, where)
-            else:
-                done = {}
+            done, end, skipped, old = self._checked(manifest, resume)
             if skipped:
                 print(f"sweep: {self.results_path}: {skipped} torn or unreadable line(s) skipped; "
                       "their units run again", file=sys.stderr, flush=True)
@@ -143,6 +130,29 @@ class SweepStore:
             raise
         keys = {canonical(u) for u in manifest["units"]}
         return {k: v for k, v in done.items() if k in keys}
+
+    def check(self, manifest: Mapping[str, Any], resume: bool) -> None:
+        """The checks of :meth:`open`, now, without taking or writing anything (a command
+        calls it before its heavy work, so that a refusal costs nothing)."""
+        if self.folder.is_dir():
+            self._checked(manifest, resume)
+
+    def _checked(self, manifest: Mapping[str, Any], resume: bool):
+        done, end, skipped = read_results(self.results_path)
+        old = self._read_manifest()
+        where = f"{self.option} {self.folder}"
+        if old is None and done:
+            raise InputError(f"{where}: {RESULTS} holds results but {MANIFEST} is missing, so what they were "
+                             "run with cannot be checked; move them away or choose another folder")
+        if old is not None and done and not resume:
+            n = sum(canonical(u) in done for u in old.get("units", []))
+            raise InputError(f"{where} already holds a sweep ({n} of {len(old.get('units', []))} units done); "
+                             "pass --resume to continue it, or choose another folder")
+        if resume and old is not None:
+            self._check_same(old, manifest, where)
+        else:
+            done = {}
+        return done, end, skipped, old
 
     def _read_manifest(self) -> dict | None:
         try:
@@ -173,7 +183,9 @@ class SweepStore:
         for name in sorted(set(po) | set(pn)):
             a, b = po.get(name, _ABSENT), pn.get(name, _ABSENT)
             if a is _ABSENT or b is _ABSENT or canonical(a) != canonical(b):
-                refuse(f"run with {name}={_short(a)}, not {name}={_short(b)}")
+                diff = _differences(name, a, b)[:3]
+                refuse("run with " + " and ".join(f"{n}={_short(x)}" for n, x, _ in diff) + ", not "
+                       + " and ".join(f"{n}={_short(y)}" for n, _, y in diff))
         ko = [canonical(u) for u in old.get("units", [])]
         kn = [canonical(u) for u in new["units"]]
         if set(ko) != set(kn):
@@ -239,6 +251,17 @@ class SweepStore:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _differences(name: str, a: Any, b: Any) -> list[tuple[str, Any, Any]]:
+    """Where two parameter values differ, down nested mappings: ``[("config.steps", 2000, 1000)]``."""
+    if not (isinstance(a, dict) and isinstance(b, dict)):
+        return [(name, a, b)]
+    out = []
+    for k in sorted(set(a) | set(b)):
+        if (k in a) != (k in b) or canonical(a[k]) != canonical(b[k]):
+            out += _differences(f"{name}.{k}", a.get(k, _ABSENT), b.get(k, _ABSENT))
+    return out or [(name, a, b)]
 
 
 def _cut(key: str, width: int = 60) -> str:

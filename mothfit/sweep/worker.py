@@ -16,16 +16,22 @@ object is built once; the other threads wait for it). It keeps the ``MOTHFIT_WOR
 (default 2) most recently used objects and drops the oldest: give the units that share a
 heavy object neighbouring places in the sweep (sort them by its key) so that each worker
 builds it about once.
+
+A *recipe* names the builder instead: ``{"builder": "module:function", "args": {...}}`` (plain
+arguments); :func:`worker_build` imports the function where the unit runs and memoizes what
+it returns under the recipe. A sweep's common parameters can carry a recipe, so a library
+function can ship "how to build the world" without importing the module that builds it.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 import threading
 from collections import OrderedDict
-from typing import Any, Callable, Hashable
+from typing import Any, Callable, Hashable, Mapping
 
-__all__ = ["worker_cache", "clear_worker_cache", "worker_cache_info", "cache_capacity"]
+__all__ = ["worker_cache", "worker_build", "call_recipe", "clear_worker_cache", "worker_cache_info", "cache_capacity"]
 
 _ENV = "MOTHFIT_WORKER_CACHE_ITEMS"
 _DEFAULT_ITEMS = 2
@@ -88,6 +94,27 @@ def worker_cache(key: Hashable, builder: Callable[[], Any]) -> Any:
                 _stats["dropped"] += 1
             _building.pop(key, None)
     return value
+
+
+def worker_build(recipe: Mapping[str, Any]) -> Any:
+    """What ``recipe`` builds, once per process: :func:`worker_cache` keyed by the recipe.
+
+    Parameters
+    ----------
+    recipe : mapping
+        ``{"builder": "package.module:function", "args": {...}}``; ``function(**args)`` is
+        called on first use (the args are plain values: they are the memo's key).
+    """
+    from .units import canonical
+
+    args = dict(recipe.get("args") or {})
+    return worker_cache(("recipe", str(recipe["builder"]), canonical(args)), lambda: call_recipe(recipe))
+
+
+def call_recipe(recipe: Mapping[str, Any]) -> Any:
+    """``function(**args)`` of a recipe, now (no memo): the function imported by its name."""
+    module, _, name = str(recipe["builder"]).partition(":")
+    return getattr(importlib.import_module(module), name)(**dict(recipe.get("args") or {}))
 
 
 def clear_worker_cache() -> None:

@@ -1,0 +1,224 @@
+"""The command line of the forest study (Figs 8-9): ``python -m mothfit.forests``.
+
+Usage::
+
+    python -m mothfit.forests --policies moth.json refined.json --out DIR
+        [--layout paper|code] [--n 2:20] [--study-n LO:HI|none] [--optimize-n LO:HI|none]
+        [--best exact ac | --best exact | --best ac | --best none] [--runs R] [--steps T]
+        [--top K] [--seeds J] [--variant natural|published] [--protocol paper|code]
+        [--pgtol P] [--max-iter N] [--simulate AGENTS:STEPS|none] [--burn-in B]
+        [--alpha A [A ...]] [--beta B [B ...]] [--seed S] [--data DIR] [--no-cache]
+        [--resume] [--backend loky|threads|dask] [--scheduler ADDRESS|local:N] [--n-jobs J]
+
+Measures named policies (``--policies [NAME=]FILE ...``; bare files are named ``moth``,
+``AC``, then by their file names) in the periodic artificial forests ``--n`` of ``--layout``
+(:mod:`mothfit.forests`) under every reward ``(alpha, beta)`` of ``--alpha`` x ``--beta``
+(default 1 x 1): exact and damped rewards of Eq. (11); in the forests of ``--study-n``
+(default all) the best policy two ways (``--best``): the actor-critic search, ``--seeds``
+searches of ``--runs`` runs of ``--steps`` steps from the first policy (``R_best_AC``; seeds
+``seed + n + 1000 j``), and the exact optimizer (L-BFGS-B from every policy, in the forests
+of ``--optimize-n``, default all studied); and the full-MDP simulation of every policy and of
+the exact optimum (``--simulate``, agents starting uniformly). The previous-action weights
+of Eq. (11) come from ``--data`` (default the data set the first policy was fitted on, which
+it must be). The defaults are those of the paper's Fig 8 (``analysis/fig_artificial_forests.py``).
+
+The units (a forest, a reward, a policy or a search: a few numbers) run through
+:func:`mothfit.sweep.run_sweep` on ``--backend`` (default loky: this machine's cores); each
+worker builds the state-space tables it needs. ``DIR`` holds the sweep's store (``sweep.json``,
+``sweep.jsonl``, ``optimum/``; ``--resume`` continues an interrupted study) and, once every
+unit is done, the tables ``forests.csv`` (one row per forest and reward), ``searches.csv``,
+``optimizer.csv`` and the settings ``forests.json`` (:mod:`mothfit.forest_sweep`), written
+atomically. Progress on stderr, one summary line per forest on stdout. Exit status 0, or 2
+on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .. import __version__
+from .._io import InputError, prepare_output_dir, run_cli
+from ..actor_critic import VARIANTS
+from ..cache import add_cache_option, apply_cache_option
+from ..chain import action_frequencies
+from ..data import load_dataset
+from ..features import Standardization
+from ..forest_study import STUDY_SIMULATION
+from ..forest_sweep import check_study, study_forests
+from ..forest_units import BEST, ForestPlan
+from ..optimize import OptimizeConfig
+from ..protocols import PROTOCOLS
+from ..refine import recorded_data_dir
+from ..reward import RewardConfig
+from ..samples import samples_from_dataset
+from ..simulate import parse_budget
+from ..theta import load_theta
+from ._options import backend_config, backend_options, parse_range, refuse_held_sweep
+
+__all__ = ["main", "run", "SEARCH_RUNS", "SEARCH_TOP", "policy_names", "data_weights"]
+
+#: Runs and top of a search under the paper protocol: the published artificial-forest
+#: script's 400 runs, the top 10 evaluated (``reference-conventions.md`` section 8).
+SEARCH_RUNS, SEARCH_TOP = 400, 10
+#: Names of bare ``--policies`` files, in order.
+DEFAULT_NAMES = ("moth", "AC")
+
+
+def _log(msg: str) -> None:
+    print(f"forests: {msg}", file=sys.stderr, flush=True)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m mothfit.forests",
+                                description="Policies in periodic artificial forests (paper Figs 8-9), as a sweep.")
+    p.add_argument("--policies", nargs="+", required=True, metavar="[NAME=]FILE",
+                   help="theta.json files (same features and standardization); the first starts the searches")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder: the sweep's store and the tables")
+    p.add_argument("--layout", choices=("paper", "code"), default="paper",
+                   help="the paper's 4n x 3n m blocks (default) or the code's 3k x 4k-cell blocks")
+    p.add_argument("--n", default="2:20", help="the forests: LO:HI, N or N1,N2,... (default 2:20)")
+    p.add_argument("--study-n", default=None, metavar="RANGE",
+                   help="forests with searches, optimizer and simulation (default all of --n; 'none')")
+    p.add_argument("--optimize-n", default=None, metavar="RANGE",
+                   help="forests with the exact optimizer (default all of --study-n; 'none')")
+    p.add_argument("--best", nargs="+", default=list(BEST), metavar="exact|ac|none",
+                   help="R_best by the exact optimizer and/or the actor-critic search (default both)")
+    p.add_argument("--runs", type=int, default=None,
+                   help=f"runs of a search (default {SEARCH_RUNS}; {PROTOCOLS['code'].runs} with --protocol code)")
+    p.add_argument("--steps", type=int, default=5000, help="steps per run (default 5000)")
+    p.add_argument("--top", type=int, default=None,
+                   help=f"final estimates a search chooses from (default {SEARCH_TOP}; 1 with --protocol code)")
+    p.add_argument("--seeds", type=int, default=3, help="searches per forest (default 3)")
+    p.add_argument("--variant", choices=VARIANTS, default="natural", help="the searches' actor-critic")
+    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default="paper", help="the searches' choice of run")
+    p.add_argument("--pgtol", type=float, default=1e-6, help="the exact optimizer's projected-gradient tolerance")
+    p.add_argument("--max-iter", type=int, default=300, help="the exact optimizer's iterations per start")
+    p.add_argument("--simulate", default=f"{STUDY_SIMULATION.agents}:{STUDY_SIMULATION.steps}",
+                   metavar="AGENTS:STEPS|none", help="the full-MDP simulation (default %(default)s)")
+    p.add_argument("--burn-in", type=int, default=STUDY_SIMULATION.burn_in, help="steps discarded per agent")
+    p.add_argument("--alpha", type=float, nargs="+", default=[RewardConfig.alpha], help="reward alphas (default 1)")
+    p.add_argument("--beta", type=float, nargs="+", default=[RewardConfig.beta], help="reward betas (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="root seed of the searches and simulations (default 0)")
+    p.add_argument("--data", default=None, metavar="DIR",
+                   help="the data set of the weights of Eq. (11) (default: the first policy's)")
+    add_cache_option(p)
+    backend_options(p, "loky", "this machine's cores", n_jobs=True)
+    return p
+
+
+def policy_names(specs: Sequence[str]) -> list[tuple[str, Path]]:
+    """``[NAME=]FILE`` -> (name, path): bare files are ``moth``, ``AC``, then their stems."""
+    out: list[tuple[str, Path]] = []
+    for i, spec in enumerate(specs):
+        name, sep, path = str(spec).partition("=")
+        if not sep:
+            name, path = (DEFAULT_NAMES[i] if i < len(DEFAULT_NAMES) else Path(spec).stem), spec
+        if not name.isidentifier() or not path:
+            raise InputError(f"--policies takes [NAME=]FILE with NAME a word (letters, digits, _). Got {spec!r}.")
+        if name in {n for n, _ in out} or name in ("best", "best_exact"):
+            raise InputError(f"--policies: the name {name!r} is taken; give NAME=FILE")
+        out.append((name, Path(path)))
+    return out
+
+
+def data_weights(data_dir) -> tuple:
+    """The weights of Eq. (11) of a data set: the action frequencies of its samples that have a
+    previous action (``load_design(data).y``'s), with the data set."""
+    ds = load_dataset(data_dir)
+    s = samples_from_dataset(ds)
+    return action_frequencies(s.loc[s["prev_action"] >= 0, "action"].to_numpy(np.int64)), ds
+
+
+def _plan(args) -> dict:
+    """The checked options (everything but the files), before any is read."""
+    ns = parse_range(args.n, "--n")
+    study = ns if args.study_n is None else parse_range(args.study_n, "--study-n", allow_none=True)
+    opt = None if args.optimize_n is None else parse_range(args.optimize_n, "--optimize-n", allow_none=True)
+    best = tuple(dict.fromkeys(args.best))
+    if best == ("none",):
+        best = ()
+    elif not set(best) <= set(BEST):
+        raise InputError(f"--best takes exact, ac (or both), or none. Got {' '.join(args.best)!r} instead.")
+    defaults = PROTOCOLS["code"] if args.protocol == "code" else None
+    runs = args.runs if args.runs is not None else (defaults.runs if defaults else SEARCH_RUNS)
+    top = args.top if args.top is not None else (defaults.top if defaults else SEARCH_TOP)
+    for name, v in (("runs", runs), ("steps", args.steps), ("top", top), ("max-iter", args.max_iter)):
+        if v < 1:
+            raise InputError(f"--{name} must be an int >= 1. Got {v} instead.")
+    if args.seeds < 0:
+        raise InputError(f"--seeds must be an int >= 0. Got {args.seeds} instead.")
+    if top > runs:
+        raise InputError(f"--top ({top}) exceeds --runs ({runs})")
+    rewards = tuple((a, b) for a in args.alpha for b in args.beta)
+    for a, b in rewards:
+        RewardConfig(alpha=a, beta=b)  # refused here: alpha, beta > 0 and gamma > alpha
+    sim = None if args.simulate == "none" else parse_budget(args.simulate, burn_in=args.burn_in, start="uniform")
+    return dict(layout=args.layout, ns=tuple(ns), study_n=tuple(study), optimize_n=None if opt is None else tuple(opt),
+                rewards=rewards, best=best, search=(runs, args.steps, top), seeds=args.seeds, variant=args.variant,
+                protocol=args.protocol, optimizer=OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol),
+                simulation=sim)
+
+
+def _has(row: dict, key: str) -> bool:
+    return key in row and row[key] == row[key]  # present and not NaN
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the forest study of the arguments; write its tables into ``--out``."""
+    args = _parser().parse_args(argv)
+    settings = _plan(args)
+    config = backend_config(args, "loky")
+    names = policy_names(args.policies)
+    apply_cache_option(args)
+    out = prepare_output_dir(args.out)
+    refuse_held_sweep(out, config.resume)
+    t0 = time.perf_counter()
+    tfs = [(name, path, load_theta(path)) for name, path in names]
+    first_name, first_path, first = tfs[0]
+    std = Standardization.from_dict(first.standardization)
+    for name, path, tf in tfs[1:]:
+        if tuple(tf.features) != tuple(first.features):
+            raise InputError(f"--policies {path}: features {list(tf.features)} differ from {first_path}'s "
+                             f"{list(first.features)}")
+        if Standardization.from_dict(tf.standardization) != std:
+            raise InputError(f"--policies {path}: its standardization differs from {first_path}'s; the policies "
+                             "of a study share one")
+    data = args.data if args.data is not None else recorded_data_dir(first, first_path)
+    weights, ds = data_weights(data)
+    if ds.fingerprint != first.data.get("fingerprint"):
+        raise InputError(f"--data {data} is not the data set {first_path} was fitted on "
+                         f"({ds.fingerprint} vs {first.data.get('fingerprint')})")
+    plan = ForestPlan(thetas={n: tuple(float(t) for t in tf.theta) for n, _, tf in tfs},
+                      features=tuple(first.features), standardization=std.to_dict(),
+                      weights=tuple(float(w) for w in weights), **settings)
+    check_study(plan, seed=args.seed, out=out, resume=config.resume)  # a refusal before any table is built
+    _log(f"{len(plan.units())} units: {len(plan.ns)} {plan.layout} forests x {len(plan.rewards)} reward(s), "
+         f"{len(tfs)} policies, best {' and '.join(plan.best) or 'none'}; on {config.describe()}")
+    info = {"policies": {n: {"path": str(p), "solver": tf.solver} for n, p, tf in tfs},
+            "data": {"dir": str(ds.data_dir), "fingerprint": ds.fingerprint}, "mothfit_version": __version__}
+    tables = study_forests(plan, seed=args.seed, out=out, info=info, **config.kwargs())
+    var = "k" if plan.layout == "code" else "n"
+    for r in tables.forests.to_dict("records"):
+        line = f"{plan.layout} {var} = {r['n']:2d}, alpha {r['alpha']:g}, beta {r['beta']:g}: " + "  ".join(
+            f"R_{k} {r[f'R_{k}']:.4f}" for k in plan.names)
+        if _has(r, "R_best_exact"):
+            line += f"  R_best exact {r['R_best_exact']:.4f}"
+        if _has(r, "R_best_AC_mean"):
+            line += (f"  AC search {r['R_best_AC_mean']:.4f} [{r['R_best_AC_min']:.4f}, "
+                     f"{r['R_best_AC_max']:.4f}]")
+        print(line)
+    written = ", ".join(t for t, df in (("forests.csv", tables.forests), ("searches.csv", tables.searches),
+                                        ("optimizer.csv", tables.optimizer)) if len(df))
+    print(f"wrote {out}/{written}, forests.json ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    """:func:`main` with bad input turned into one line on stderr and exit status 2."""
+    return run_cli(main, argv)
