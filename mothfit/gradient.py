@@ -320,9 +320,9 @@ class ExactGradient:
     condition : float
         ``(max h - min h) / max |R - J|``: how many steps, in the reward's units, the chain
         takes to forget where it started (the size of its group inverse on R). About 10^4 for
-        the moth policy in the experimental forest; when a policy nearly closes a set of cells
-        on itself it grows without bound, and pi (so J) is then not determined by the
-        arithmetic: J jumps between the values of the nearly closed sets as theta moves by
+        the moth policy in the experimental forest; rounding the chain's entries moves J by
+        up to about condition x 1e-16. When a policy nearly closes a set of cells on itself
+        it grows without bound, and pi (so J) is then not determined by the arithmetic: J jumps between the values of the nearly closed sets as theta moves by
         1e-3 (``docs/evaluate.md``). ``mothfit.optimize`` rejects points above
         :data:`mothfit.optimize.MAX_CONDITION`.
     """

@@ -29,7 +29,8 @@ __all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "OptimizeConfig",
 #: Default box |theta_j| <= 100 of the exact optimizer (the paper's refined weights reach 66.5).
 DEFAULT_BOUND: float = 100.0
 #: Largest conditioning ``ExactGradient.condition`` (steps for the chain to forget its start)
-#: at which J is trusted; beyond it pi is not determined by the arithmetic (the experimental
+#: at which J is trusted: rounding of the chain's entries (1e-16) moves J by up to about
+#: condition x 1e-16, here 1e-6, what a line search comparing values needs (the experimental
 #: forest's moth policy: about 10^4; an unguarded optimizer climbed to 2.5e16, where J jumped
 #: from 0.62 to 0.01 as theta moved by 1e-3).
 MAX_CONDITION: float = 1e10

@@ -54,6 +54,9 @@ from ..reward import RewardConfig
 from ..simulate import DEFAULT_AGENTS, DEFAULT_BURN_IN, DEFAULT_STEPS, parse_budget, simulation_nbytes
 from ..theta import check_grid, load_theta
 from ..optimize import MAX_CONDITION
+
+#: Rounding unit of float64: the relative error of each entry of the chain.
+EPS = float(np.finfo(float).eps)
 from ..world import experimental_world, forest_world, parse_forest, simulate_policies, world_recipe
 from ._options import backend_config, backend_options, fresh_store
 
@@ -152,7 +155,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _log(f"{i + 1}/{len(files)} {f}: exact {rep.evaluation.exact:.5f}, damped {rep.evaluation.damped:.5f}")
         if not rep.condition <= MAX_CONDITION:
             _log(f"warning: {f}: the reduced chain is ill-conditioned (condition {rep.condition:.1e} > "
-                 f"{MAX_CONDITION:.0e}): its exact and damped values are not determined; see docs/evaluate.md")
+                 f"{MAX_CONDITION:.0e}): its exact value is determined only to about "
+                 f"{min(rep.condition * EPS, 1.0):.0e}; see docs/evaluate.md")
     if budget is not None:
         fresh_store(out, config.resume, _log, "chunks of agents")
         sims = simulate_policies(world, table, [(tf.features, tf.standardization, tf.theta) for tf in tfs], budget,
