@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 
 import mothfit.cli.path as mpath
+from mothfit.grid import Grid
 from mothfit._io import InputError, run_cli
 from mothfit.audit import (OBJECTIVE_RTOL, THETA_TOL_BFGS, THETA_TOL_EXACT, SingularInformationWarning,
                            bootstrap, solver_agreement, standard_errors)
@@ -127,6 +128,7 @@ class _Design:
     standardization: object
     fingerprint: str
     data_dir: str
+    grid: object = Grid(0.0, 2.3, 0.0, 2.3, 10, 10)
 
 
 @pytest.fixture
@@ -134,7 +136,7 @@ def fake_design(monkeypatch):
     p = make_logit_problem(500, THETA, seed=2, groups=10)
     d = _Design(p.F, p.y, ("OSD", "OSD(0)", "OSD(0.5)", "OF", "History", "Energy"), p.moth, p.trial,
                 _Std(), "gen", "<generator>")
-    monkeypatch.setattr(mpath, "_load", lambda data, features: d)
+    monkeypatch.setattr(mpath, "_load", lambda data, features, grid=None: d)
     return d
 
 
@@ -297,7 +299,7 @@ def test_full_rank_information_does_not_warn():
 def test_cli_prints_the_singular_information_warning(tmp_path, fake_design, capsys, monkeypatch):
     p, F = _aliased_problem()
     d = replace(fake_design, F=F, y=p.y)
-    monkeypatch.setattr(mpath, "_load", lambda data, features: d)
+    monkeypatch.setattr(mpath, "_load", lambda data, features, grid=None: d)
     out = tmp_path / "o"
     rc = run_cli(mpath.main, ["--lambdas", "0.01", "--out", str(out), "--n-jobs", "1"])
     err = capsys.readouterr().err
