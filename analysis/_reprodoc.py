@@ -876,7 +876,8 @@ def ranking_statement(pols: list[dict], by: str = "exact", name: str = "Eq. 11's
          f"{_rank(pols, 'simulated')}. Of the {n} pairs, {len(po['agree'])} keep this order beyond the "
          "simulation's 95% intervals")
     if po["reversed"]:
-        s += f", {len(po['reversed'])} are reversed ({pairs(po['reversed'])})"
+        n_rev = len(po['reversed'])
+        s += f", {n_rev} {'is' if n_rev == 1 else 'are'} reversed ({pairs(po['reversed'])})"
     if po["unresolved"]:
         s += f", {len(po['unresolved'])} lie within the intervals ({pairs(po['unresolved'])})"
     if not po["reversed"] and not po["unresolved"]:
@@ -952,7 +953,7 @@ def render_study(d: dict) -> str:
         f"* The best start ({best['origin']}) {conv}. Box |theta_j| <= {opt['bound']:g}"
         + (f"; at the bound: {_join(at_bound)}." if at_bound else "; no weight at the bound."),
         "",
-        f"Exact optimizer (L-BFGS-B, exact gradient): {len(starts)} starts, {n_eval} evaluations of J and its "
+        f"Exact optimizer (L-BFGS-B, exact gradient): {len(starts)} start{'' if len(starts) == 1 else 's'}, {n_eval} evaluations of J and its "
         f"gradient in {secs['optimize']:.0f} s ({secs['per_evaluation_mean']:.1f} s each on a shared machine), "
         f"table of the 8 evaluation headings {secs['table']:.0f} s, whole command {secs['total']:.0f} s.",
         "",
@@ -990,10 +991,8 @@ SECTIONS: dict[str, tuple[Callable, Callable, tuple[str, ...]]] = {
                   ("fig8_artificial_forests_code.csv", "fig8_artificial_forests_code.json",
                    "fig8_artificial_forests.csv")),
     "fig9": (load_fig9, render_fig9, ("fig9_reward_parameters.csv", "fig9_reward_parameters.json")),
+    "study": (load_study, render_study, ("study_policies.json",)),
 }
-# The study section (render_study, analysis/study_policies.py) is registered here once its
-# data, docs/figures/study_policies.json, has been measured: add
-#     "study": (load_study, render_study, ("study_policies.json",)),
 
 
 def render(name: str, figdir: Path = FIG_DIR) -> str:

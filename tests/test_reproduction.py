@@ -255,6 +255,31 @@ def test_refine_summary_consistent():
     assert f6["n_cells"] == ref["forest"]["n_x"] * ref["forest"]["n_y"]
 
 
+def test_study_summary_consistent():
+    """The study's five policies: the same thetas as the other sections, the exact optimizer's
+    own evaluation equal to the evaluator's, and the default budget's interval as documented."""
+    d, fit, ref = _json("study_policies.json"), _json("moth_fit.json"), _json("refine_experimental.json")
+    by = {p["key"]: p for p in d["policies"]}
+    assert list(by) == ["paper_moth", "paper_refined", "moth", "ac", "exact"]
+    assert d["features"] == fit["features"]
+    np.testing.assert_array_equal(by["moth"]["theta"], fit["theta"])
+    np.testing.assert_array_equal(by["ac"]["theta"], ref["kept_theta"])
+    np.testing.assert_array_equal(by["paper_moth"]["theta"], rd.PAPER["moth"])
+    np.testing.assert_array_equal(by["paper_refined"]["theta"], rd.PAPER["refined"])
+    opt = d["exact_optimizer"]
+    np.testing.assert_array_equal(by["exact"]["theta"], opt["theta"])
+    assert by["exact"]["exact"] == pytest.approx(opt["refined_exact"], rel=1e-9)  # two processes, one value
+    assert by["moth"]["exact"] == pytest.approx(opt["moth_exact"], rel=1e-9)
+    assert by["moth"]["exact"] == pytest.approx(ref["moth"]["exact"], rel=1e-9)
+    best = next(s for s in opt["starts"] if s["start"] == opt["best_start"])
+    assert best["J"] == pytest.approx(opt["refined_exact"], rel=1e-9) and best["J"] >= best["J0"]
+    for p in d["policies"]:
+        assert p["ci95"] > 0 and p["residual"] < 1e-12
+    sim = d["simulation"]
+    assert (sim["agents"], sim["steps"]) == (4096, 100_000)  # the default budget ...
+    assert by["moth"]["ci95"] < 0.01 * by["moth"]["simulated"]  # ... gives the moth policy < 1 %
+
+
 def test_pair_orders_follow_the_data():
     pols = [{"label": k, "exact": e, "simulated": s, "ci95": c} for k, e, s, c in
             (("a", 0.5, 0.20, 0.01), ("b", 0.4, 0.30, 0.01), ("c", 0.3, 0.10, 0.01), ("d", 0.2, 0.105, 0.01))]
