@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from functools import partial
 from typing import Sequence
 
 import numpy as np
@@ -179,16 +180,28 @@ def _path_results(df, lambdas, solver, theta0, show_progress, desc):
     return out, lmax
 
 
-def _clarabel_chunk(F, y, w, lambdas, idx, n_chunks):
-    # worker: one compile, several lambdas (joblib process)
-    df = ConditionalLogit(F, y, w)
+@dataclass(frozen=True)
+class LambdaChunk:
+    """A unit of the Clarabel path sweep: every ``n_chunks``-th lambda from ``chunk`` on."""
+
+    chunk: int
+
+
+def _clarabel_chunk(unit: LambdaChunk, seed, *, lambdas, n_chunks, source, data=None) -> dict:
+    """One chunk of lambdas, one CVXPY compilation (the unit of :func:`fit_path`'s sweep)."""
+    from .sweep.shared import load_shared
+
+    a = load_shared(source)
+    df = ConditionalLogit(a["F"], a["y"], a.get("w"))
     slv = make_solver("clarabel")
     out = []
-    for k, lam in enumerate(lambdas):
+    mine = lambdas[unit.chunk::n_chunks]
+    for k, lam in enumerate(mine):
         out.append(slv.solve(df, L1(lam)))
-        print(f"clarabel chunk {idx + 1}/{n_chunks}: lambda {k + 1}/{len(lambdas)} "
+        print(f"clarabel chunk {unit.chunk + 1}/{n_chunks}: lambda {k + 1}/{len(mine)} "
               f"({lam:.3g}) done", file=sys.stderr, flush=True)
-    return out
+    return {"results": [{f.name: (list(map(float, r.theta)) if f.name == "theta" else getattr(r, f.name))
+                         for f in fields(r)} for r in out]}
 
 
 def fit_path(F, y=None, lambdas=None, solver: str = "fast", theta0=None, sample_weight=None,
@@ -220,17 +233,22 @@ def fit_path(F, y=None, lambdas=None, solver: str = "fast", theta0=None, sample_
         raise InputError(f"The 'solver' parameter of fit_path must be one of {sorted(SOLVERS)}. Got {solver!r} instead.")
     df = _datafit(F, y, "fit_path", sample_weight)
     if solver == "clarabel" and n_jobs > 1 and lambdas.size > 1:
-        from joblib import Parallel, delayed
+        from .sweep import run_sweep
+        from .sweep.shared import digest, share
 
         n_chunks = min(n_jobs, lambdas.size)
-        chunks = [np.arange(c, lambdas.size, n_chunks) for c in range(n_chunks)]
-        parts = Parallel(n_jobs=n_chunks)(
-            delayed(_clarabel_chunk)(df.F, df.y, df.sample_weight, lambdas[ix], c, n_chunks)
-            for c, ix in enumerate(chunks))
+        arrays = {"F": df.F, "y": df.y}
+        if df.sample_weight is not None:
+            arrays["w"] = df.sample_weight
+        params = {"lambdas": [float(v) for v in lambdas], "n_chunks": n_chunks, "data": digest(arrays)}
+        with share(arrays, backend="loky", n_jobs=n_chunks, n_units=n_chunks) as source:
+            table = run_sweep(partial(_clarabel_chunk, source=source), [LambdaChunk(c) for c in range(n_chunks)],
+                              seed=0, params=params, name="clarabel-path", backend="loky", n_jobs=n_chunks,
+                              progress=False, seed_key="index")
         results = [None] * lambdas.size
-        for ix, part in zip(chunks, parts):
-            for k, r in zip(ix, part):
-                results[k] = r
+        for c, part in enumerate(table["results"]):
+            for k, r in zip(range(c, lambdas.size, n_chunks), part):
+                results[k] = SolverResult(**{**r, "theta": np.asarray(r["theta"], dtype=np.float64)})
         lmax = df.lambda_max()
     else:
         results, lmax = _path_results(df, lambdas, solver, theta0, verbose, f"path ({solver})")

@@ -49,6 +49,11 @@ def test_clarabel_path_matches_fast_path(pr):
     b = fit_path(sub, lambdas=lams, solver="clarabel")
     np.testing.assert_allclose(a.coefs, b.coefs, atol=1e-6)
     np.testing.assert_allclose(a.objectives, b.objectives, rtol=1e-8)
+    # the lambdas as units of a sweep (two loky workers, one compilation each) solve the same problems
+    c = fit_path(sub, lambdas=lams, solver="clarabel", n_jobs=2)
+    np.testing.assert_allclose(c.coefs, a.coefs, atol=1e-6)
+    np.testing.assert_allclose(c.objectives, b.objectives, rtol=1e-8)
+    assert c.status == b.status and c.lambda_max == b.lambda_max
 
 
 @pytest.mark.parametrize("bad", [[-1.0], [], [float("nan")], [0.1, float("inf")]])
