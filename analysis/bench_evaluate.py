@@ -135,7 +135,8 @@ def main(argv=None) -> int:
         opt_row = (f"| exact optimization from the moth theta (L-BFGS-B, bound {cfg_opt.bound:g}, at most "
                    f"{cfg_opt.max_iter} iterations) | {t_opt:.0f} s | {b.n_iter} iterations, {b.n_eval} gradients "
                    f"({b.n_rejected} rejected for conditioning); J {b.value0:.4f} -> {b.value:.4f}, projected gradient "
-                   f"{b.pg_norm:.1e} ({b.message}) | goal < 600 s |")
+                   f"{b.pg_norm:.1e} ({b.message}) | goal: a stationary point in < 600 s; "
+                   f"{'reached' if b.converged else 'not reached (no convergence)'} |")
 
     body = f"""## evaluate: full-MDP simulation, exact gradient, exact optimizer (`analysis/bench_evaluate.py`)
 
