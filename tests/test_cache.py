@@ -38,7 +38,7 @@ def _entries(d):
 
 
 def _fresh_process_load(folder, env_cache) -> str:
-    code = ("import time; t0 = time.perf_counter(); from mothfit.data import load_raw; "
+    code = ("from mothfit.data import load_raw; "
             f"r = load_raw({str(folder)!r}); print(r.from_cache, r.fingerprint, len(r.rows))")
     env = {**os.environ, "MOTHFIT_CACHE": str(env_cache)}
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
@@ -165,14 +165,15 @@ def test_store_load_prune_and_default_folder(cache_dir, monkeypatch):
 
 
 @pytest.mark.realdata
-def test_real_data_from_the_cache_in_well_under_a_second(real_data_dir, tmp_path):
+def test_real_data_from_the_cache_in_a_second_process(real_data_dir, tmp_path):
+    """The published files are served from the cache in a second process, the same data; how
+    fast is measured by analysis/bench_data.py, not here."""
     env = {**os.environ, "MOTHFIT_CACHE": str(tmp_path / "cache")}
-    code = ("import time; from mothfit.data import load_dataset, load_raw; t0 = time.perf_counter(); "
-            f"ds = load_dataset({str(real_data_dir)!r}); dt = time.perf_counter() - t0; "
-            f"print(load_raw({str(real_data_dir)!r}).from_cache, dt, ds.fingerprint, ds.n_dropped)")
+    code = ("from mothfit.data import load_dataset, load_raw; "
+            f"ds = load_dataset({str(real_data_dir)!r}); "
+            f"print(load_raw({str(real_data_dir)!r}).from_cache, ds.fingerprint, ds.n_dropped)")
     cold = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     warm = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     c, w = cold.stdout.split(), warm.stdout.split()
     assert c[0] == "False" and w[0] == "True"
-    assert c[2] == w[2] == "2541c84dd0571846" and c[3] == w[3] == "148"
-    assert float(w[1]) < 1.0
+    assert c[1] == w[1] == "2541c84dd0571846" and c[2] == w[2] == "148"
