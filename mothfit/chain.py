@@ -81,6 +81,32 @@ def empirical_occupancy(cell_x, cell_y, grid: Grid) -> np.ndarray:
 # the chain
 
 
+@numba.njit(cache=True, inline="always")
+def _policy_row(E, base, G, H, up, s):
+    """s[u] proportional to mu(u | state, u') of Eq. (2), and their sum.
+
+    ``E[u] = exp(base[u] - max base)`` holds every feature but History, ``G[u', u]`` History's
+    factor; where the product underflows the scores ``base + H[u', u]`` are exponentiated
+    relative to their own maximum instead (an exact log-sum-exp).
+    """
+    n_a = E.shape[0]
+    z = 0.0
+    for u in range(n_a):
+        s[u] = E[u] * G[up, u]
+        z += s[u]
+    if not z > 1e-200:  # underflow: exact log-sum-exp
+        mm = -np.inf
+        for u in range(n_a):
+            s[u] = base[u] + H[up, u]
+            if s[u] > mm:
+                mm = s[u]
+        z = 0.0
+        for u in range(n_a):
+            s[u] = np.exp(s[u] - mm)
+            z += s[u]
+    return z
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _move_probabilities(osd, of, hidx, headings, kinds, thr, coef, energy, weights, H, G, K, out):
     """P(d | c) of Eq. (11) for every cell; out has shape (n_x * n_y, 4).
@@ -121,20 +147,7 @@ def _move_probabilities(osd, of, hidx, headings, kinds, thr, coef, energy, weigh
                 w = weights[up]
                 if w == 0.0:
                     continue
-                z = 0.0
-                for u in range(n_a):
-                    s[u] = E[u] * G[up, u]
-                    z += s[u]
-                if not z > 1e-200:  # underflow: exact log-sum-exp
-                    mm = -np.inf
-                    for u in range(n_a):
-                        s[u] = base[u] + H[up, u]
-                        if s[u] > mm:
-                            mm = s[u]
-                    z = 0.0
-                    for u in range(n_a):
-                        s[u] = np.exp(s[u] - mm)
-                        z += s[u]
+                z = _policy_row(E, base, G, H, up, s)
                 for u in range(n_a):
                     mbar[u] += w * s[u] / z
             for u in range(n_a):

@@ -35,7 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._io import InputError
-from .chain import _neighbours, eval_headings
+from .chain import _neighbours, _policy_row, eval_headings
 from .grid import N_ACTIONS
 from .kernel import transition_kernel
 from .policy_features import KIND_HISTORY, PolicyFeatures, _history_terms, _raw_feature
@@ -46,6 +46,17 @@ __all__ = ["KMS_SPAN", "ExactGradient", "chain_and_derivative", "average_reward_
 #: Largest History span |c| * 18 (nats) for which the pass uses the r^|u - u'| recursions;
 #: beyond it (r^18 near the limits of float64) every sum is formed directly.
 KMS_SPAN: float = 600.0
+
+
+@numba.njit(cache=True, inline="always")
+def _finish_row(acc, dacc, scale, c, out, dout):
+    """Row c of T and dT from the sums over headings and previous actions: divided by their
+    total (the 8 headings' weight) and, for dT, by each feature's scale."""
+    tot = acc[0] + acc[1] + acc[2] + acc[3]
+    for d in range(4):
+        out[c, d] = acc[d] / tot
+        for f in range(dacc.shape[1]):
+            dout[c, d, f] = dacc[d, f] / (tot * scale[f])
 
 
 @numba.njit(cache=True, inline="always")
@@ -98,20 +109,7 @@ def _chain_and_derivative(osd, of, hidx, headings, kinds, thr, coef, scale, ener
                 w = weights[up]
                 if w == 0.0:
                     continue
-                z = 0.0
-                for u in range(n_a):
-                    s[u] = E[u] * G[up, u]
-                    z += s[u]
-                if not z > 1e-200:  # underflow: exact log-sum-exp
-                    mm = -np.inf
-                    for u in range(n_a):
-                        s[u] = base[u] + H[up, u]
-                        if s[u] > mm:
-                            mm = s[u]
-                    z = 0.0
-                    for u in range(n_a):
-                        s[u] = np.exp(s[u] - mm)
-                        z += s[u]
+                z = _policy_row(E, base, G, H, up, s)
                 for f in range(p):
                     m[f] = 0.0
                 for d in range(4):
@@ -142,11 +140,7 @@ def _chain_and_derivative(osd, of, hidx, headings, kinds, thr, coef, scale, ener
                         t = mbar[u] * phi[u, f]
                         for d in range(4):
                             dacc[d, f] += t * K[i, u, d]
-        tot = acc[0] + acc[1] + acc[2] + acc[3]
-        for d in range(4):
-            out[c, d] = acc[d] / tot
-            for f in range(p):
-                dout[c, d, f] = dacc[d, f] / (tot * scale[f])
+        _finish_row(acc, dacc, scale, c, out, dout)
 
 
 @numba.njit(cache=True, inline="always")
@@ -253,11 +247,7 @@ def _chain_and_derivative_kms(osd, of, hidx, headings, kinds, thr, coef, scale, 
                         t = mb * phi[u, f]
                         for d in range(4):
                             dacc[d, f] += t * K[i, u, d]
-        tot = acc[0] + acc[1] + acc[2] + acc[3]
-        for d in range(4):
-            out[c, d] = acc[d] / tot
-            for f in range(p):
-                dout[c, d, f] = dacc[d, f] / (tot * scale[f])
+        _finish_row(acc, dacc, scale, c, out, dout)
 
 
 def chain_and_derivative(pf: PolicyFeatures, theta, weights, kernel: np.ndarray | None = None,

@@ -85,3 +85,21 @@ from hypothesis import settings  # noqa: E402
 settings.register_profile("mothfit", derandomize=True, deadline=None, max_examples=60,
                           print_blob=True)
 settings.load_profile("mothfit")
+
+
+@pytest.fixture(scope="module")
+def theta_file(tmp_path_factory):
+    """A theta.json of Table 1's moth weights on the embedded synthetic data's standardization,
+    as the refiners' command-line tests read it: (path, ThetaFile)."""
+    from mothfit.data import DEFAULT_DATA_DIR, load_dataset
+    from mothfit.design import load_design
+    from mothfit.theta import ThetaFile, save_theta
+
+    d = load_design(DEFAULT_DATA_DIR)
+    ds = load_dataset(DEFAULT_DATA_DIR)
+    tf = ThetaFile(features=tuple(d.standardization.names), theta=(0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546),
+                   lam=0.0053, standardization=d.standardization.to_dict(), solver="test",
+                   certificates={"kkt": 0.0}, data={"dir": ds.data_dir, "fingerprint": ds.fingerprint})
+    path = tmp_path_factory.mktemp("theta") / "theta.json"
+    save_theta(tf, path)
+    return path, tf

@@ -12,26 +12,13 @@ import pytest
 
 from mothfit._io import InputError, run_cli
 from mothfit.data import load_dataset
-from mothfit.design import load_design
 from mothfit.cli.refine import main
 from mothfit.synthetic import DEFAULT_DATA_DIR
-from mothfit.theta import ThetaFile, load_theta, save_theta
+from mothfit.theta import ThetaFile, load_theta
 
 MOTH = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
 #: The small refinement the CLI tests run.
 ARGS = ["--runs", "6", "--steps", "3000", "--top", "3", "--seed", "4"]
-
-
-@pytest.fixture(scope="module")
-def theta_file(tmp_path_factory):
-    d = load_design(DEFAULT_DATA_DIR)
-    ds = load_dataset(DEFAULT_DATA_DIR)
-    tf = ThetaFile(features=tuple(d.standardization.names), theta=MOTH, lam=0.0053,
-                   standardization=d.standardization.to_dict(), solver="test",
-                   certificates={"kkt": 0.0}, data={"dir": ds.data_dir, "fingerprint": ds.fingerprint})
-    path = tmp_path_factory.mktemp("theta") / "theta.json"
-    save_theta(tf, path)
-    return path, tf
 
 
 @pytest.fixture(scope="module")

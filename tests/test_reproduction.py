@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import re
+import tempfile
 import sys
 from pathlib import Path
 
@@ -68,9 +69,12 @@ def test_data_files_exist_and_are_small():
 
 
 def test_no_absolute_paths_in_the_document_or_its_data():
+    """No path of the machine that made them: the folder holding this checkout (where the
+    published data sit beside it) or the temporary folder."""
+    machine = [str(ROOT.resolve().parent).rstrip("/") + "/", tempfile.gettempdir().rstrip("/") + "/"]
     for p in [rd.DOC, *FIG.glob("*.csv"), *FIG.glob("*.json")]:
         text = p.read_text()
-        assert "/work/" not in text and "/tmp/" not in text, p.name
+        assert not any(m in text for m in machine), p.name
     assert not Path(rd.rel(ROOT.parent / "elsewhere")).is_absolute()
 
 
