@@ -220,8 +220,8 @@ def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, sta
     dict
         ``policy``: exact, damped (sim_mean, sim_ci95); ``search``: value, from_runs, n_runs,
         n_diverged, seed, theta; ``optimize``: value0, value, pg_norm, n_iter, n_eval,
-        converged, message, theta; and the seconds of the table (0 when the worker had it)
-        and of the work.
+        converged, message, theta, condition, multiplier, n_rejected; and the seconds of the
+        table (0 when the worker had it) and of the work.
     """
     import numba
 
@@ -257,7 +257,8 @@ def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, sta
         r = optimize_exact(pf, [np.asarray(thetas[names[unit.index]], float)], R, w,
                            OptimizeConfig(**{k: v for k, v in optimizer.items() if k != "method"})).starts[0]
         out.update(value0=r.value0, value=r.value, pg_norm=r.pg_norm, n_iter=r.n_iter, n_eval=r.n_eval,
-                   converged=bool(r.converged), message=r.message, theta=[float(t) for t in r.theta])
+                   converged=bool(r.converged), message=r.message, theta=[float(t) for t in r.theta],
+                   condition=r.condition, multiplier=r.multiplier, n_rejected=r.n_rejected)
     else:
         raise ValueError(f"unknown forest task {unit.task!r}")
     out.update(seconds_table=t_table, seconds=time.perf_counter() - t0)

@@ -41,7 +41,7 @@ from .kernel import transition_kernel
 from .policy_features import KIND_HISTORY, PolicyFeatures, _history_terms, _raw_feature
 from .stationary import stationary_solve
 
-__all__ = ["KMS_SPAN", "ExactGradient", "chain_and_derivative", "average_reward_gradient"]
+__all__ = ["KMS_SPAN", "ExactGradient", "chain_and_derivative", "average_reward_gradient", "log_condition_gradient"]
 
 #: Largest History span |c| * 18 (nats) for which the pass uses the r^|u - u'| recursions;
 #: beyond it (r^18 near the limits of float64) every sum is formed directly.
@@ -313,8 +313,10 @@ class ExactGradient:
         the moth policy in the experimental forest; rounding the chain's entries moves J by
         up to about condition x 1e-16. When a policy nearly closes a set of cells on itself
         it grows without bound, and pi (so J) is then not determined by the arithmetic: J jumps between the values of the nearly closed sets as theta moves by
-        1e-3 (``docs/evaluate.md``). ``mothfit.optimize`` rejects points above
+        1e-3 (``docs/evaluate.md``). ``mothfit.optimize`` keeps its optimizers below
         :data:`mothfit.optimize.MAX_CONDITION`.
+    log_condition_gradient : ndarray of shape (p,)
+        d log(condition) / dtheta, by a second adjoint solve (:func:`log_condition_gradient`).
     """
 
     value: float
@@ -325,6 +327,7 @@ class ExactGradient:
     seconds: dict
     chain: sp.csr_matrix = field(repr=False, default=None)
     condition: float = float("nan")
+    log_condition_gradient: np.ndarray = field(repr=False, default=None)
 
 
 def average_reward_gradient(pf: PolicyFeatures, theta, reward: np.ndarray, weights,
@@ -359,8 +362,56 @@ def average_reward_gradient(pf: PolicyFeatures, theta, reward: np.ndarray, weigh
     hn = h[_neighbours(g)]  # (n_cells, 4): h of the cell each move goes to
     grad = np.einsum("c,cd,cdj->j", sol.pi, hn, dT)
     t3 = time.perf_counter()
-    spread = float(np.abs(r - J).max())
-    condition = float((h.max() - h.min()) / spread) if spread > 0 else 0.0
+    condition, dlogc = log_condition_gradient(sol, r, J, grad, h, hn, dT)
+    t4 = time.perf_counter()
     return ExactGradient(J, grad, sol.pi.reshape(g.shape), h.reshape(g.shape), sol.residual,
-                         {"chain_and_derivative": t1 - t0, "stationary": t2 - t1, "adjoint": t3 - t2}, T,
-                         condition if np.isfinite(condition) else float("inf"))
+                         {"chain_and_derivative": t1 - t0, "stationary": t2 - t1, "adjoint": t3 - t2,
+                          "condition": t4 - t3}, T, condition, dlogc)
+
+
+def log_condition_gradient(sol, r, J, grad, h, hn, dT) -> tuple[float, np.ndarray]:
+    """The conditioning ``kappa = (h_a - h_b) / |r_k - J|`` and d log(kappa) / dtheta.
+
+    a, b are the cells of the largest and smallest h, k the cell of the largest |r - J|
+    (kappa is smooth wherever they are unique). Differentiating the Poisson equation,
+    ``(I - T) dh = dT h - dJ 1``; with w the solution of ``w (I - T) = e_a - e_b`` (one more
+    pair of triangular solves with the stationary solve's LU,
+    :meth:`mothfit.stationary.StationarySolve.left_poisson`),
+
+        d(h_a - h_b) = w . (dT h) - dJ (w . 1),    d|r_k - J| = -sign(r_k - J) dJ.
+
+    Parameters
+    ----------
+    sol : StationarySolve
+    r : ndarray of shape (n,)
+        The reward, flat.
+    J, grad : float, ndarray of shape (p,)
+        The average reward and its gradient.
+    h : ndarray of shape (n,)
+        The Poisson solution.
+    hn : ndarray of shape (n, 4)
+        h of the cell each move goes to.
+    dT : ndarray of shape (n, 4, p)
+
+    Returns
+    -------
+    kappa : float
+        ``inf`` if not finite (its gradient then NaN).
+    dlog : ndarray of shape (p,)
+    """
+    dev = r - J
+    k = int(np.argmax(np.abs(dev)))
+    spread = float(abs(dev[k]))
+    a, b = int(np.argmax(h)), int(np.argmin(h))
+    span = float(h[a] - h[b])
+    if not (spread > 0):
+        return 0.0, np.zeros_like(grad)
+    kappa = span / spread
+    if not (np.isfinite(kappa) and span > 0):
+        return (float("inf") if not np.isfinite(kappa) else kappa), np.full_like(grad, np.nan)
+    v = np.zeros(r.size)
+    v[a], v[b] = 1.0, -1.0
+    w = sol.left_poisson(v)
+    dspan = np.einsum("c,cd,cdj->j", w, hn, dT) - grad * w.sum()
+    dspread = -np.sign(dev[k]) * grad
+    return float(kappa), dspan / span - dspread / spread

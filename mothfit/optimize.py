@@ -2,11 +2,28 @@
 
 Algorithm 1 (``mothfit.actor_critic``) climbs J(theta) from noisy samples; here J and its
 exact gradient (``mothfit.gradient``) are computed on the reduced chain itself, so a
-quasi-Newton method can climb to a stationary point and certify it by the projected gradient
-norm. J is not concave: several starts (the moth theta, perturbations of it, or the best
-actor-critic runs) and the best end point kept.
+quasi-Newton method can climb to a stationary point and certify it. J is not concave:
+several starts (the moth theta, perturbations of it, or the best actor-critic runs) and the
+best end point kept.
 
-    maximize_theta  J(theta) = R . pi(theta)   subject to  |theta_j| <= bound (optional)
+    maximize_theta  J(theta) = R . pi(theta)
+    subject to      log kappa(theta) <= log kappa_max,   |theta_j| <= bound (optional)
+
+kappa is the chain's conditioning (``ExactGradient.condition``, steps to forget the start):
+where a policy nearly closes a set of cells on itself kappa grows without bound and J is no
+longer determined by the arithmetic. On the experimental forest J climbs towards such
+policies, so the fence is where the optimum lies (``docs/evaluate.md``). Two ways to keep it:
+
+* ``fence="barrier"`` (default): a log barrier, L-BFGS-B on
+  ``J + mu log(log kappa_max - log kappa)`` for mu = 1e-2, 1e-3, ..., 1e-6, each stage from
+  the last one's end (``d log kappa / dtheta`` by a second adjoint solve,
+  :func:`mothfit.gradient.log_condition_gradient`). Every iterate lies inside the fence; the
+  end point is certified by the KKT residual (:func:`kkt_residual`) with the multiplier
+  ``lambda = mu / (log kappa_max - log kappa)``, whose complementarity gap ``lambda s`` is
+  the last mu (1e-6, the resolution of J at kappa_max).
+* ``fence="reject"``: points beyond the fence get the value :data:`REJECTED_VALUE` and a zero
+  gradient, so that L-BFGS-B's line search steps back. It does not see the fence coming: on
+  the experimental forest it spent a third of its evaluations on rejected points.
 """
 
 from __future__ import annotations
@@ -22,8 +39,9 @@ from ._io import InputError
 from .gradient import average_reward_gradient
 from .policy_features import PolicyFeatures
 
-__all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "OptimizeConfig", "StartResult", "ExactOptimum", "projected_gradient_norm",
-           "perturbed_starts", "optimize_exact"]
+__all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "FENCES", "BARRIER_MU0", "BARRIER_MU_MIN",
+           "OptimizeConfig", "StartResult", "ExactOptimum", "projected_gradient_norm", "kkt_residual",
+           "barrier_schedule", "perturbed_starts", "optimize_exact"]
 
 
 #: Default box |theta_j| <= 100 of the exact optimizer (the paper's refined weights reach 66.5).
@@ -37,6 +55,13 @@ MAX_CONDITION: float = 1e10
 #: The value L-BFGS-B is given at a rejected point: below every reward (R >= -0.1), with a
 #: zero gradient, so that its line search steps back.
 REJECTED_VALUE: float = -1.0
+#: How the conditioning fence is kept: a log barrier, or rejection of the points beyond it.
+FENCES: tuple = ("barrier", "reject")
+#: First weight mu of the log barrier (J's scale: rewards span about 1).
+BARRIER_MU0: float = 1e-2
+#: Last weight mu of the log barrier: the complementarity gap of the end point, about the
+#: resolution of J at :data:`MAX_CONDITION` (1e10 x 1e-16).
+BARRIER_MU_MIN: float = 1e-6
 
 
 @dataclass(frozen=True)
@@ -47,6 +72,10 @@ class OptimizeConfig:
     ----------
     max_iter : int
         L-BFGS-B iterations per start.
+    max_eval : int or None
+        Evaluations of (J, gradient) per start, the start's included (None: no limit beyond
+        L-BFGS-B's own); a budget that compares methods fairly. L-BFGS-B checks it after each
+        iteration, so a line search under way may add a few.
     pgtol : float
         Stop when the projected gradient's largest entry falls below this.
     bound : float or None
@@ -56,29 +85,48 @@ class OptimizeConfig:
     memory : int
         L-BFGS-B's number of stored corrections.
     max_condition : float or None
-        Points whose chain's ``condition`` exceeds this are rejected (default
-        :data:`MAX_CONDITION`); None trusts every J.
+        kappa_max: the fence on the chain's ``condition`` (default :data:`MAX_CONDITION`);
+        None trusts every J (plain L-BFGS-B).
+    fence : {"barrier", "reject"}
+        How the fence is kept (module docstring; default "barrier").
+    barrier_mu0, barrier_mu_min : float
+        First and last barrier weight (:data:`BARRIER_MU0`, :data:`BARRIER_MU_MIN`), a factor
+        10 between stages; ``max_iter`` counts the iterations of all stages.
     """
 
     max_iter: int = 300
+    max_eval: int | None = None
     pgtol: float = 1e-8
     bound: float | None = DEFAULT_BOUND
     memory: int = 10
     max_condition: float | None = MAX_CONDITION
+    fence: str = "barrier"
+    barrier_mu0: float = BARRIER_MU0
+    barrier_mu_min: float = BARRIER_MU_MIN
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:
             raise InputError(f"The 'max_iter' parameter must be an int >= 1. Got {self.max_iter!r} instead.")
+        if self.max_eval is not None and (not isinstance(self.max_eval, (int, np.integer)) or self.max_eval < 2):
+            raise InputError(f"The 'max_eval' parameter must be an int >= 2 or None. Got {self.max_eval!r} instead.")
         if not (self.pgtol > 0):
             raise InputError(f"The 'pgtol' parameter must be a float > 0. Got {self.pgtol!r} instead.")
         if self.bound is not None and not (np.isfinite(self.bound) and self.bound > 0):
             raise InputError(f"The 'bound' parameter must be a float > 0 or None. Got {self.bound!r} instead.")
         if self.max_condition is not None and not (self.max_condition > 0):
             raise InputError(f"The 'max_condition' parameter must be a float > 0 or None. Got {self.max_condition!r} instead.")
+        if self.fence not in FENCES:
+            raise InputError(f"The 'fence' parameter must be one of {list(FENCES)}. Got {self.fence!r} instead.")
+        if not (0 < self.barrier_mu_min <= self.barrier_mu0):
+            raise InputError(f"The barrier weights must satisfy 0 < barrier_mu_min <= barrier_mu0. Got "
+                             f"{self.barrier_mu_min!r} and {self.barrier_mu0!r} instead.")
 
     def to_dict(self) -> dict:
-        return {"method": "L-BFGS-B (scipy)", "max_iter": int(self.max_iter), "pgtol": self.pgtol,
-                "bound": self.bound, "memory": int(self.memory), "max_condition": self.max_condition}
+        """The settings, with ``method`` naming the algorithm (not a field)."""
+        return {"method": "L-BFGS-B (scipy)", "max_iter": int(self.max_iter),
+                "max_eval": None if self.max_eval is None else int(self.max_eval), "pgtol": self.pgtol,
+                "bound": self.bound, "memory": int(self.memory), "max_condition": self.max_condition,
+                "fence": self.fence, "barrier_mu0": self.barrier_mu0, "barrier_mu_min": self.barrier_mu_min}
 
 
 @dataclass(frozen=True)
@@ -93,18 +141,23 @@ class StartResult:
     value0, value : float
         J at both.
     trace_value, trace_pg : ndarray
-        J and the projected gradient norm at the start and after every iteration.
+        J and the certificate (:func:`kkt_residual`: the projected gradient norm unless the
+        barrier holds J back) at the start and after every iteration.
     n_iter, n_eval : int
         Iterations and evaluations of (J, gradient).
     seconds : float
     converged : bool
-        The projected gradient norm reached ``pgtol``.
+        The certificate reached ``pgtol`` (in the barrier's last stage).
     message : str
         scipy's message.
     n_rejected : int
         Evaluations rejected for their chain's conditioning (``OptimizeConfig.max_condition``).
     condition : float
         The conditioning of the end point's chain.
+    multiplier : float
+        lambda, the fence's multiplier at the end point (0 without the barrier).
+    mu : float
+        The last barrier weight: lambda x (log kappa_max - log kappa), the complementarity gap.
     """
 
     start: int
@@ -121,6 +174,8 @@ class StartResult:
     message: str
     n_rejected: int = 0
     condition: float = float("nan")
+    multiplier: float = 0.0
+    mu: float = 0.0
 
     @property
     def pg_norm(self) -> float:
@@ -156,68 +211,128 @@ def perturbed_starts(theta0, k: int, seed: int = 0, scale: float = 0.5) -> list[
             for _ in range(int(k))]
 
 
+def kkt_residual(theta: np.ndarray, grad: np.ndarray, multiplier: float, log_condition_gradient: np.ndarray | None,
+                 bound: float | None) -> float:
+    """Stationarity of the Lagrangian of ``max J s.t. log kappa <= log kappa_max, |theta| <= bound``.
+
+    The projected gradient (:func:`projected_gradient_norm`) of ``J - lambda log kappa``, with
+    ``lambda`` the conditioning constraint's multiplier (0 when it is not enforced); with
+    ``lambda = 0`` it is the projected gradient of J.
+    """
+    g = np.asarray(grad, dtype=float)
+    if multiplier:
+        g = g - float(multiplier) * np.asarray(log_condition_gradient, dtype=float)
+    return projected_gradient_norm(theta, g, bound)
+
+
+class _Objective:
+    """J, its gradient and the conditioning at the last point asked for, counted."""
+
+    def __init__(self, pf, reward, weights, kernel):
+        self.args = (pf, reward, weights, kernel)
+        self.key, self.eg, self.n_eval, self.n_rejected = None, None, 0, 0
+
+    def __call__(self, theta: np.ndarray):
+        key = np.asarray(theta, dtype=float).tobytes()
+        if key != self.key:
+            pf, reward, weights, kernel = self.args
+            self.eg = average_reward_gradient(pf, theta, reward, weights, kernel)
+            self.key = key
+            self.n_eval += 1
+        return self.eg
+
+
 def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None) -> StartResult:
+    """One start: L-BFGS-B on J (``fence="reject"`` or no fence), or on the barrier stages."""
     theta0 = np.asarray(theta0, dtype=float).copy()
     if config.bound is not None:
         theta0 = np.clip(theta0, -config.bound, config.bound)
-    cache: dict = {}
-    n_eval, n_rejected, condition = [0], [0], {}
+    obj = _Objective(pf, reward, weights, kernel)
     limit = np.inf if config.max_condition is None else float(config.max_condition)
+    eg0 = obj(theta0)
+    if not eg0.condition <= limit:
+        raise InputError(f"start {start}: the reduced chain of this theta is ill-conditioned (condition "
+                         f"{eg0.condition:.1e} > max_condition {limit:.0e}): its J is not determined")
+    barrier = config.max_condition is not None and config.fence == "barrier"
+    log_limit = float(np.log(limit)) if barrier else np.inf
+    state = {"mu": 0.0, "rejected": 0}
 
-    def evaluate(theta):
-        key = theta.tobytes()
-        if key not in cache:
-            cache.clear()
-            eg = average_reward_gradient(pf, theta, reward, weights, kernel)
-            n_eval[0] += 1
-            condition[key] = eg.condition
-            if eg.condition <= limit:
-                cache[key] = (eg.value, eg.gradient)
-            else:  # J is not determined here: step back
-                n_rejected[0] += 1
-                cache[key] = (REJECTED_VALUE, np.zeros_like(eg.gradient))
-        return cache[key]
+    def margin(eg):  # s = log kappa_max - log kappa, > 0 inside the fence (kappa 0: R constant)
+        return log_limit - np.log(max(eg.condition, 1.0))
+
+    def multiplier(eg) -> float:
+        return state["mu"] / margin(eg) if barrier and state["mu"] > 0 else 0.0
+
+    def certificate(theta, eg) -> float:
+        return kkt_residual(theta, eg.gradient, multiplier(eg), eg.log_condition_gradient, config.bound)
 
     def fun(theta):
-        J, g = evaluate(theta)
-        return -J, -g
+        eg = obj(theta)
+        if not eg.condition <= limit or not np.isfinite(eg.value):  # J not determined: step back
+            if obj.n_eval != state["rejected"]:
+                state["rejected"] = obj.n_eval
+                obj.n_rejected += 1
+            return -(REJECTED_VALUE + state["mu"] * np.log(1e-300)), np.zeros(theta.size)
+        if not barrier:
+            return -eg.value, -eg.gradient
+        s = margin(eg)
+        mu = state["mu"]
+        return -(eg.value + mu * np.log(s)), -(eg.gradient - (mu / s) * eg.log_condition_gradient)
 
-    J0, g0 = evaluate(theta0)
-    if n_rejected[0]:
-        raise InputError(f"start {start}: the reduced chain of this theta is ill-conditioned (condition "
-                         f"{condition[theta0.tobytes()]:.1e} > max_condition {limit:.0e}): its J is not determined")
-    trace_v, trace_pg = [J0], [projected_gradient_norm(theta0, g0, config.bound)]
+    trace_v, trace_pg = [eg0.value], [certificate(theta0, eg0)]
+    t0 = time.perf_counter()
+    n_iter, stage = [0], [0]
 
     def callback(xk):
-        J, g = evaluate(np.asarray(xk))
-        trace_v.append(J)
-        trace_pg.append(projected_gradient_norm(xk, g, config.bound))
+        eg = obj(np.asarray(xk))
+        n_iter[0] += 1
+        trace_v.append(eg.value)
+        trace_pg.append(certificate(xk, eg))
         if progress is not None:
-            progress(f"iteration {len(trace_v) - 1}: J {J:.6f}, projected gradient {trace_pg[-1]:.2e}, "
-                     f"{n_eval[0]} evaluations ({n_rejected[0]} rejected), {time.perf_counter() - t0:.0f} s")
+            tag = f"stage {stage[0] + 1}, mu {state['mu']:.0e}, " if barrier else ""
+            progress(f"{tag}iteration {n_iter[0]}: J {eg.value:.6f}, {'KKT residual' if barrier else 'projected gradient'} "
+                     f"{trace_pg[-1]:.2e}, condition {eg.condition:.1e}, {obj.n_eval} evaluations "
+                     f"({obj.n_rejected} rejected), {time.perf_counter() - t0:.0f} s")
 
     bounds = None if config.bound is None else [(-config.bound, config.bound)] * theta0.size
-    t0 = time.perf_counter()
-    res = minimize(fun, theta0, jac=True, method="L-BFGS-B", bounds=bounds, callback=callback,
-                   options={"maxiter": int(config.max_iter), "gtol": float(config.pgtol), "ftol": 0.0,
-                            "maxcor": int(config.memory)})
+    mus = barrier_schedule(config) if barrier else [0.0]
+    theta, message = theta0, ""
+    for stage[0], mu in enumerate(mus):
+        left = int(config.max_iter) - n_iter[0]
+        evals = np.inf if config.max_eval is None else int(config.max_eval) - obj.n_eval
+        if left < 1 or evals < 1:
+            break
+        state["mu"] = float(mu)
+        last = stage[0] == len(mus) - 1  # earlier stages only need to be near their own optimum
+        gtol = float(config.pgtol) if last else max(float(config.pgtol), 1e-2 * mu)
+        res = minimize(fun, theta, jac=True, method="L-BFGS-B", bounds=bounds, callback=callback,
+                       options={"maxiter": left, "maxfun": int(min(evals, 10**9)), "gtol": gtol, "ftol": 0.0,
+                                "maxcor": int(config.memory)})
+        theta, message = np.asarray(res.x, dtype=float), str(res.message)
     seconds = time.perf_counter() - t0
-    theta = np.asarray(res.x, dtype=float)
-    J, g = evaluate(theta)
-    pg = projected_gradient_norm(theta, g, config.bound)
-    if trace_pg[-1] != pg:
-        trace_v.append(J)
+    eg = obj(theta)
+    pg = certificate(theta, eg)
+    finished = state["mu"] == mus[-1]  # the barrier's last stage reached
+    if trace_pg[-1] != pg or trace_v[-1] != eg.value:
+        trace_v.append(eg.value)
         trace_pg.append(pg)
-    return StartResult(int(start), theta0, theta, float(J0), float(J), np.array(trace_v), np.array(trace_pg),
-                       int(res.nit), int(n_eval[0]), seconds, bool(pg <= config.pgtol), str(res.message),
-                       int(n_rejected[0]), float(condition.get(theta.tobytes(), np.nan)))
+    return StartResult(int(start), theta0, theta, float(eg0.value), float(eg.value), np.array(trace_v),
+                       np.array(trace_pg), int(n_iter[0]), int(obj.n_eval), seconds, bool(finished and pg <= config.pgtol), message,
+                       int(obj.n_rejected), float(eg.condition), float(multiplier(eg)), float(state["mu"]))
+
+
+def barrier_schedule(config: OptimizeConfig) -> list[float]:
+    """The barrier weights mu_0, mu_0 / 10, ..., down to ``config.barrier_mu_min``."""
+    n = int(np.floor(np.log10(config.barrier_mu0 / config.barrier_mu_min) + 1e-9)) + 1
+    return [config.barrier_mu0 / 10.0 ** k for k in range(max(n - 1, 0))] + [float(config.barrier_mu_min)]
 
 
 def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, weights,
                    config: OptimizeConfig = OptimizeConfig(), kernel: np.ndarray | None = None,
                    log: Callable[[str], None] | None = None,
                    progress: Callable[[str], None] | None = None) -> ExactOptimum:
-    """Maximize J(theta) of Eq. (11) by L-BFGS-B with the exact gradient, from each start.
+    """Maximize J(theta) of Eq. (11) by L-BFGS-B with the exact gradient, from each start,
+    inside the conditioning fence ``config.max_condition`` (module docstring).
 
     Parameters
     ----------
@@ -231,7 +346,8 @@ def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, wei
     log : callable, optional
         Receives one line per finished start.
     progress : callable, optional
-        Receives one line per iteration (J, projected gradient norm, evaluations, seconds).
+        Receives one line per iteration (barrier stage, J, certificate, condition, evaluations,
+        seconds).
 
     Returns
     -------
@@ -250,6 +366,7 @@ def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, wei
         r = _one_start(pf, s, reward, weights, config, i, kernel, progress)
         out.append(r)
         if log is not None:
-            log(f"start {i + 1}/{len(starts)}: J {r.value0:.6f} -> {r.value:.6f}, projected gradient "
-                f"{r.pg_norm:.2e}, {r.n_iter} iterations, {r.seconds:.1f} s ({r.message})")
+            log(f"start {i + 1}/{len(starts)}: J {r.value0:.6f} -> {r.value:.6f}, certificate "
+                f"{r.pg_norm:.2e} (condition {r.condition:.1e}, multiplier {r.multiplier:.2e}), {r.n_iter} "
+                f"iterations, {r.n_eval} evaluations ({r.n_rejected} rejected), {r.seconds:.1f} s ({r.message})")
     return ExactOptimum(tuple(out), config)

@@ -3,7 +3,8 @@
 The library of ``python -m mothfit.refine --method exact`` (command line in
 :mod:`mothfit.cli.refine`).  Beside Algorithm 1, which climbs J from noisy samples, this climbs
 the exact Eq. (11) average reward J(theta) = R . pi(theta) with its exact gradient
-(``mothfit.gradient``) by L-BFGS-B (:func:`mothfit.optimize.optimize_exact`):
+(``mothfit.gradient``) by L-BFGS-B, inside the conditioning fence
+(:func:`mothfit.optimize.optimize_exact`):
 
 1. the data set's weights and occupancy of Eq. (11) (:func:`mothfit.refine.data_inputs`); the
    state-space table of the forest at fog 6.6 over the 8 evaluation headings only
@@ -135,8 +136,10 @@ class ExactRefinement:
 
     def runs_frame(self) -> pd.DataFrame:
         """One row per start (runs.csv): start, origin, n_iter, n_eval, seconds, converged,
-        message, J0, J, pg_norm, n_rejected and condition (evaluations rejected for their
-        chain's conditioning, the end point's conditioning: ``mothfit.optimize``),
+        message, J0, J, pg_norm (the certificate: KKT residual), n_rejected, condition,
+        multiplier and mu (evaluations rejected for their chain's conditioning, the end
+        point's conditioning, the fence's multiplier and the last barrier weight:
+        ``mothfit.optimize``),
         theta0_<name> (the start), theta_<name> (the end point),
         best, trace_J and trace_pg (J and the projected gradient norm at the start and after
         every iteration, ``;``-joined)."""
@@ -146,7 +149,8 @@ class ExactRefinement:
                              "seconds": [r.seconds for r in s], "converged": [r.converged for r in s],
                              "message": [r.message for r in s], "J0": [r.value0 for r in s],
                              "J": [r.value for r in s], "pg_norm": [r.pg_norm for r in s],
-                             "n_rejected": [r.n_rejected for r in s], "condition": [r.condition for r in s]})
+                             "n_rejected": [r.n_rejected for r in s], "condition": [r.condition for r in s],
+                             "multiplier": [r.multiplier for r in s], "mu": [r.mu for r in s]})
         for j, n in enumerate(self.features):
             rows[f"theta0_{n}"] = [float(r.theta0[j]) for r in s]
         for j, n in enumerate(self.features):
@@ -226,9 +230,9 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
                              progress=lambda line, i=i: say(f"start {i + 1}/{len(labelled)}: {line}"))
         r = replace(one.starts[0], start=i)
         results.append(r)
-        say(f"start {i + 1}/{len(labelled)} ({label}): J {r.value0:.6f} -> {r.value:.6f}, projected "
-            f"gradient {r.pg_norm:.2e}, {r.n_iter} iterations, {r.n_eval} evaluations ({r.n_rejected} rejected, "
-            f"end condition {r.condition:.1e}), {r.seconds:.1f} s "
+        say(f"start {i + 1}/{len(labelled)} ({label}): J {r.value0:.6f} -> {r.value:.6f}, KKT "
+            f"residual {r.pg_norm:.2e}, {r.n_iter} iterations, {r.n_eval} evaluations ({r.n_rejected} rejected, "
+            f"end condition {r.condition:.1e}, multiplier {r.multiplier:.2e}), {r.seconds:.1f} s "
             f"({r.message})")
     t_opt = time.perf_counter() - t0
     optimum = ExactOptimum(tuple(results), config)

@@ -84,6 +84,18 @@ class StationarySolve:
             h[1:] = self.lu.solve(-g[1:], trans="T")
         return h
 
+    def left_poisson(self, v: np.ndarray) -> np.ndarray:
+        """The solution w of ``w (I - T) = v`` with ``w_0 = 0``, for v summing to zero.
+
+        The adjoint of :meth:`poisson`: ``(I - T)' = -(T' - I)``, whose columns sum to zero,
+        so the first equation follows from the others; one solve with the factorized B.
+        """
+        v = np.asarray(v, dtype=float).ravel()
+        w = np.zeros(v.size)
+        if self.lu is not None:
+            w[1:] = self.lu.solve(-v[1:], trans="N")
+        return w
+
 
 def torus_dissection(n_x: int, n_y: int, leaf: int = DISSECTION_LEAF) -> np.ndarray:
     """A nested-dissection order of the cells ``c = x * n_y + y`` of an n_x x n_y torus.

@@ -18,7 +18,8 @@ from mothfit.features import DEFAULT_FEATURES, state_space_table
 from mothfit.forests import tile_trees
 from mothfit.gradient import average_reward_gradient, chain_and_derivative
 from mothfit.grid import Grid
-from mothfit.optimize import OptimizeConfig, optimize_exact, perturbed_starts, projected_gradient_norm
+from mothfit.optimize import (OptimizeConfig, kkt_residual, optimize_exact, perturbed_starts,
+                              projected_gradient_norm)
 from mothfit.policy_features import PolicyFeatures
 from mothfit.reward import RewardConfig, reward_map
 
@@ -126,8 +127,19 @@ def test_optimizer_climbs_to_a_stationary_point(small):
         assert s.trace_value[0] == s.value0 and s.trace_value[-1] == s.value
         eg = average_reward_gradient(pf, s.theta, R, w)
         assert eg.value == pytest.approx(s.value, abs=1e-14)
-        assert projected_gradient_norm(s.theta, eg.gradient, cfg.bound) == pytest.approx(s.pg_norm)
+        assert kkt_residual(s.theta, eg.gradient, s.multiplier, eg.log_condition_gradient,
+                            cfg.bound) == pytest.approx(s.pg_norm, rel=1e-12)
+        assert projected_gradient_norm(s.theta, eg.gradient, cfg.bound) < 1e-6  # the fence is far
     assert opt.best.value == max(s.value for s in opt.starts)
+
+
+@pytest.mark.parametrize("fence", ["barrier", "reject"])
+def test_evaluation_budget_stops_the_optimizer(small, fence):
+    pf, R, w = small
+    full = optimize_exact(pf, [MOTH], R, w, OptimizeConfig(bound=20.0, fence=fence)).starts[0]
+    s = optimize_exact(pf, [MOTH], R, w, OptimizeConfig(bound=20.0, fence=fence, max_eval=10)).starts[0]
+    assert "EVALUATIONS EXCEEDS LIMIT" in s.message and not s.converged
+    assert 10 <= s.n_eval < full.n_eval and s.value0 < s.value < full.value + 1e-12
 
 
 def test_projected_gradient_ignores_pushes_out_of_the_box():
@@ -145,6 +157,61 @@ def test_condition_is_the_span_of_the_poisson_solution(small):
     assert 1.0 < eg.condition < 1e6  # a 7 x 5-cell torus forgets its start within a few hundred steps
     # (I - T) h = R - J: the span of h is what the certificate measures
     np.testing.assert_allclose(h - eg.chain @ h, R.ravel() - eg.value, atol=1e-12)
+
+
+@pytest.mark.parametrize("theta", [MOTH, np.array([1.5, -2.0, 0.7, -1.2, 0.4, 2.5])], ids=["moth", "other"])
+def test_condition_gradient_equals_finite_differences(small, theta):
+    """d log(condition) / dtheta (the second adjoint solve) against central differences."""
+    pf, R, w = small
+    eg = average_reward_gradient(pf, theta, R, w)
+    fd = np.empty(theta.size)
+    for j in range(theta.size):
+        e = np.zeros(theta.size)
+        e[j] = FD_STEP
+        hi = average_reward_gradient(pf, theta + e, R, w).condition
+        lo = average_reward_gradient(pf, theta - e, R, w).condition
+        fd[j] = (np.log(hi) - np.log(lo)) / (2 * FD_STEP)
+    assert np.max(np.abs(eg.log_condition_gradient - fd)) / np.max(np.abs(fd)) < FD_RTOL
+
+
+def test_barrier_ends_at_a_kkt_point_of_the_fence(small, monkeypatch):
+    """The log barrier against a fence that binds: the conditioning is replaced by
+    kappa = exp(|theta - theta_0|^2), so that the fence kappa <= e^{0.25} is the ball of radius
+    0.5 around the start, which the unconstrained optimum (J 0.62, far out) lies beyond. The
+    end point must lie on the sphere, be a KKT point (Lagrangian's gradient below 1e-6, the
+    multiplier positive), every iterate inside, and match SLSQP on the same problem."""
+    from dataclasses import replace
+
+    from scipy.optimize import minimize
+
+    import mothfit.optimize as om
+
+    pf, R, w = small
+    real = om.average_reward_gradient
+    inside = []
+
+    def ball(pf_, theta, *args, **kw):
+        eg = real(pf_, theta, *args, **kw)
+        d = np.asarray(theta) - MOTH
+        inside.append(float(d @ d))
+        return replace(eg, condition=float(np.exp(d @ d)), log_condition_gradient=2 * d)
+
+    monkeypatch.setattr(om, "average_reward_gradient", ball)
+    cfg = OptimizeConfig(bound=20.0, max_condition=float(np.exp(0.25)))
+    s = optimize_exact(pf, [MOTH], R, w, cfg).starts[0]
+    d = s.theta - MOTH
+    assert s.pg_norm < 1e-6 and s.multiplier > 0
+    assert 0.25 - 1e-4 < d @ d < 0.25  # on the sphere, from inside (the gap mu / lambda)
+    assert s.mu == cfg.barrier_mu_min and s.multiplier * (0.25 - d @ d) == pytest.approx(s.mu, rel=1e-9)
+    eg = real(pf, s.theta, R, w)
+    assert np.max(np.abs(eg.gradient - s.multiplier * 2 * d)) < 1e-6  # grad J = lambda grad log kappa
+    assert s.value > s.value0 + 0.005  # J climbs 0.0064 within the ball
+    assert max(inside) <= 0.25 or s.n_rejected >= 1  # points beyond were rejected, never kept
+    ref = minimize(lambda t: -real(pf, t, R, w).value, MOTH, jac=lambda t: -real(pf, t, R, w).gradient,
+                   method="SLSQP", constraints=[{"type": "ineq", "fun": lambda t: 0.25 - (t - MOTH) @ (t - MOTH),
+                                                 "jac": lambda t: -2 * (t - MOTH)}],
+                   options={"ftol": 1e-14, "maxiter": 200})
+    assert s.value == pytest.approx(-ref.fun, abs=1e-6)
 
 
 def test_optimizer_rejects_ill_conditioned_points(small, monkeypatch):

@@ -125,11 +125,13 @@ def test_exact_writes_the_outputs(theta_file, exact_out):
     assert ev["moth"]["exact"] == pytest.approx(moth_row["J0"], abs=1e-12)
     assert [s["origin"] for s in ev["starts"]] == ["moth", "perturbed 1"]
     assert ev["optimizer"]["bound"] == 2.0 and ev["forest"]["fingerprint"] == tf.data["fingerprint"]
+    assert ev["optimizer"]["fence"] == "barrier" and ev["optimizer"]["max_condition"] == 1e10
+    assert (runs["condition"] < 1e10).all() and (runs["multiplier"] >= 0).all() and (runs["mu"] == 1e-6).all()
     st = np.load(out / "stationary.npz")
     assert st["pi_refined"].sum() == pytest.approx(1.0)
     assert "kept the exact optimum" in stdout
     assert "refine: start 2/2 (perturbed 1)" in stderr and "8 headings" in stderr
-    assert "refine: start 1/2: iteration 1: J " in stderr  # one progress line per iteration
+    assert "refine: start 1/2: stage 1, mu 1e-02, iteration 1: J " in stderr  # one progress line per iteration
 
 
 @pytest.mark.slow
@@ -237,6 +239,10 @@ def test_exact_keeps_the_moth_theta_when_the_optimum_is_worse(theta_file, world,
     (["--bound", "inf"], "--bound must be a number > 0 or 'none'. Got 'inf' instead."),
     (["--bound", "wide"], "--bound must be a number > 0 or 'none'. Got 'wide' instead."),
     (["--max-iter", "0"], "--max-iter must be an int >= 1. Got '0' instead."),
+    (["--max-eval", "1"], "--max-eval must be an int >= 2 (the start is one evaluation). Got '1' instead."),
+    (["--max-condition", "0.5"], "--max-condition must be a number > 1. Got '0.5' instead."),
+    (["--max-condition", "huge"], "--max-condition must be a number > 1. Got 'huge' instead."),
+    (["--fence", "none", "--max-condition", "1e8"], "--max-condition has no effect with --fence none"),
     (["--ac-runs", "runs.csv"], "--ac-runs gives the starts after the first: it needs --starts K >= 2"),
     (["--starts", "2", "--ac-runs", "none.csv"], "none.csv: no such file"),
     (["--runs", "5"], "--runs applies to --method ac only, not --method exact"),
@@ -252,10 +258,21 @@ def test_bad_exact_arguments_refused(theta_file, tmp_path, capsys, extra, messag
 
 def test_exact_options_refused_with_the_actor_critic(theta_file, tmp_path, capsys):
     path, _ = theta_file
-    for opt in (["--starts", "2"], ["--bound", "none"], ["--max-iter", "3"], ["--ac-runs", "r.csv"]):
+    for opt in (["--starts", "2"], ["--bound", "none"], ["--max-iter", "3"], ["--ac-runs", "r.csv"],
+                ["--fence", "reject"], ["--max-condition", "1e8"], ["--max-eval", "9"]):
         assert run_cli(main, ["--theta", str(path), *opt, "--out", str(tmp_path / "o")]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"{opt[0]} applies to --method exact only, not --method ac" in err[0], err
+
+
+def test_fence_options_give_the_optimizer_config():
+    from mothfit.cli._options import fence_config
+    from mothfit.optimize import MAX_CONDITION, OptimizeConfig
+
+    assert fence_config(None, None) == {"fence": "barrier", "max_condition": MAX_CONDITION}
+    assert fence_config("reject", "1e8") == {"fence": "reject", "max_condition": 1e8}
+    assert fence_config("none", None) == {"max_condition": None}
+    assert OptimizeConfig(**fence_config("reject", "1e8")).fence == "reject"
 
 
 def test_bound_none_leaves_theta_free():

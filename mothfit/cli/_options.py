@@ -64,6 +64,36 @@ def count(name: str, text) -> int:
     return v
 
 
+def fence_options(p, prefix: str = "") -> None:
+    """``--fence barrier|reject|none`` and ``--max-condition K`` of the exact optimizer."""
+    from ..optimize import FENCES, MAX_CONDITION
+
+    p.add_argument("--fence", choices=(*FENCES, "none"), default=None,
+                   help=f"{prefix}how the exact optimizer keeps the chain's conditioning below "
+                        f"--max-condition: barrier (default; a log barrier, KKT certificate), reject "
+                        f"(points beyond it rejected) or none (every J trusted)")
+    p.add_argument("--max-condition", default=None, metavar="K",
+                   help=f"{prefix}the fence on the reduced chain's conditioning (default {MAX_CONDITION:.0e})")
+
+
+def fence_config(fence: str | None, max_condition) -> dict:
+    """``OptimizeConfig`` fields from ``--fence`` / ``--max-condition`` (one-line errors)."""
+    from ..optimize import MAX_CONDITION
+
+    fence = "barrier" if fence is None else fence
+    if fence == "none":
+        if max_condition is not None:
+            raise InputError("--max-condition has no effect with --fence none")
+        return {"max_condition": None}
+    try:
+        k = MAX_CONDITION if max_condition is None else float(max_condition)
+    except ValueError:
+        k = float("nan")
+    if not (np.isfinite(k) and k > 1):
+        raise InputError(f"--max-condition must be a number > 1. Got {max_condition!r} instead.")
+    return {"fence": fence, "max_condition": k}
+
+
 def bound(text: str) -> float | None:
     """``--bound``: a number > 0, or None for ``none``."""
     if str(text).strip().lower() == "none":

@@ -6,7 +6,7 @@ Usage::
         [--layout paper|code] [--n 2:20] [--study-n LO:HI|none] [--optimize-n LO:HI|none]
         [--best exact ac | --best exact | --best ac | --best none] [--runs R] [--steps T]
         [--top K] [--seeds J] [--variant natural|published] [--protocol paper|code]
-        [--pgtol P] [--max-iter N] [--simulate AGENTS:STEPS|none] [--burn-in B]
+        [--pgtol P] [--max-iter N] [--fence barrier|reject|none] [--max-condition K] [--simulate AGENTS:STEPS|none] [--burn-in B]
         [--alpha A [A ...]] [--beta B [B ...]] [--seed S] [--data DIR] [--no-cache]
         [--resume] [--backend loky|threads|dask] [--scheduler ADDRESS|local:N] [--n-jobs J]
 
@@ -59,7 +59,7 @@ from ..reward import RewardConfig
 from ..samples import samples_from_dataset
 from ..simulate import parse_budget
 from ..theta import load_theta
-from ._options import backend_config, backend_options, parse_range, refuse_held_sweep
+from ._options import backend_config, backend_options, fence_config, fence_options, parse_range, refuse_held_sweep
 
 __all__ = ["main", "run", "SEARCH_RUNS", "SEARCH_TOP", "policy_names", "data_weights"]
 
@@ -97,8 +97,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=3, help="searches per forest (default 3)")
     p.add_argument("--variant", choices=VARIANTS, default="natural", help="the searches' actor-critic")
     p.add_argument("--protocol", choices=tuple(PROTOCOLS), default="paper", help="the searches' choice of run")
-    p.add_argument("--pgtol", type=float, default=1e-6, help="the exact optimizer's projected-gradient tolerance")
+    p.add_argument("--pgtol", type=float, default=1e-6,
+                   help="the exact optimizer's tolerance on its certificate (KKT residual)")
     p.add_argument("--max-iter", type=int, default=300, help="the exact optimizer's iterations per start")
+    fence_options(p)
     p.add_argument("--simulate", default=f"{STUDY_SIMULATION.agents}:{STUDY_SIMULATION.steps}",
                    metavar="AGENTS:STEPS|none", help="the full-MDP simulation (default %(default)s)")
     p.add_argument("--burn-in", type=int, default=STUDY_SIMULATION.burn_in, help="steps discarded per agent")
@@ -161,7 +163,8 @@ def _plan(args) -> dict:
     sim = None if args.simulate == "none" else parse_budget(args.simulate, burn_in=args.burn_in, start="uniform")
     return dict(layout=args.layout, ns=tuple(ns), study_n=tuple(study), optimize_n=None if opt is None else tuple(opt),
                 rewards=rewards, best=best, search=(runs, args.steps, top), seeds=args.seeds, variant=args.variant,
-                protocol=args.protocol, optimizer=OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol),
+                protocol=args.protocol, optimizer=OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol,
+                                                                  **fence_config(args.fence, args.max_condition)),
                 simulation=sim)
 
 

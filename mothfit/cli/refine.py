@@ -9,7 +9,8 @@ Usage::
                              [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX] [--no-cache]
                              [--resume] [--backend threads|loky|dask] [--scheduler ADDRESS|local:N]
     python -m mothfit.refine --method exact --theta theta.json --out DIR [--starts K]
-                             [--ac-runs RUNS_CSV] [--bound B|none] [--max-iter N] [...]
+                             [--ac-runs RUNS_CSV] [--bound B|none] [--max-iter N] [--max-eval N]
+                             [--fence barrier|reject|none] [--max-condition K] [...]
 
 ``--method ac`` (the default, the paper's) is described below: ``--variant natural`` (default,
 climbs) or ``published`` (the step-4 script's timing), ``--a0`` the estimate's start (default
@@ -17,11 +18,14 @@ the variant's: ``exact``, ``zero``), ``--protocol paper`` (default; the ``--top`
 estimates evaluated exactly, the best kept) or ``code`` (the largest final estimate kept, no
 evaluation in the choice, not even against the moth policy); ``--runs`` / ``--top`` default to
 the protocol's (:data:`mothfit.protocols.PROTOCOLS`: 1000 / 10, 20 / 1). ``--method exact`` climbs the
-exact Eq. (11) reward by L-BFGS-B (:func:`mothfit.refine_exact.refine_exact`) from the theta
+exact Eq. (11) reward by L-BFGS-B (:func:`mothfit.refine_exact.refine_exact`), keeping the
+reduced chain's conditioning below ``--max-condition`` (default 1e10) by a log barrier
+(``--fence barrier``, default; ``reject``: the points beyond it rejected; ``none``), from the theta
 and K - 1 more starts (perturbations of it, seeded by ``--seed``, or the best K - 1 runs of an
 earlier ``--method ac`` refinement's runs.csv), and writes the same five kinds of output:
 theta.json (``solver = "exact-gradient"``), evaluation.json, runs.csv (one row per start,
-with its traces of J and of the projected gradient norm), traces.png (J against the
+with its traces of J and of the certificate: the KKT residual, the projected gradient norm
+where the fence does not bind), traces.png (J against the
 iteration) and stationary.npz; the kept-moth rule is the same.
 
 Checks the arguments and the output folder before anything is read; reads ``theta.json``
@@ -94,12 +98,14 @@ from ..reward import RewardConfig
 from ..theta import ThetaFile, check_grid, grid_record, load_theta, save_theta
 from ._options import backend_config, backend_options, fresh_store, warnings_as_lines
 from ._options import bound as _bound
+from ._options import fence_config, fence_options
 from ._options import count as _count
 
 #: Defaults of the options of one method only (None in the parser, to tell them apart).
 _AC_DEFAULTS = {"protocol": "paper", "variant": "natural", "a0": None, "runs": None, "steps": 100_000,
                 "top": None, "actor": "code"}  # runs, top: the protocol's; a0: the variant's
-_EXACT_DEFAULTS = {"starts": "1", "ac_runs": None, "bound": str(DEFAULT_BOUND), "max_iter": str(OptimizeConfig.max_iter)}
+_EXACT_DEFAULTS = {"starts": "1", "ac_runs": None, "bound": str(DEFAULT_BOUND), "max_iter": str(OptimizeConfig.max_iter),
+                   "max_eval": None, "fence": None, "max_condition": None}
 
 __all__ = ["main", "run"]
 
@@ -149,6 +155,9 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"--method exact: box |theta_j| <= B (default {DEFAULT_BOUND:g}; 'none': no box)")
     p.add_argument("--max-iter", default=None, metavar="N",
                    help=f"--method exact: L-BFGS-B iterations per start (default {OptimizeConfig.max_iter})")
+    p.add_argument("--max-eval", default=None, metavar="N",
+                   help="--method exact: evaluations of J and its gradient per start (default no limit)")
+    fence_options(p, "--method exact: ")
     p.add_argument("--alpha", type=float, default=RewardConfig.alpha, help="reward alpha (default 1)")
     p.add_argument("--beta", type=float, default=RewardConfig.beta, help="reward beta (default 1)")
     p.add_argument("--f-zero", choices=("code", "paper"), default="code",
@@ -334,7 +343,11 @@ def _main_exact(args) -> int:
     from ..refine_exact import ac_run_starts, refine_exact
 
     k = _count("starts", args.starts)
-    cfg = OptimizeConfig(max_iter=_count("max-iter", args.max_iter), bound=_bound(args.bound))
+    max_eval = None if args.max_eval is None else _count("max-eval", args.max_eval)
+    if max_eval == 1:
+        raise InputError("--max-eval must be an int >= 2 (the start is one evaluation). Got '1' instead.")
+    cfg = OptimizeConfig(max_iter=_count("max-iter", args.max_iter), bound=_bound(args.bound), max_eval=max_eval,
+                         **fence_config(args.fence, args.max_condition))
     if args.ac_runs is not None and k < 2:
         raise InputError(f"--ac-runs gives the starts after the first: it needs --starts K >= 2. Got {k}.")
     runs_csv = read_table(args.ac_runs) if args.ac_runs is not None else None
@@ -353,6 +366,7 @@ def _main_exact(args) -> int:
     note = f"{reason}; the moth theta is kept" if kept_moth else None
     write_table(res.runs_frame(), out / "runs.csv")
     starts = [{"start": r.start, "origin": o, "J0": r.value0, "J": r.value, "pg_norm": r.pg_norm,
+               "condition": r.condition, "multiplier": r.multiplier,
                "n_iter": r.n_iter, "n_eval": r.n_eval, "converged": r.converged, "seconds": r.seconds,
                "message": r.message} for r, o in zip(res.optimum.starts, res.origins)]
     provenance = {
@@ -364,6 +378,7 @@ def _main_exact(args) -> int:
         "ac_runs": None if args.ac_runs is None else str(Path(args.ac_runs).resolve()),
         "seed": args.seed, "bound": cfg.bound, "optimizer": cfg.to_dict(),
         "best_start": best.start, "best_origin": origin, "pg_norm": best.pg_norm,
+        "condition": best.condition, "multiplier": best.multiplier, "mu": best.mu,
         "converged": best.converged, "n_iter": best.n_iter,
         "reward": reward_cfg.to_dict(), "fog": FOG_EVAL,
         "reward_exact": {"moth": ev0.exact, "refined": ev1.exact},
