@@ -1,6 +1,7 @@
 """Benchmark: full-MDP simulation, the exact gradient and the exact optimizer (experimental forest).
 
-Usage: ``python analysis/bench_evaluate.py [--data DIR] [--theta theta.json] [--no-optimize] [--max-iter N]``.
+Usage: ``python analysis/bench_evaluate.py [--data DIR] [--theta theta.json] [--no-optimize] [--max-eval N]
+[--fences barrier,reject]``.
 Times, in one run on this machine:
 
 * the Monte Carlo of the full MDP (``mothfit.simulate``): agent-steps per second of the
@@ -9,8 +10,9 @@ Times, in one run on this machine:
   policy (goal: narrower than 1 % of the mean);
 * one exact gradient of the Eq. (11) average reward (``mothfit.gradient``) against one exact
   evaluation (``evaluate_policy``, no damped iteration) (goal: under 2x);
-* the exact optimization (L-BFGS-B from the moth theta, ``mothfit.optimize``) (goal: under
-  10 minutes).
+* the exact optimization (L-BFGS-B from the moth theta, ``mothfit.optimize``) with the log
+  barrier on the conditioning (ours) against the rejection of the points beyond it (the rival),
+  each with the same budget of evaluations (goal: under 10 minutes).
 
 Writes the section ``evaluate`` of docs/benchmarks.md. The moth theta is Table 1's on the
 standardization the feature library fits on the data, unless --theta is given.
@@ -77,7 +79,9 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default=str(real_data_dir()))
     ap.add_argument("--theta", default=None)
     ap.add_argument("--no-optimize", action="store_true", help="skip the exact optimization")
-    ap.add_argument("--max-iter", type=int, default=30, help="L-BFGS-B iterations of the optimization (default 30)")
+    ap.add_argument("--max-eval", type=int, default=40,
+                    help="evaluations (J and gradient) of each optimization (default 40)")
+    ap.add_argument("--fences", default="barrier,reject", help="the fences compared (default barrier,reject)")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
     world = experimental_world(args.data)
@@ -125,18 +129,24 @@ def main(argv=None) -> int:
     print(f"LU: torus {t_torus:.1f} s, minimum degree {t_mmd:.1f} s, max |d pi| {d_pi:.1e}", flush=True)
 
     # ---- exact optimization
-    opt_row = "| exact optimization from the moth theta (L-BFGS-B) | not run (--no-optimize) | | |"
+    opt_rows = ["| exact optimization from the moth theta (L-BFGS-B) | not run (--no-optimize) | | |"]
     if not args.no_optimize:
-        t0 = time.perf_counter()
-        cfg_opt = OptimizeConfig(max_iter=args.max_iter)
-        opt = optimize_exact(pfe, [theta], R, w, cfg_opt, log=print, progress=print)
-        t_opt = time.perf_counter() - t0
-        b = opt.best
-        opt_row = (f"| exact optimization from the moth theta (L-BFGS-B, bound {cfg_opt.bound:g}, at most "
-                   f"{cfg_opt.max_iter} iterations) | {t_opt:.0f} s | {b.n_iter} iterations, {b.n_eval} gradients "
-                   f"({b.n_rejected} rejected for conditioning); J {b.value0:.4f} -> {b.value:.4f}, projected gradient "
-                   f"{b.pg_norm:.1e} ({b.message}) | goal: a stationary point in < 600 s; "
-                   f"{'reached' if b.converged else 'not reached (no convergence)'} |")
+        opt_rows = []
+        for fence in [f.strip() for f in args.fences.split(",") if f.strip()]:
+            t0 = time.perf_counter()
+            cfg_opt = OptimizeConfig(max_eval=args.max_eval, fence=fence)
+            print(f"exact optimization, fence {fence}, at most {cfg_opt.max_eval} evaluations", flush=True)
+            opt = optimize_exact(pfe, [theta], R, w, cfg_opt, log=print, progress=print)
+            t_opt = time.perf_counter() - t0
+            b = opt.best
+            opt_rows.append(
+                f"| exact optimization from the moth theta (L-BFGS-B, bound {cfg_opt.bound:g}, fence {fence} at "
+                f"condition {cfg_opt.max_condition:.0e}, at most {cfg_opt.max_eval} evaluations) | {t_opt:.0f} s | "
+                f"{b.n_iter} iterations, {b.n_eval} gradients ({b.n_rejected} rejected for conditioning); J "
+                f"{b.value0:.4f} -> {b.value:.4f} (end condition {b.condition:.1e}), certificate {b.pg_norm:.1e} "
+                f"({b.message}) | goal: a stationary point in < 600 s; "
+                f"{'reached' if b.converged else 'not reached (no convergence)'} |")
+    opt_row = "\n".join(opt_rows)
 
     body = f"""## evaluate: full-MDP simulation, exact gradient, exact optimizer (`analysis/bench_evaluate.py`)
 
