@@ -652,8 +652,10 @@ def _best_statements(df: pd.DataFrame, var: str) -> list[str]:
             f"/ least {e.max() / e.min():.2f}); the better end point is the moth start's for "
             + (f"{var} = {ranges(from_moth)}" if len(from_moth) else f"no {var}")
             + (f", the refined start's for {var} = {ranges(from_ac)}" if len(from_ac) else "")
-            + f". The largest projected gradient at an end point is {pg:.1e}"
-            + (" (every start converged)." if bool(opt["best_exact_converged"].all()) and pg <= 1e-6 else ".")
+            + f". The largest certificate (KKT residual) at an end point is {pg:.1e}"
+            + (" (every start converged)" if bool(opt["best_exact_converged"].all()) and pg <= 1e-6 else "")
+            + (f", the largest end condition {opt[['condition_from_moth', 'condition_from_AC']].to_numpy().max():.1e}."
+               if "condition_from_moth" in opt else ".")
             + " " + best_statement(opt, var, "R_best_exact", "R_best exact") + ".")
     if len(ac):
         m = ac["R_best_AC_mean"]
@@ -844,7 +846,11 @@ def render_fig9(data: dict) -> str:
 
 # ------------------------------------------------------------------------------ study
 def load_study(figdir: Path = FIG_DIR) -> dict:
-    return _json(figdir / "study_policies.json")
+    """The study's summary, with the cliff profile at its exact end point (``cliff``) when made."""
+    d = _json(figdir / "study_policies.json")
+    if (figdir / "exact_cliff.json").is_file():
+        d["cliff"] = _json(figdir / "exact_cliff.json")
+    return d
 
 
 def pair_orders(pols: list[dict], by: str = "exact") -> dict:
@@ -889,6 +895,30 @@ def ranking_statement(pols: list[dict], by: str = "exact", name: str = "Eq. 11's
     return s + f": {verdict}."
 
 
+#: How close to its end value the exact optimizer's climb is said to have come.
+CLIMB_TOL: float = 0.005
+
+
+def _climb_statements(best: dict, cliff: dict | None, ex: dict) -> list[str]:
+    """How fast the exact optimizer's best start climbed (its trace of J), and the cliff of
+    the reduced chain's conditioning at its end point (``analysis/exact_cliff.py``)."""
+    out = []
+    trace = np.asarray(best.get("trace_J", []), float)
+    if trace.size > 1:
+        k = int(np.argmax(trace >= trace[-1] - CLIMB_TOL * abs(trace[-1])))
+        out.append(f"* The climb: J came within {_pct(CLIMB_TOL)} of its end value at iteration {k} of "
+                   f"{best['n_iter']}; the later iterations gained {_f(trace[-1] - trace[k])}.")
+    if cliff is not None and np.allclose(cliff["theta"], ex["theta"], rtol=0, atol=0):
+        p0, p1, pl = cliff["profile"][0], cliff["profile"][1], cliff["profile"][-1]
+        out.append(f"* The cliff at the end point (`figures/exact_cliff.json`, `analysis/exact_cliff.py`): a "
+                   f"step of {p1['t']:g} along J's gradient takes the chain's conditioning from {p0['condition']:.1e} "
+                   f"to {p1['condition']:.1e} (the fence: {cliff['max_condition']:.0e}) and J from {_f(p0['J'])} to "
+                   f"{_f(p1['J'])}; steps up to {pl['t']:g} give conditions between "
+                   f"{min(p['condition'] for p in cliff['profile'][1:]):.1e} and "
+                   f"{max(p['condition'] for p in cliff['profile'][1:]):.1e}.")
+    return out
+
+
 def render_study(d: dict) -> str:
     """The five policies measured three ways; the exact optimizer against the actor-critic."""
     pols, names, opt, st = d["policies"], d["features"], d["exact_optimizer"], d["stationary"]
@@ -897,8 +927,9 @@ def render_study(d: dict) -> str:
     rows = [[p["label"], f"`{p['theta_file']}`", _f(p["exact"]), _f(p["damped"]),
              f"{_f(p['simulated'])} +- {_f(p['ci95'])}", _f(p["simulated"] / p["exact"], 3)] for p in pols]
     starts = opt["starts"]
-    s_rows = [[str(s["start"]), s["origin"], _f(s["J0"]), _f(s["J"]), str(s["n_iter"]), str(s["n_eval"]),
-               f"{s['seconds']:.0f}", f"{s['pg_norm']:.1e}", "yes" if s["converged"] else f"no ({s['message']})"]
+    s_rows = [[str(s["start"]), s["origin"], _f(s["J0"]), _f(s["J"]), str(s["n_iter"]),
+               f"{s['n_eval']} ({s['n_rejected']})", f"{s['seconds']:.0f}", f"{s['condition']:.1e}",
+               f"{s['multiplier']:.1e}", f"{s['pg_norm']:.1e}", "yes" if s["converged"] else f"no ({s['message']})"]
               for s in starts]
     best = next(s for s in starts if s["start"] == opt["best_start"])
     ex, ac, mo = by["exact"], by["ac"], by["moth"]
@@ -916,10 +947,14 @@ def render_study(d: dict) -> str:
     half = float(np.hypot(ex["ci95"], ac["ci95"]))
     dsim = ex["simulated"] - ac["simulated"]
     sim_cmp = ("above" if dsim > half else "below" if dsim < -half else "within the intervals of")
-    conv = (f"converged (projected gradient {best['pg_norm']:.1e} <= pgtol {opt['pgtol']:g})" if best["converged"] else
-            f"did not converge: it stopped with projected gradient {best['pg_norm']:.1e} (pgtol {opt['pgtol']:g}; "
-            f"{best['message']}) after {best['n_iter']} iterations (--max-iter {opt['max_iter']}), so its J is a "
-            "lower bound on the largest J in the box, not the optimum")
+    fence = (f"the {opt['fence']} fence at condition {opt['max_condition']:.0e}" if opt.get("max_condition")
+             else "no fence")
+    budget = f"--max-iter {opt['max_iter']}" + (f", --max-eval {opt['max_eval']}" if opt.get("max_eval") else "")
+    conv = (f"converged (KKT residual {best['pg_norm']:.1e} <= pgtol {opt['pgtol']:g}, {fence})" if best["converged"] else
+            f"did not converge: it stopped with KKT residual {best['pg_norm']:.1e} (pgtol {opt['pgtol']:g}; "
+            f"{best['message']}) after {best['n_iter']} iterations and {best['n_eval']} evaluations ({budget}; "
+            f"{fence}, end condition {best['condition']:.1e}), so its J is a lower bound on the largest J inside "
+            "the fence, not the optimum")
     ref = "optimum" if best["converged"] else "exact optimizer's end point"
     secs = opt["seconds"]
     n_eval = sum(s["n_eval"] for s in starts)
@@ -952,13 +987,14 @@ def render_study(d: dict) -> str:
         f"{_f(ex['ci95'])}, {sim_cmp} the actor-critic policy's {_f(ac['simulated'])} +- {_f(ac['ci95'])}.",
         f"* The best start ({best['origin']}) {conv}. Box |theta_j| <= {opt['bound']:g}"
         + (f"; at the bound: {_join(at_bound)}." if at_bound else "; no weight at the bound."),
+        *_climb_statements(best, d.get("cliff"), ex),
         "",
-        f"Exact optimizer (L-BFGS-B, exact gradient): {len(starts)} start{'' if len(starts) == 1 else 's'}, {n_eval} evaluations of J and its "
+        f"Exact optimizer (L-BFGS-B, exact gradient, {fence}): {len(starts)} start{'' if len(starts) == 1 else 's'}, {n_eval} evaluations of J and its "
         f"gradient in {secs['optimize']:.0f} s ({secs['per_evaluation_mean']:.1f} s each on a shared machine), "
         f"table of the 8 evaluation headings {secs['table']:.0f} s, whole command {secs['total']:.0f} s.",
         "",
-        _table(["start", "from", "J start", "J end", "iterations", "evaluations", "seconds", "projected gradient",
-                "converged"], s_rows, "rlrrrrrrl"),
+        _table(["start", "from", "J start", "J end", "iterations", "evaluations (rejected)", "seconds",
+                "end condition", "multiplier", "KKT residual", "converged"], s_rows, "rlrrrrrrrrl"),
         "",
         "Weights (standardized features; share |theta_j| / ||theta||_1):",
         "",
@@ -991,7 +1027,7 @@ SECTIONS: dict[str, tuple[Callable, Callable, tuple[str, ...]]] = {
                   ("fig8_artificial_forests_code.csv", "fig8_artificial_forests_code.json",
                    "fig8_artificial_forests.csv")),
     "fig9": (load_fig9, render_fig9, ("fig9_reward_parameters.csv", "fig9_reward_parameters.json")),
-    "study": (load_study, render_study, ("study_policies.json",)),
+    "study": (load_study, render_study, ("study_policies.json", "exact_cliff.json")),
 }
 
 

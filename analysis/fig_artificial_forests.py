@@ -31,7 +31,8 @@ Usage::
         --refined out/real/refine/theta.json [--n 2:20] [--study-n 2:20] [--optimize-n 2:20|none]
         [--seeds 3] [--runs 400] [--steps 5000] [--top 10] [--variant natural|published]
         [--protocol paper|code] [--simulate 256:40000|none]
-        [--burn-in 20000] [--pgtol 1e-6] [--max-iter 300] [--layout paper|code] [--figs 8,9]
+        [--burn-in 20000] [--pgtol 1e-6] [--max-iter 300] [--fence barrier|reject|none]
+        [--max-condition K] [--layout paper|code] [--figs 8,9]
         [--seed 0] [--data DIR] [--work DIR] [--resume] [--backend loky|threads|dask]
         [--scheduler ADDRESS|local:N] [--n-jobs J]
 
@@ -74,6 +75,7 @@ from mothfit.forest_sweep import study_forests
 from mothfit.forest_units import ForestPlan
 from mothfit.forests import artificial_forest
 from mothfit.grid import FOG_SIM
+from mothfit.cli._options import fence_config, fence_options
 from mothfit.optimize import OptimizeConfig
 from mothfit.protocols import PROTOCOLS
 from mothfit.reward import RewardConfig
@@ -114,8 +116,9 @@ def main(argv=None) -> int:
     ap.add_argument("--protocol", choices=tuple(PROTOCOLS), default="paper",
                     help="the searches' choice: paper (default; the top runs evaluated exactly) or code "
                          "(the largest final estimate, no evaluation)")
-    ap.add_argument("--pgtol", type=float, default=1e-6, help="the exact optimizer's projected-gradient tolerance")
+    ap.add_argument("--pgtol", type=float, default=1e-6, help="the exact optimizer's tolerance on its certificate (KKT residual)")
     ap.add_argument("--max-iter", type=int, default=300, help="the exact optimizer's iterations per start")
+    fence_options(ap)
     ap.add_argument("--simulate", default=DEFAULT_BUDGET, help="AGENTS:STEPS of the full-MDP simulation, or none")
     ap.add_argument("--burn-in", type=int, default=STUDY_SIMULATION.burn_in)
     ap.add_argument("--seed", type=int, default=0)
@@ -138,7 +141,7 @@ def main(argv=None) -> int:
     args.study = ns if args.study_n is None else [n for n in _range(args.study_n) if n in ns]
     args.opt = args.study if args.optimize_n is None else [n for n in _range(args.optimize_n) if n in args.study]
     args.sim = None if args.simulate == "none" else parse_budget(args.simulate, burn_in=args.burn_in, start="uniform")
-    args.optimizer = OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol)
+    args.optimizer = OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol, **fence_config(args.fence, args.max_condition))
     moth, refined = load_theta(args.moth), load_theta(args.refined)
     args.refined_by = refined_by(refined)
     if tuple(moth.features) != tuple(refined.features):

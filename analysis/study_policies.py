@@ -1,6 +1,6 @@
 """The policies compared three ways: Eq. (11) exact and damped, and the full MDP simulated.
 
-Usage: ``python analysis/study_policies.py [--data DIR] [--starts 3] [--max-iter N] [--reuse]``.
+Usage: ``python analysis/study_policies.py [--data DIR] [--starts 3] [--max-iter N] [--max-eval N] [--reuse]``.
 
 1. The policies, in the experimental forest: the paper's Table 1 moth and refined weights
    on the standardization the feature library fits on the data (written to
@@ -9,7 +9,7 @@ Usage: ``python analysis/study_policies.py [--data DIR] [--starts 3] [--max-iter
    (``python -m mothfit.path --lambdas``); our actor-critic refinement
    ``out/real/refine/theta.json`` (``analysis/refine_experimental.py``); our exact optimum
    ``out/real/exact/theta.json`` from ``python -m mothfit.refine --method exact --theta
-   out/real/theta.json --starts K [--max-iter N] --out out/real/exact`` (run here unless
+   out/real/theta.json --starts K [--max-iter N] [--max-eval N] --out out/real/exact`` (run here unless
    ``--reuse`` finds it made from the same theta with K starts).
 2. ``python -m mothfit.evaluate --theta (the five) --data DIR --simulate --out out/real/study``
    (the default simulation budget; skipped with ``--reuse`` when its evaluation.json holds
@@ -117,7 +117,9 @@ def summarize(files: dict, evaluation: dict, exact_ev: dict, exact_runs: pd.Data
         c.pop("total")
         stat[key] = {**c, **_bands(pi, R)}
     starts = [{k: (r[k].item() if hasattr(r[k], "item") else r[k]) for k in
-               ("start", "origin", "J0", "J", "pg_norm", "n_iter", "n_eval", "seconds", "converged", "message")}
+               ("start", "origin", "J0", "J", "pg_norm", "n_iter", "n_eval", "seconds", "converged", "message",
+                "n_rejected", "condition", "multiplier", "mu")}
+              | {"trace_J": [float(v) for v in str(r["trace_J"]).split(";")]}
               for _, r in exact_runs.iterrows()]
     opt = exact_ev["optimizer"]
     return {
@@ -134,6 +136,7 @@ def summarize(files: dict, evaluation: dict, exact_ev: dict, exact_runs: pd.Data
                "top_exact": [t["exact"] for t in ac_ev.get("top_runs", [])]},
         "exact_optimizer": {"starts": starts, "best_start": exact_prov["best_start"], "kept": exact_ev["kept"],
                             "bound": opt["bound"], "max_iter": opt["max_iter"], "pgtol": opt["pgtol"],
+                            "fence": opt["fence"], "max_condition": opt["max_condition"], "max_eval": opt["max_eval"],
                             "seconds": exact_ev["seconds"], "moth_exact": exact_ev["moth"]["exact"],
                             "refined_exact": exact_ev["refined"]["exact"], "refined_damped": exact_ev["refined"]["damped"],
                             "theta": exact_ev["refined"]["theta"]},
@@ -147,6 +150,7 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default=str(real_data_dir()), help="the published data (default: beside the checkout)")
     ap.add_argument("--starts", type=int, default=3, help="starts of the exact optimizer (default 3)")
     ap.add_argument("--max-iter", type=int, default=None, help="L-BFGS-B iterations per start (default the command's)")
+    ap.add_argument("--max-eval", type=int, default=None, help="evaluations per start (default no limit)")
     ap.add_argument("--reuse", action="store_true",
                     help="keep out/real/exact and out/real/study when they were made from these thetas")
     ap.add_argument("--figdir", default=str(_reprodoc.FIG_DIR))
@@ -167,7 +171,8 @@ def main(argv=None) -> int:
     else:
         cmd = [py, "-m", "mothfit.refine", "--method", "exact", "--theta", str(moth), "--starts", str(args.starts),
                "--data", str(data), "--out", str(exact_out)]
-        subprocess.run(cmd + (["--max-iter", str(args.max_iter)] if args.max_iter else []), check=True, cwd=ROOT)
+        subprocess.run(cmd + (["--max-iter", str(args.max_iter)] if args.max_iter else [])
+                       + (["--max-eval", str(args.max_eval)] if args.max_eval else []), check=True, cwd=ROOT)
     theta_files = [files[k] for k in POLICIES]
     if args.reuse and _evaluation_is_current(study, theta_files):
         print(f"reusing the evaluation in {study}", file=sys.stderr)
@@ -190,7 +195,9 @@ def main(argv=None) -> int:
     rel = _reprodoc.rel
     commands = {
         "exact": (f"python -m mothfit.refine --method exact --theta {rel(moth)} --starts {exact_prov['starts']}"
-                  f" --max-iter {o['max_iter']} --out {rel(exact_out)}"),
+                  f" --max-iter {o['max_iter']}" + (f" --max-eval {o['max_eval']}" if o.get("max_eval") else "")
+                  + (f" --fence {o['fence']}" if o.get("fence", "barrier") != "barrier" else "")
+                  + f" --out {rel(exact_out)}"),
         "evaluate": (f"python -m mothfit.evaluate --theta {' '.join(rel(f) for f in theta_files)} "
                      f"--data {rel(data)} --simulate --out {rel(study)}"),
     }

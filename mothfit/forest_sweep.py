@@ -136,6 +136,7 @@ def forest_tables(plan: ForestPlan, units: pd.DataFrame, optima: pd.DataFrame | 
                     row[f"R_best_exact_from_{k}"] = s["value"]
                     row[f"pg_from_{k}"] = s["pg_norm"]
                     row[f"iterations_from_{k}"] = int(s["n_iter"])
+                    row[f"condition_from_{k}"] = s.get("condition", np.nan)
                 row["best_exact_start"] = names[b_i]
                 row["best_exact_converged"] = bool(opt[b_i]["converged"])
                 row.update({f"best_exact_{f}": float(t) for f, t in zip(feats, opt[b_i]["theta"])})
@@ -155,7 +156,8 @@ def forest_tables(plan: ForestPlan, units: pd.DataFrame, optima: pd.DataFrame | 
             for k, s in zip(names, opt):
                 starts.append({**lead, "start": k, "J_start": s["value0"], "J": s["value"], "pg_norm": s["pg_norm"],
                                "iterations": int(s["n_iter"]), "evaluations": int(s["n_eval"]),
-                               "converged": bool(s["converged"]),
+                               "converged": bool(s["converged"]), "condition": s.get("condition", np.nan),
+                               "multiplier": s.get("multiplier", np.nan), "rejected": s.get("n_rejected", np.nan),
                                "message": s["message"], **{f"theta_{f}": t for f, t in zip(feats, s["theta"])}})
     forests = _ratios(pd.DataFrame(rows), names)
     return ForestTables(forests, pd.DataFrame(searches), pd.DataFrame(starts), secs)

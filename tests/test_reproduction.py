@@ -277,11 +277,23 @@ def test_study_summary_consistent():
     assert by["moth"]["exact"] == pytest.approx(ref["moth"]["exact"], rel=1e-9)
     best = next(s for s in opt["starts"] if s["start"] == opt["best_start"])
     assert best["J"] == pytest.approx(opt["refined_exact"], rel=1e-9) and best["J"] >= best["J0"]
+    if opt.get("max_condition"):  # every end point inside the conditioning fence
+        assert all(s["condition"] <= opt["max_condition"] for s in opt["starts"])
     for p in d["policies"]:
         assert p["ci95"] > 0 and p["residual"] < 1e-12
     sim = d["simulation"]
     assert (sim["agents"], sim["steps"]) == (4096, 100_000)  # the default budget ...
     assert by["moth"]["ci95"] < 0.01 * by["moth"]["simulated"]  # ... gives the moth policy < 1 %
+
+
+def test_exact_cliff_profile_consistent():
+    """The cliff of docs/evaluate.md: made at the study's exact end point, inside the fence
+    there and beyond it one step of 1e-5 along the gradient."""
+    cliff, d = _json("exact_cliff.json"), _json("study_policies.json")
+    np.testing.assert_array_equal(cliff["theta"], d["exact_optimizer"]["theta"])
+    prof = cliff["profile"]
+    assert prof[0]["t"] == 0 and prof[0]["J"] == pytest.approx(d["exact_optimizer"]["refined_exact"], rel=1e-9)
+    assert prof[0]["condition"] <= cliff["max_condition"] < prof[1]["condition"] and prof[1]["t"] == 1e-5
 
 
 def test_pair_orders_follow_the_data():
