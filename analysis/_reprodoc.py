@@ -846,11 +846,7 @@ def render_fig9(data: dict) -> str:
 
 # ------------------------------------------------------------------------------ study
 def load_study(figdir: Path = FIG_DIR) -> dict:
-    """The study's summary, with the cliff profile at its exact end point (``cliff``) when made."""
-    d = _json(figdir / "study_policies.json")
-    if (figdir / "exact_cliff.json").is_file():
-        d["cliff"] = _json(figdir / "exact_cliff.json")
-    return d
+    return _json(figdir / "study_policies.json")
 
 
 def pair_orders(pols: list[dict], by: str = "exact") -> dict:
@@ -899,23 +895,14 @@ def ranking_statement(pols: list[dict], by: str = "exact", name: str = "Eq. 11's
 CLIMB_TOL: float = 0.005
 
 
-def _climb_statements(best: dict, cliff: dict | None, ex: dict) -> list[str]:
-    """How fast the exact optimizer's best start climbed (its trace of J), and the cliff of
-    the reduced chain's conditioning at its end point (``analysis/exact_cliff.py``)."""
+def _climb_statements(best: dict) -> list[str]:
+    """How fast the exact optimizer's best start climbed (its trace of J)."""
     out = []
     trace = np.asarray(best.get("trace_J", []), float)
     if trace.size > 1:
         k = int(np.argmax(trace >= trace[-1] - CLIMB_TOL * abs(trace[-1])))
         out.append(f"* The climb: J came within {_pct(CLIMB_TOL)} of its end value at iteration {k} of "
                    f"{best['n_iter']}; the later iterations gained {_f(trace[-1] - trace[k])}.")
-    if cliff is not None and np.allclose(cliff["theta"], ex["theta"], rtol=0, atol=0):
-        p0, p1, pl = cliff["profile"][0], cliff["profile"][1], cliff["profile"][-1]
-        out.append(f"* The cliff at the end point (`figures/exact_cliff.json`, `analysis/exact_cliff.py`): a "
-                   f"step of {p1['t']:g} along J's gradient takes the chain's conditioning from {p0['condition']:.1e} "
-                   f"to {p1['condition']:.1e} (the fence: {cliff['max_condition']:.0e}) and J from {_f(p0['J'])} to "
-                   f"{_f(p1['J'])}; steps up to {pl['t']:g} give conditions between "
-                   f"{min(p['condition'] for p in cliff['profile'][1:]):.1e} and "
-                   f"{max(p['condition'] for p in cliff['profile'][1:]):.1e}.")
     return out
 
 
@@ -987,7 +974,7 @@ def render_study(d: dict) -> str:
         f"{_f(ex['ci95'])}, {sim_cmp} the actor-critic policy's {_f(ac['simulated'])} +- {_f(ac['ci95'])}.",
         f"* The best start ({best['origin']}) {conv}. Box |theta_j| <= {opt['bound']:g}"
         + (f"; at the bound: {_join(at_bound)}." if at_bound else "; no weight at the bound."),
-        *_climb_statements(best, d.get("cliff"), ex),
+        *_climb_statements(best),
         "",
         f"Exact optimizer (L-BFGS-B, exact gradient, {fence}): {len(starts)} start{'' if len(starts) == 1 else 's'}, {n_eval} evaluations of J and its "
         f"gradient in {secs['optimize']:.0f} s ({secs['per_evaluation_mean']:.1f} s each on a shared machine), "
@@ -1027,7 +1014,7 @@ SECTIONS: dict[str, tuple[Callable, Callable, tuple[str, ...]]] = {
                   ("fig8_artificial_forests_code.csv", "fig8_artificial_forests_code.json",
                    "fig8_artificial_forests.csv")),
     "fig9": (load_fig9, render_fig9, ("fig9_reward_parameters.csv", "fig9_reward_parameters.json")),
-    "study": (load_study, render_study, ("study_policies.json", "exact_cliff.json")),
+    "study": (load_study, render_study, ("study_policies.json",)),
 }
 
 

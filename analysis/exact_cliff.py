@@ -1,16 +1,19 @@
-"""The cliff at the exact optimizer's end point: J and the conditioning along the gradient.
+"""The exact optimizer's end point: J and the conditioning along the gradient, two solves.
 
-Usage: ``python analysis/exact_cliff.py [--data DIR] [--theta out/real/exact/theta.json]
+Usage: ``python analysis/exact_cliff.py [--data DIR] [--theta docs/figures/exact_cliff_theta.json]
 [--steps 1e-5,1e-4,3e-4,1e-3,3e-3,1e-2]``.
 
-From the end point theta* of the exact optimizer on the experimental forest
-(``python -m mothfit.refine --method exact``, run by ``analysis/study_policies.py``), evaluates
+From the end point theta* of an exact optimization on the experimental forest (the study's of
+``analysis/study_policies.py`` when its solves still fixed cell 0, kept in
+``docs/figures/exact_cliff_theta.json``), evaluates
 the exact Eq. (11) reward J and the reduced chain's conditioning kappa
 (``mothfit.gradient.ExactGradient.condition``) at ``theta* + t g / |g|``, g the gradient of J
-there, for each step t (and t = 0). Where kappa jumps by orders of magnitude over a step of
-1e-3 the fence ``kappa <= MAX_CONDITION`` is a cliff: a line search cannot approach it
-smoothly, and no stationary point of J lies along the climb (``docs/evaluate.md``, "The fence
-is a cliff"). Writes ``docs/figures/exact_cliff.json`` and prints the profile; progress on stderr.
+there, for each step t (and t = 0), twice: with the stationary solve fixing cell 0 (as every
+solve did before ``mothfit.stationary`` chose the fixed cell), and fixing the cell of the
+largest pi at theta*. The first shows a cliff (J falls to about 0.01, the residual
+``||pi T - pi||_1`` rises to 1e-8) that the second does not: the cliff was the solve's, not the
+chain's (``docs/evaluate.md``). Writes ``docs/figures/exact_cliff.json`` and prints the
+profile; progress on stderr.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
 import _reprodoc
 from mothfit._io import write_json
@@ -43,7 +47,7 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=None, help="the experimental data (default the published data)")
-    ap.add_argument("--theta", default=str(ROOT / "out" / "real" / "exact" / "theta.json"))
+    ap.add_argument("--theta", default=str(ROOT / "docs" / "figures" / "exact_cliff_theta.json"))
     ap.add_argument("--steps", default="1e-5,1e-4,3e-4,1e-3,3e-3,1e-2", help="steps t along g / |g|")
     args = ap.parse_args(argv)
     steps = [0.0] + [float(t) for t in args.steps.split(",")]
@@ -59,18 +63,32 @@ def main(argv=None) -> int:
     theta = tf.theta_array
     eg = average_reward_gradient(pf, theta, R, weights)
     direction = eg.gradient / np.linalg.norm(eg.gradient)
+    import mothfit.gradient as gradient
+    import mothfit.stationary as stationary
+
+    heavy = int(np.argmax(eg.pi))
     rows = []
+    plain = gradient.stationary_solve
     for t in steps:
-        e = eg if t == 0 else average_reward_gradient(pf, theta + t * direction, R, weights)
-        rows.append({"t": t, "J": e.value, "condition": e.condition, "gradient_max": float(np.abs(e.gradient).max())})
-        say(f"t {t:.0e}: J {e.value:.6f}, condition {e.condition:.2e}")
-    out = {"theta_file": _reprodoc.rel(Path(args.theta)), "theta": list(map(float, theta)),
+        row = {"t": t}
+        for tag, pin in (("cell0", 0), ("heavy", heavy)):
+            if tag == "cell0":  # the solve as it was: cell 0 fixed, nothing checked
+                gradient.stationary_solve = lambda T, shape=None, pin=0: stationary._pinned_solve(
+                    sp.csr_matrix(T), (sp.csr_matrix(T).T - sp.identity(T.shape[0], format="csr")).tocsc(), shape, 0)
+            e = average_reward_gradient(pf, theta + t * direction, R, weights, pin=pin)
+            gradient.stationary_solve = plain
+            row.update({f"J_{tag}": e.value, f"condition_{tag}": e.condition, f"residual_{tag}": e.residual})
+            say(f"t {t:.0e}, fixing {tag}: J {e.value:.6f}, condition {e.condition:.2e}, residual {e.residual:.1e}")
+        rows.append(row)
+    out = {"theta_file": _reprodoc.rel(Path(args.theta)), "theta": list(map(float, theta)), "heavy_cell": heavy,
            "direction": "the gradient of J at theta, normalized", "max_condition": MAX_CONDITION,
            "gradient": list(map(float, eg.gradient)), "profile": rows}
     write_json(out, OUT)
-    print("| t | J | condition |\n| ---: | ---: | ---: |")
+    print("| t | J (cell 0 fixed) | condition | residual | J (heaviest cell fixed) | condition | residual |\n"
+          "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in rows:
-        print(f"| {r['t']:.0e} | {r['J']:.6f} | {r['condition']:.2e} |")
+        print(f"| {r['t']:.0e} | {r['J_cell0']:.6f} | {r['condition_cell0']:.2e} | {r['residual_cell0']:.1e} | "
+              f"{r['J_heavy']:.7f} | {r['condition_heavy']:.2e} | {r['residual_heavy']:.1e} |")
     print(f"wrote {OUT}")
     return 0
 

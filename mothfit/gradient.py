@@ -300,7 +300,7 @@ class ExactGradient:
         dJ/dtheta (standardized-feature weights, theta's own scale).
     pi : ndarray of shape (n_x, n_y)
     h : ndarray of shape (n_x, n_y)
-        The Poisson solution (``h_0 = 0``).
+        The Poisson solution (zero at the stationary solve's fixed cell, ``StationarySolve.pin``).
     residual : float
         ``||pi T - pi||_1``.
     seconds : dict
@@ -317,6 +317,10 @@ class ExactGradient:
         :data:`mothfit.optimize.MAX_CONDITION`.
     log_condition_gradient : ndarray of shape (p,)
         d log(condition) / dtheta, by a second adjoint solve (:func:`log_condition_gradient`).
+    trusted : bool
+        The stationary solve's raw residual is at rounding level
+        (``mothfit.stationary.StationarySolve.trusted``); else value, gradient and condition
+        are not to be used.
     """
 
     value: float
@@ -328,10 +332,11 @@ class ExactGradient:
     chain: sp.csr_matrix = field(repr=False, default=None)
     condition: float = float("nan")
     log_condition_gradient: np.ndarray = field(repr=False, default=None)
+    trusted: bool = True
 
 
 def average_reward_gradient(pf: PolicyFeatures, theta, reward: np.ndarray, weights,
-                            kernel: np.ndarray | None = None) -> ExactGradient:
+                            kernel: np.ndarray | None = None, pin: int = 0) -> ExactGradient:
     """J(theta) = R . pi of the reduced chain (Eq. 11) and dJ/dtheta by one adjoint solve.
 
     Parameters
@@ -342,6 +347,9 @@ def average_reward_gradient(pf: PolicyFeatures, theta, reward: np.ndarray, weigh
     weights : array_like of shape (19,)
         Previous-action distribution (``mothfit.chain.action_frequencies``).
     kernel : ndarray, optional
+    pin : int
+        The cell the stationary solve fixes first (``mothfit.stationary.stationary_solve``; an
+        optimizer passes the last point's ``argmax pi``).
 
     Returns
     -------
@@ -354,7 +362,7 @@ def average_reward_gradient(pf: PolicyFeatures, theta, reward: np.ndarray, weigh
     t0 = time.perf_counter()
     T, dT = chain_and_derivative(pf, theta, weights, kernel)
     t1 = time.perf_counter()
-    sol = stationary_solve(T, g.shape)
+    sol = stationary_solve(T, g.shape, pin)
     t2 = time.perf_counter()
     r = R.ravel()
     J = float(r @ sol.pi)
@@ -366,7 +374,7 @@ def average_reward_gradient(pf: PolicyFeatures, theta, reward: np.ndarray, weigh
     t4 = time.perf_counter()
     return ExactGradient(J, grad, sol.pi.reshape(g.shape), h.reshape(g.shape), sol.residual,
                          {"chain_and_derivative": t1 - t0, "stationary": t2 - t1, "adjoint": t3 - t2,
-                          "condition": t4 - t3}, T, condition, dlogc)
+                          "condition": t4 - t3}, T, condition, dlogc, bool(sol.trusted))
 
 
 def log_condition_gradient(sol, r, J, grad, h, hn, dT) -> tuple[float, np.ndarray]:

@@ -236,7 +236,8 @@ class _Objective:
         key = np.asarray(theta, dtype=float).tobytes()
         if key != self.key:
             pf, reward, weights, kernel = self.args
-            self.eg = average_reward_gradient(pf, theta, reward, weights, kernel)
+            pin = 0 if self.eg is None else int(np.argmax(self.eg.pi))  # pi moves little between points
+            self.eg = average_reward_gradient(pf, theta, reward, weights, kernel, pin=pin)
             self.key = key
             self.n_eval += 1
         return self.eg
@@ -250,6 +251,9 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
     obj = _Objective(pf, reward, weights, kernel)
     limit = np.inf if config.max_condition is None else float(config.max_condition)
     eg0 = obj(theta0)
+    if not eg0.trusted:
+        raise InputError(f"start {start}: the stationary solve of this theta's reduced chain failed "
+                         f"(||pi T - pi||_1 = {eg0.residual:.1e}): its J is not determined")
     if not eg0.condition <= limit:
         raise InputError(f"start {start}: the reduced chain of this theta is ill-conditioned (condition "
                          f"{eg0.condition:.1e} > max_condition {limit:.0e}): its J is not determined")
@@ -268,7 +272,7 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
 
     def fun(theta):
         eg = obj(theta)
-        if not eg.condition <= limit or not np.isfinite(eg.value):  # J not determined: step back
+        if not (eg.trusted and eg.condition <= limit and np.isfinite(eg.value)):  # J not determined: step back
             if obj.n_eval != state["rejected"]:
                 state["rejected"] = obj.n_eval
                 obj.n_rejected += 1

@@ -6,7 +6,7 @@ side by ``mothfit.evaluate``; both take any row-stochastic ``scipy.sparse`` matr
 no policy:
 
 * exact (:func:`stationary_distribution`): a sparse direct LU solve (SuperLU) of
-  ``(T' - I) pi = 0`` with pi_0 fixed, then normalized; the residual ``||pi T - pi||_1`` is
+  ``(T' - I) pi = 0`` with one pi_k fixed, then normalized; the residual ``||pi T - pi||_1`` is
   returned with it (about 1e-16 on the experimental forest). For a chain over the cells of a
   periodic grid (give its ``shape``) the unknowns are ordered by nested dissection of the
   torus (:func:`torus_dissection`) and factorized without pivoting, which is stable here:
@@ -50,6 +50,15 @@ N_DAMPED: int = 1000
 UNIFORM_MIX: float = 0.01
 #: Largest block of cells :func:`torus_dissection` leaves undivided.
 DISSECTION_LEAF: int = 16
+#: A solve is trusted when the raw solution's ``||pi T - pi||_1`` is at most this (and its
+#: negative weight at most :data:`NEGATIVE_TOL`; :func:`stationary_solve`).
+TRUST_TOL: float = 1e-12
+#: The fixed unknown's pi must be at least this share of the largest pi, or the solve is
+#: redone with the largest one's fixed (the Poisson solves need that too).
+PIN_SHARE: float = 1e-3
+#: Negative weight a trusted raw solution may carry (normalized): what rounding leaves in the
+#: cells of least mass of a chain of conditioning 1e8.
+NEGATIVE_TOL: float = 1e-8
 
 
 @dataclass(frozen=True)
@@ -63,37 +72,48 @@ class StationarySolve:
     residual : float
         ``||pi T - pi||_1``.
     lu : object with ``solve(b, trans="N"|"T")``, or None
-        LU of ``B = (T' - I)`` without its first row and column (a SuperLU, or one of B with
+        LU of ``B = (T' - I)`` without the row and column ``pin`` (a SuperLU, or one of B with
         its unknowns reordered, answering for B), None for n = 1; reused by :meth:`poisson`
-        for the adjoint system.
+        and :meth:`left_poisson` for the adjoint systems.
+    pin : int
+        The unknown fixed by the solve.
+    trusted : bool
+        The raw solution's residual is at rounding level (:data:`TRUST_TOL`, :data:`NEGATIVE_TOL`).
     """
 
     pi: np.ndarray
     residual: float
     lu: object
+    pin: int = 0
+    trusted: bool = True
+
+    def _others(self, n: int) -> np.ndarray:
+        return np.delete(np.arange(n), self.pin)
 
     def poisson(self, g: np.ndarray) -> np.ndarray:
-        """The solution h of ``(I - T) h = g`` with ``h_0 = 0``, for g with ``pi . g = 0``.
+        """The solution h of ``(I - T) h = g`` with ``h_pin = 0``, for g with ``pi . g = 0``.
 
-        ``(I - T)`` without its first row and column is ``-B'`` for the factorized
-        ``B = (T' - I)[1:, 1:]``, so one transposed solve with the same LU gives h.
+        ``(I - T)`` without the row and column ``pin`` is ``-B'`` for the factorized B, so one
+        transposed solve with the same LU gives h.
         """
         g = np.asarray(g, dtype=float).ravel()
         h = np.zeros(g.size)
         if self.lu is not None:
-            h[1:] = self.lu.solve(-g[1:], trans="T")
+            keep = self._others(g.size)
+            h[keep] = self.lu.solve(-g[keep], trans="T")
         return h
 
     def left_poisson(self, v: np.ndarray) -> np.ndarray:
-        """The solution w of ``w (I - T) = v`` with ``w_0 = 0``, for v summing to zero.
+        """The solution w of ``w (I - T) = v`` with ``w_pin = 0``, for v summing to zero.
 
         The adjoint of :meth:`poisson`: ``(I - T)' = -(T' - I)``, whose columns sum to zero,
-        so the first equation follows from the others; one solve with the factorized B.
+        so the equation ``pin`` follows from the others; one solve with the factorized B.
         """
         v = np.asarray(v, dtype=float).ravel()
         w = np.zeros(v.size)
         if self.lu is not None:
-            w[1:] = self.lu.solve(-v[1:], trans="N")
+            keep = self._others(v.size)
+            w[keep] = self.lu.solve(-v[keep], trans="N")
         return w
 
 
@@ -131,11 +151,22 @@ def torus_dissection(n_x: int, n_y: int, leaf: int = DISSECTION_LEAF) -> np.ndar
     return np.concatenate(parts).astype(np.int64)
 
 
-def stationary_solve(T: sp.spmatrix, shape: tuple[int, int] | None = None) -> StationarySolve:
+def stationary_solve(T: sp.spmatrix, shape: tuple[int, int] | None = None, pin: int = 0) -> StationarySolve:
     """Exact stationary distribution pi = pi T of an irreducible chain (sparse direct solve).
 
-    Solves ``(T' - I) pi = 0`` with pi_0 = 1 by removing the first equation and unknown, then
-    normalizes; the factorization is kept.
+    Solves ``(T' - I) pi = 0`` with pi_pin = 1 by removing that equation and unknown, then
+    normalizes; the factorization is kept for the Poisson solves. Which unknown is fixed
+    matters: the system without it is well conditioned when its cell carries much of pi (the
+    chain returns to it soon), and can be hopeless when it carries almost none. On the
+    experimental forest, under a policy that gathers the agents round a few trees, fixing cell
+    0 (pi_0 1.8e-17, the largest pi 0.035) gave a raw solution with most of its weight
+    negative, ``||pi T - pi||_1`` = 6e-8 and J = 0.014; fixing the cell of the largest pi gave
+    J = 0.632 with ``||pi T - pi||_1`` = 1.5e-16 (``docs/evaluate.md``). So a trusted solve
+    whose cell carries less than :data:`PIN_SHARE` of the largest pi is redone with the cell of
+    the largest pi fixed (the Poisson solves need it); an untrusted one (:data:`TRUST_TOL`) is
+    returned marked ``trusted = False``: its pi cannot say where the mass is (neither iterative
+    refinement nor the damped iteration's heaviest cell rescued the case above), and the
+    caller decides (the exact optimizer rejects the point, or passes a better ``pin``).
 
     Parameters
     ----------
@@ -145,26 +176,58 @@ def stationary_solve(T: sp.spmatrix, shape: tuple[int, int] | None = None) -> St
         When T is a chain over the cells ``c = x * n_y + y`` of a periodic grid: the unknowns
         are ordered by :func:`torus_dissection` and factorized without pivoting. Otherwise
         SuperLU's ``MMD_AT_PLUS_A`` ordering with partial pivoting.
+    pin : int
+        The unknown fixed first (default 0; a caller that solves a sequence of nearby chains
+        passes the last solve's ``argmax pi`` and mostly saves the second solve).
     """
     n = T.shape[0]
     if n == 1:
         return StationarySolve(np.ones(1), 0.0, None)
-    A = (sp.csr_matrix(T).T - sp.identity(n, format="csr")).tocsc()
-    rhs = -A[1:, 0].toarray().ravel()
+    T = sp.csr_matrix(T)
+    A = (T.T - sp.identity(n, format="csr")).tocsc()
+    sol = _pinned_solve(T, A, shape, int(pin) % n)
+    if sol.trusted and sol.pi[sol.pin] < PIN_SHARE * sol.pi.max():
+        again = _pinned_solve(T, A, shape, int(np.argmax(sol.pi)))
+        if again.trusted:
+            return again
+    return sol
+
+
+def _pinned_solve(T: sp.csr_matrix, A: sp.csc_matrix, shape, pin: int) -> StationarySolve:
+    """The solve with pi_pin = 1, marked trusted or not (:func:`_normalized`)."""
+    n = T.shape[0]
+    keep = np.delete(np.arange(n), pin)
+    B = A[keep][:, keep]
+    rhs = -A[keep, pin].toarray().ravel()
     if shape is not None and int(shape[0]) * int(shape[1]) == n and min(shape) > 1:
         order = torus_dissection(int(shape[0]), int(shape[1]))
-        order = order[order != 0] - 1  # the unknowns 1..n-1, as indices into B
-        B = A[1:, 1:][order][:, order].tocsc()
-        lu = _PermutedLU(sla.splu(B, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+        order = order[order != pin]
+        order = np.where(order > pin, order - 1, order)  # as indices into B
+        lu = _PermutedLU(sla.splu(B[order][:, order].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
                                  options=dict(SymmetricMode=True)), order)
     else:
-        lu = sla.splu(A[1:, 1:].tocsc(), permc_spec="MMD_AT_PLUS_A")
-    x = lu.solve(rhs)
-    pi = np.concatenate([[1.0], x])
-    pi = np.maximum(pi, 0.0)
+        lu = sla.splu(B.tocsc(), permc_spec="MMD_AT_PLUS_A")
+    pi, residual, trusted = _normalized(T, lu.solve(rhs), keep, pin)
+    return StationarySolve(pi, residual, lu, pin, trusted)
+
+
+def _normalized(T, x, keep, pin) -> tuple[np.ndarray, float, bool]:
+    """pi from the raw solution x (pi_pin = 1; negatives clipped, then normalized), its
+    residual ``||pi T - pi||_1``, and whether x is trusted: the residual of x itself, normalized,
+    at most :data:`TRUST_TOL`, and its negative entries weighing at most :data:`NEGATIVE_TOL`."""
+    p = np.empty(T.shape[0])
+    p[pin] = 1.0
+    p[keep] = x
+    total = p.sum()
+    if not (np.isfinite(total) and total > 0):
+        return np.full(p.size, 1.0 / p.size), float("inf"), False
+    p /= total
+    raw_residual = float(np.abs(T.T @ p - p).sum())
+    negative = float(-p[p < 0].sum())
+    pi = np.maximum(p, 0.0)
     pi /= pi.sum()
     residual = float(np.abs(T.T @ pi - pi).sum())
-    return StationarySolve(pi, residual, lu)
+    return pi, residual, bool(raw_residual <= TRUST_TOL and negative <= NEGATIVE_TOL)
 
 
 class _PermutedLU:

@@ -287,13 +287,19 @@ def test_study_summary_consistent():
 
 
 def test_exact_cliff_profile_consistent():
-    """The cliff of docs/evaluate.md: made at the study's exact end point, inside the fence
-    there and beyond it one step of 1e-5 along the gradient."""
-    cliff, d = _json("exact_cliff.json"), _json("study_policies.json")
-    np.testing.assert_array_equal(cliff["theta"], d["exact_optimizer"]["theta"])
-    prof = cliff["profile"]
-    assert prof[0]["t"] == 0 and prof[0]["J"] == pytest.approx(d["exact_optimizer"]["refined_exact"], rel=1e-9)
-    assert prof[0]["condition"] <= cliff["max_condition"] < prof[1]["condition"] and prof[1]["t"] == 1e-5
+    """docs/evaluate.md's profile: made at the kept theta; fixing cell 0 the solve fails beyond
+    t = 0, fixing the heaviest cell it stays at rounding level and J moves by about t |g|."""
+    from mothfit.theta import load_theta
+
+    cliff = _json("exact_cliff.json")
+    np.testing.assert_array_equal(cliff["theta"], load_theta(FIG / "exact_cliff_theta.json").theta)
+    prof, g = cliff["profile"], np.linalg.norm(cliff["gradient"])
+    # at t = 0 both solves agree to what the conditioning allows (about condition x 1e-16)
+    assert prof[0]["t"] == 0 and abs(prof[0]["J_cell0"] - prof[0]["J_heavy"]) < 10 * prof[0]["condition_heavy"] * 1e-16
+    for r in prof:
+        assert r["residual_heavy"] < 1e-15
+        assert abs(r["J_heavy"] - prof[0]["J_heavy"]) <= 1.05 * r["t"] * g + 1e-9
+    assert all(not (r["residual_cell0"] < 1e-12) for r in prof[1:])
 
 
 def test_pair_orders_follow_the_data():

@@ -53,3 +53,27 @@ def test_shape_of_another_size_falls_back_to_the_general_ordering():
     a = stationary_solve(T, (5, 7))  # does not describe T: ignored
     b = stationary_solve(T)
     np.testing.assert_array_equal(a.pi, b.pi)
+
+
+def test_a_cell_of_tiny_mass_is_not_the_fixed_one():
+    """A birth-death chain on 60 states drifting up (probability 0.75 each step): pi_i is
+    proportional to 3^i, so pi_0 is about 3^-59 of the largest. The solve fixes the cell of
+    the largest pi, is trusted and equals detailed balance to 1e-12 relative on the cells of
+    visible mass."""
+    import scipy.sparse as sp
+
+    from mothfit.stationary import stationary_solve
+
+    n, p = 60, 0.75
+    up, down = np.arange(n - 1), np.arange(1, n)
+    rows = np.concatenate([up, down])
+    cols = np.concatenate([up + 1, down - 1])
+    vals = np.concatenate([np.where(up == 0, 1.0, p), np.where(down == n - 1, 1.0, 1 - p)])
+    T = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    sol = stationary_solve(T)
+    assert sol.trusted and sol.pin == int(np.argmax(sol.pi)) != 0 and sol.residual < 1e-15
+    assert sol.pi[0] < 1e-20 * sol.pi.max()
+    ref = np.array([1.0] + [p ** (i - 1) / (1 - p) ** i for i in range(1, n - 1)] + [p ** (n - 2) / (1 - p) ** (n - 2)])
+    ref /= ref.sum()
+    big = ref > 1e-6 * ref.max()
+    np.testing.assert_allclose(sol.pi[big], ref[big], rtol=1e-12)
