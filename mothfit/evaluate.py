@@ -19,6 +19,7 @@ keeps working; library modules import them from their own modules.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -206,16 +207,28 @@ class PolicyAssessment:
 
 def assess(pf: PolicyFeatures, theta, reward: np.ndarray, weights, occupancy: np.ndarray | None = None,
            simulation: SimulationConfig | None = None, seed: int = 0, n_jobs: int | None = None,
-           kernel: np.ndarray | None = None, max_memory=None) -> PolicyAssessment:
+           kernel: np.ndarray | None = None, max_memory=None, pin: int = 0) -> PolicyAssessment:
     """Exact value and gradient (one pass, one LU), damped value and, optionally, simulation.
 
     ``occupancy`` (the data's, over cells) starts the damped iteration and the simulated
     agents; None means uniform (artificial forests). ``simulation`` needs ``pf`` over all 72
-    headings; its ``start`` is set from ``occupancy``.
+    headings; its ``start`` is set from ``occupancy``. ``pin`` is the cell the stationary solve
+    fixes first (``mothfit.stationary.stationary_solve``; the exact optimizer's end point gives
+    its own).
+
+    Warns
+    -----
+    RuntimeWarning
+        The stationary solve is not trusted (``mothfit.stationary``): the exact value is not
+        determined.
     """
     g = pf.grid
     theta = np.asarray(theta, dtype=float).ravel()
-    eg = average_reward_gradient(pf, theta, reward, weights, kernel)
+    eg = average_reward_gradient(pf, theta, reward, weights, kernel, pin=pin)
+    if not eg.trusted:
+        warnings.warn(f"the stationary solve of this policy's reduced chain failed (||pi T - pi||_1 = "
+                      f"{eg.residual:.1e}): its exact value {eg.value:.6g} is not determined", RuntimeWarning,
+                      stacklevel=2)
     t0 = time.perf_counter()
     pd_ = damped_iteration(eg.chain, damped_start(occupancy, g.n_cells))
     seconds = {"chain": eg.seconds["chain_and_derivative"], "stationary": eg.seconds["stationary"],

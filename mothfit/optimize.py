@@ -15,7 +15,7 @@ longer determined by the arithmetic. On the experimental forest J climbs towards
 policies, so the fence is where the optimum lies (``docs/evaluate.md``). Two ways to keep it:
 
 * ``fence="barrier"`` (default): a log barrier, L-BFGS-B on
-  ``J + mu log(log kappa_max - log kappa)`` for mu = 1e-2, 1e-3, ..., 1e-6, each stage from
+  ``J + mu log(log kappa_max - log kappa)`` for mu = 1e-4, 1e-5, 1e-6, each stage from
   the last one's end (``d log kappa / dtheta`` by a second adjoint solve,
   :func:`mothfit.gradient.log_condition_gradient`). Every iterate lies inside the fence; the
   end point is certified by the KKT residual (:func:`kkt_residual`) with the multiplier
@@ -57,8 +57,10 @@ MAX_CONDITION: float = 1e10
 REJECTED_VALUE: float = -1.0
 #: How the conditioning fence is kept: a log barrier, or rejection of the points beyond it.
 FENCES: tuple = ("barrier", "reject")
-#: First weight mu of the log barrier (J's scale: rewards span about 1).
-BARRIER_MU0: float = 1e-2
+#: First weight mu of the log barrier: its pull (mu / s) d log kappa against J's gradient
+#: (about 1e-2 near the experimental forest's optima). With 1e-2 a climb there stayed inside,
+#: in the first stage; with 1e-4 it reaches the fence and follows it (docs/benchmarks.md).
+BARRIER_MU0: float = 1e-4
 #: Last weight mu of the log barrier: the complementarity gap of the end point, about the
 #: resolution of J at :data:`MAX_CONDITION` (1e10 x 1e-16).
 BARRIER_MU_MIN: float = 1e-6
@@ -77,7 +79,8 @@ class OptimizeConfig:
         L-BFGS-B's own); a budget that compares methods fairly. L-BFGS-B checks it after each
         iteration, so a line search under way may add a few.
     pgtol : float
-        Stop when the projected gradient's largest entry falls below this.
+        Stop when the certificate (:func:`kkt_residual`: the projected gradient of the
+        Lagrangian) falls below this.
     bound : float or None
         Box ``|theta_j| <= bound`` (default :data:`DEFAULT_BOUND`). None leaves theta free;
         then J's supremum is approached by ever more deterministic policies (theta -> inf,
@@ -158,6 +161,9 @@ class StartResult:
         lambda, the fence's multiplier at the end point (0 without the barrier).
     mu : float
         The last barrier weight: lambda x (log kappa_max - log kappa), the complementarity gap.
+    pin : int
+        The cell of the end point's largest pi: the cell a later stationary solve of its chain
+        should fix (``mothfit.stationary.stationary_solve``).
     """
 
     start: int
@@ -176,6 +182,7 @@ class StartResult:
     condition: float = float("nan")
     multiplier: float = 0.0
     mu: float = 0.0
+    pin: int = 0
 
     @property
     def pg_norm(self) -> float:
@@ -322,7 +329,8 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
         trace_pg.append(pg)
     return StartResult(int(start), theta0, theta, float(eg0.value), float(eg.value), np.array(trace_v),
                        np.array(trace_pg), int(n_iter[0]), int(obj.n_eval), seconds, bool(finished and pg <= config.pgtol), message,
-                       int(obj.n_rejected), float(eg.condition), float(multiplier(eg)), float(state["mu"]))
+                       int(obj.n_rejected), float(eg.condition), float(multiplier(eg)), float(state["mu"]),
+                       int(np.argmax(eg.pi)))
 
 
 def barrier_schedule(config: OptimizeConfig) -> list[float]:

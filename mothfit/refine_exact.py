@@ -141,7 +141,7 @@ class ExactRefinement:
         point's conditioning, the fence's multiplier and the last barrier weight:
         ``mothfit.optimize``),
         theta0_<name> (the start), theta_<name> (the end point),
-        best, trace_J and trace_pg (J and the projected gradient norm at the start and after
+        best, trace_J and trace_pg (J and the certificate at the start and after
         every iteration, ``;``-joined)."""
         s = self.optimum.starts
         rows = pd.DataFrame({"start": [r.start for r in s], "origin": list(self.origins),
@@ -237,7 +237,7 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
     t_opt = time.perf_counter() - t0
     optimum = ExactOptimum(tuple(results), config)
     best = optimum.best
-    a1 = assess(pf, best.theta, R, weights, occupancy)
+    a1 = assess(pf, best.theta, R, weights, occupancy, pin=best.pin)
     kept = "refined" if a1.evaluation.exact >= a0.evaluation.exact else "moth"
     if kept == "moth":
         warnings.warn(f"no exact optimum reaches the moth policy's exact reward (best start {best.start}: "

@@ -420,10 +420,10 @@ def _main_exact(args) -> int:
     print(f"moth policy:    exact {ev0.exact:.4f}  damped {ev0.damped:.4f}")
     print(f"{'best start:' if kept_moth else 'exact optimum:':15s} exact {ev1.exact:.4f}  damped "
           f"{ev1.damped:.4f}  (start {best.start}, {origin}, {100 * (ev1.exact / ev0.exact - 1):+.1f}% exact, "
-          f"projected gradient {best.pg_norm:.1e}, {'converged' if best.converged else 'not converged'})")
+          f"certificate (KKT residual) {best.pg_norm:.1e}, {'converged' if best.converged else 'not converged'})")
     for r, o in zip(res.optimum.starts, res.origins):
         print(f"  start {r.start} ({o}): J {r.value0:.4f} -> {r.value:.4f} in {r.n_iter} iterations, "
-              f"{r.n_eval} evaluations, {r.seconds:.0f} s, projected gradient {r.pg_norm:.1e}")
+              f"{r.n_eval} evaluations, {r.seconds:.0f} s, certificate {r.pg_norm:.1e}")
     for n, a, b in zip(tf.features, theta0, best.theta):
         print(f"  {n:10s} {a:10.4f} {b:12.4f}")
     if kept_moth:
