@@ -87,8 +87,14 @@ class StationarySolve:
     pin: int = 0
     trusted: bool = True
 
-    def _others(self, n: int) -> np.ndarray:
-        return np.delete(np.arange(n), self.pin)
+    def _solve_others(self, b: np.ndarray, trans: str) -> np.ndarray:
+        """x with ``x_pin = 0`` and ``B x = b`` ("N") or ``B' x = b`` ("T") on the other entries."""
+        b = np.asarray(b, dtype=float).ravel()
+        x = np.zeros(b.size)
+        if self.lu is not None:
+            keep = np.delete(np.arange(b.size), self.pin)
+            x[keep] = self.lu.solve(b[keep], trans=trans)
+        return x
 
     def poisson(self, g: np.ndarray) -> np.ndarray:
         """The solution h of ``(I - T) h = g`` with ``h_pin = 0``, for g with ``pi . g = 0``.
@@ -96,12 +102,7 @@ class StationarySolve:
         ``(I - T)`` without the row and column ``pin`` is ``-B'`` for the factorized B, so one
         transposed solve with the same LU gives h.
         """
-        g = np.asarray(g, dtype=float).ravel()
-        h = np.zeros(g.size)
-        if self.lu is not None:
-            keep = self._others(g.size)
-            h[keep] = self.lu.solve(-g[keep], trans="T")
-        return h
+        return self._solve_others(-np.asarray(g, dtype=float), "T")
 
     def left_poisson(self, v: np.ndarray) -> np.ndarray:
         """The solution w of ``w (I - T) = v`` with ``w_pin = 0``, for v summing to zero.
@@ -109,12 +110,7 @@ class StationarySolve:
         The adjoint of :meth:`poisson`: ``(I - T)' = -(T' - I)``, whose columns sum to zero,
         so the equation ``pin`` follows from the others; one solve with the factorized B.
         """
-        v = np.asarray(v, dtype=float).ravel()
-        w = np.zeros(v.size)
-        if self.lu is not None:
-            keep = self._others(v.size)
-            w[keep] = self.lu.solve(-v[keep], trans="N")
-        return w
+        return self._solve_others(-np.asarray(v, dtype=float), "N")
 
 
 def torus_dissection(n_x: int, n_y: int, leaf: int = DISSECTION_LEAF) -> np.ndarray:
