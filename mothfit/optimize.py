@@ -23,7 +23,7 @@ policies, so the fence is where the optimum lies (``docs/evaluate.md``). Two way
   the last mu (1e-6, the resolution of J at kappa_max).
 * ``fence="reject"``: points beyond the fence get the value :data:`REJECTED_VALUE` and a zero
   gradient, so that L-BFGS-B's line search steps back. It does not see the fence coming: on
-  the experimental forest it spent a third of its evaluations on rejected points.
+  the experimental forest it spent 16 of 40 evaluations on rejected points (docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -235,9 +235,13 @@ def kkt_residual(theta: np.ndarray, grad: np.ndarray, multiplier: float, log_con
 class _Objective:
     """J, its gradient and the conditioning at the last point asked for, counted."""
 
-    def __init__(self, pf, reward, weights, kernel):
-        self.args = (pf, reward, weights, kernel)
+    def __init__(self, pf, reward, weights, kernel, limit: float):
+        self.args, self.limit = (pf, reward, weights, kernel), limit
         self.key, self.eg, self.n_eval, self.n_rejected = None, None, 0, 0
+
+    def determined(self, eg) -> bool:
+        """J is determined at eg's point: a trusted solve, inside the fence, finite."""
+        return bool(eg.trusted and eg.condition <= self.limit and np.isfinite(eg.value))
 
     def __call__(self, theta: np.ndarray):
         key = np.asarray(theta, dtype=float).tobytes()
@@ -247,6 +251,7 @@ class _Objective:
             self.eg = average_reward_gradient(pf, theta, reward, weights, kernel, pin=pin)
             self.key = key
             self.n_eval += 1
+            self.n_rejected += self.n_eval > 1 and not self.determined(self.eg)  # the start is refused instead
         return self.eg
 
 
@@ -255,8 +260,8 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
     theta0 = np.asarray(theta0, dtype=float).copy()
     if config.bound is not None:
         theta0 = np.clip(theta0, -config.bound, config.bound)
-    obj = _Objective(pf, reward, weights, kernel)
     limit = np.inf if config.max_condition is None else float(config.max_condition)
+    obj = _Objective(pf, reward, weights, kernel, limit)
     eg0 = obj(theta0)
     if not eg0.trusted:
         raise InputError(f"start {start}: the stationary solve of this theta's reduced chain failed "
@@ -266,7 +271,7 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
                          f"{eg0.condition:.1e} > max_condition {limit:.0e}): its J is not determined")
     barrier = config.max_condition is not None and config.fence == "barrier"
     log_limit = float(np.log(limit)) if barrier else np.inf
-    state = {"mu": 0.0, "rejected": 0}
+    state = {"mu": 0.0}
 
     def margin(eg):  # s = log kappa_max - log kappa, > 0 inside the fence (kappa 0: R constant)
         return log_limit - np.log(max(eg.condition, 1.0))
@@ -279,10 +284,7 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
 
     def fun(theta):
         eg = obj(theta)
-        if not (eg.trusted and eg.condition <= limit and np.isfinite(eg.value)):  # J not determined: step back
-            if obj.n_eval != state["rejected"]:
-                state["rejected"] = obj.n_eval
-                obj.n_rejected += 1
+        if not obj.determined(eg):  # step back
             return -(REJECTED_VALUE + state["mu"] * np.log(1e-300)), np.zeros(theta.size)
         if not barrier:
             return -eg.value, -eg.gradient

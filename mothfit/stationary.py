@@ -193,16 +193,15 @@ def _pinned_solve(T: sp.csr_matrix, A: sp.csc_matrix, shape, pin: int) -> Statio
     """The solve with pi_pin = 1, marked trusted or not (:func:`_normalized`)."""
     n = T.shape[0]
     keep = np.delete(np.arange(n), pin)
-    B = A[keep][:, keep]
     rhs = -A[keep, pin].toarray().ravel()
     if shape is not None and int(shape[0]) * int(shape[1]) == n and min(shape) > 1:
-        order = torus_dissection(int(shape[0]), int(shape[1]))
-        order = order[order != pin]
-        order = np.where(order > pin, order - 1, order)  # as indices into B
-        lu = _PermutedLU(sla.splu(B[order][:, order].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+        cells = torus_dissection(int(shape[0]), int(shape[1]))
+        cells = cells[cells != pin]  # B's unknowns in elimination order, one indexing of A
+        order = np.where(cells > pin, cells - 1, cells)  # the same, as indices into B
+        lu = _PermutedLU(sla.splu(A[cells][:, cells].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
                                  options=dict(SymmetricMode=True)), order)
     else:
-        lu = sla.splu(B.tocsc(), permc_spec="MMD_AT_PLUS_A")
+        lu = sla.splu(A[keep][:, keep].tocsc(), permc_spec="MMD_AT_PLUS_A")
     pi, residual, trusted = _normalized(T, lu.solve(rhs), keep, pin)
     return StationarySolve(pi, residual, lu, pin, trusted)
 
@@ -220,6 +219,8 @@ def _normalized(T, x, keep, pin) -> tuple[np.ndarray, float, bool]:
     p /= total
     raw_residual = float(np.abs(T.T @ p - p).sum())
     negative = float(-p[p < 0].sum())
+    if negative == 0.0:  # nothing to clip
+        return p, raw_residual, raw_residual <= TRUST_TOL
     pi = np.maximum(p, 0.0)
     pi /= pi.sum()
     residual = float(np.abs(T.T @ pi - pi).sum())
