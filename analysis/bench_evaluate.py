@@ -1,7 +1,7 @@
 """Benchmark: full-MDP simulation, the exact gradient and the exact optimizer (experimental forest).
 
 Usage: ``python analysis/bench_evaluate.py [--data DIR] [--theta theta.json] [--no-optimize] [--max-eval N]
-[--fences barrier,reject]``.
+[--runs barrier:1e-2,barrier:1e-4,reject]``.
 Times, in one run on this machine:
 
 * the Monte Carlo of the full MDP (``mothfit.simulate``): agent-steps per second of the
@@ -11,8 +11,10 @@ Times, in one run on this machine:
 * one exact gradient of the Eq. (11) average reward (``mothfit.gradient``) against one exact
   evaluation (``evaluate_policy``, no damped iteration) (goal: under 2x);
 * the exact optimization (L-BFGS-B from the moth theta, ``mothfit.optimize``) with the log
-  barrier on the conditioning (ours) against the rejection of the points beyond it (the rival),
-  each with the same budget of evaluations (goal: under 10 minutes).
+  barrier on the conditioning (ours, two first weights mu_0) against the rejection of the
+  points beyond it (the rival), each with the same budget of evaluations (goal: a stationary
+  point in under 10 minutes), and the seconds each took to pass the exact J of our
+  actor-critic-refined theta (``docs/figures/study_policies.json``), the paper's refiner.
 
 Writes the section ``evaluate`` of docs/benchmarks.md. The moth theta is Table 1's on the
 standardization the feature library fits on the data, unless --theta is given.
@@ -39,7 +41,7 @@ from mothfit.features import DEFAULT_FEATURES, Standardization  # noqa: E402
 from mothfit.data import real_data_dir  # noqa: E402
 from mothfit.gradient import average_reward_gradient  # noqa: E402
 from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel  # noqa: E402
-from mothfit.optimize import OptimizeConfig, optimize_exact  # noqa: E402
+from mothfit.optimize import OptimizeConfig, describe_rejections, optimize_exact  # noqa: E402
 from mothfit.policy_features import PolicyFeatures, _history_terms  # noqa: E402
 from mothfit.simulate import SimulationConfig, _state_scores, simulate  # noqa: E402
 from mothfit.stationary import stationary_solve  # noqa: E402
@@ -81,7 +83,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-optimize", action="store_true", help="skip the exact optimization")
     ap.add_argument("--max-eval", type=int, default=40,
                     help="evaluations (J and gradient) of each optimization (default 40)")
-    ap.add_argument("--fences", default="barrier,reject", help="the fences compared (default barrier,reject)")
+    ap.add_argument("--runs", default="barrier:1e-2,barrier:1e-4,reject",
+                    help="the fences compared, a barrier with its first weight mu_0 (default %(default)s)")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
     world = experimental_world(args.data)
@@ -132,19 +135,26 @@ def main(argv=None) -> int:
     opt_rows = ["| exact optimization from the moth theta (L-BFGS-B) | not run (--no-optimize) | | |"]
     if not args.no_optimize:
         opt_rows = []
-        for fence in [f.strip() for f in args.fences.split(",") if f.strip()]:
+        j_ac = _ac_reference()
+        for run in [r.strip() for r in args.runs.split(",") if r.strip()]:
+            fence, _, mu0 = run.partition(":")
             t0 = time.perf_counter()
-            cfg_opt = OptimizeConfig(max_eval=args.max_eval, fence=fence)
-            print(f"exact optimization, fence {fence}, at most {cfg_opt.max_eval} evaluations", flush=True)
+            cfg_opt = OptimizeConfig(max_eval=args.max_eval, fence=fence,
+                                     **({"barrier_mu0": float(mu0)} if mu0 else {}))
+            tag = f"barrier, mu_0 {cfg_opt.barrier_mu0:.0e}" if fence == "barrier" else fence
+            print(f"exact optimization, fence {tag}, at most {cfg_opt.max_eval} evaluations", flush=True)
             opt = optimize_exact(pfe, [theta], R, w, cfg_opt, log=print, progress=print)
             t_opt = time.perf_counter() - t0
             b = opt.best
+            passed = np.flatnonzero(b.trace_value > j_ac) if j_ac is not None else np.array([])
+            to_ac = (f"; J of the AC-refined theta ({j_ac:.4f}) passed after {b.trace_seconds[passed[0]]:.0f} s"
+                     if passed.size else "" if j_ac is None else f"; J of the AC-refined theta ({j_ac:.4f}) not passed")
             opt_rows.append(
-                f"| exact optimization from the moth theta (L-BFGS-B, bound {cfg_opt.bound:g}, fence {fence} at "
+                f"| exact optimization from the moth theta (L-BFGS-B, bound {cfg_opt.bound:g}, fence {tag} at "
                 f"condition {cfg_opt.max_condition:.0e}, at most {cfg_opt.max_eval} evaluations) | {t_opt:.0f} s | "
-                f"{b.n_iter} iterations, {b.n_eval} gradients ({b.n_rejected} rejected for conditioning); J "
+                f"{b.n_iter} iterations, {b.n_eval} gradients ({describe_rejections(b.n_rejected, b.n_untrusted)}); J "
                 f"{b.value0:.4f} -> {b.value:.4f} (end condition {b.condition:.1e}), certificate {b.pg_norm:.1e} "
-                f"({b.message}) | goal: a stationary point in < 600 s; "
+                f"({b.message}){to_ac} | goal: a stationary point in < 600 s; "
                 f"{'reached' if b.converged else 'not reached (no convergence)'} |")
     opt_row = "\n".join(opt_rows)
 
@@ -166,6 +176,17 @@ cells), moth policy ({'--theta' if args.theta else 'Table 1 weights on our stand
     update_section("evaluate", body)
     print(body)
     return 0
+
+
+def _ac_reference() -> float | None:
+    """The exact J of our actor-critic-refined theta, from the study's figure data (or None)."""
+    import json
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "figures" / "study_policies.json"
+    if not path.exists():
+        return None
+    rows = {p["key"]: p for p in json.loads(path.read_text())["policies"]}
+    return float(rows["ac"]["exact"]) if "ac" in rows else None
 
 
 def _timed(f) -> float:

@@ -74,7 +74,7 @@ def main(argv=None) -> int:
         for tag, pin in (("cell0", 0), ("heavy", heavy)):
             if tag == "cell0":  # the solve as it was: cell 0 fixed, nothing checked
                 gradient.stationary_solve = lambda T, shape=None, pin=0: stationary._pinned_solve(
-                    sp.csr_matrix(T), (sp.csr_matrix(T).T - sp.identity(T.shape[0], format="csr")).tocsc(), shape, 0)
+                    sp.csr_matrix(T), (sp.csr_matrix(T).T - sp.identity(T.shape[0], format="csr")).tocsc(), shape, 0)[0]
             e = average_reward_gradient(pf, theta + t * direction, R, weights, pin=pin)
             gradient.stationary_solve = plain
             row.update({f"J_{tag}": e.value, f"condition_{tag}": e.condition, f"residual_{tag}": e.residual})

@@ -41,7 +41,7 @@ from .policy_features import PolicyFeatures
 
 __all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "FENCES", "BARRIER_MU0", "BARRIER_MU_MIN",
            "OptimizeConfig", "StartResult", "ExactOptimum", "projected_gradient_norm", "kkt_residual",
-           "barrier_schedule", "perturbed_starts", "optimize_exact"]
+           "barrier_schedule", "perturbed_starts", "describe_rejections", "optimize_exact"]
 
 
 #: Default box |theta_j| <= 100 of the exact optimizer (the paper's refined weights reach 66.5).
@@ -143,9 +143,10 @@ class StartResult:
         Start and end point.
     value0, value : float
         J at both.
-    trace_value, trace_pg : ndarray
-        J and the certificate (:func:`kkt_residual`: the projected gradient norm unless the
-        barrier holds J back) at the start and after every iteration.
+    trace_value, trace_pg, trace_seconds : ndarray
+        J, the certificate (:func:`kkt_residual`: the projected gradient norm unless the
+        barrier holds J back) and the seconds since the start's first evaluation, at the
+        start and after every iteration.
     n_iter, n_eval : int
         Iterations and evaluations of (J, gradient).
     seconds : float
@@ -154,7 +155,10 @@ class StartResult:
     message : str
         scipy's message.
     n_rejected : int
-        Evaluations rejected for their chain's conditioning (``OptimizeConfig.max_condition``).
+        Evaluations rejected: their chain's conditioning beyond the fence
+        (``OptimizeConfig.max_condition``), or an untrusted stationary solve.
+    n_untrusted : int
+        Those of them rejected for an untrusted solve (``mothfit.stationary.stationary_solve``).
     condition : float
         The conditioning of the end point's chain.
     multiplier : float
@@ -183,6 +187,8 @@ class StartResult:
     multiplier: float = 0.0
     mu: float = 0.0
     pin: int = 0
+    trace_seconds: np.ndarray = field(default=None, repr=False)
+    n_untrusted: int = 0
 
     @property
     def pg_norm(self) -> float:
@@ -237,7 +243,7 @@ class _Objective:
 
     def __init__(self, pf, reward, weights, kernel, limit: float):
         self.args, self.limit = (pf, reward, weights, kernel), limit
-        self.key, self.eg, self.n_eval, self.n_rejected = None, None, 0, 0
+        self.key, self.eg, self.n_eval, self.n_rejected, self.n_untrusted = None, None, 0, 0, 0
 
     def determined(self, eg) -> bool:
         """J is determined at eg's point: a trusted solve, inside the fence, finite."""
@@ -251,7 +257,9 @@ class _Objective:
             self.eg = average_reward_gradient(pf, theta, reward, weights, kernel, pin=pin)
             self.key = key
             self.n_eval += 1
-            self.n_rejected += self.n_eval > 1 and not self.determined(self.eg)  # the start is refused instead
+            counted = self.n_eval > 1  # the start is refused instead
+            self.n_rejected += counted and not self.determined(self.eg)
+            self.n_untrusted += counted and not self.eg.trusted
         return self.eg
 
 
@@ -292,7 +300,7 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
         mu = state["mu"]
         return -(eg.value + mu * np.log(s)), -(eg.gradient - (mu / s) * eg.log_condition_gradient)
 
-    trace_v, trace_pg = [eg0.value], [certificate(theta0, eg0)]
+    trace_v, trace_pg, trace_t = [eg0.value], [certificate(theta0, eg0)], [0.0]
     t0 = time.perf_counter()
     n_iter, stage = [0], [0]
 
@@ -301,11 +309,12 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
         n_iter[0] += 1
         trace_v.append(eg.value)
         trace_pg.append(certificate(xk, eg))
+        trace_t.append(time.perf_counter() - t0)
         if progress is not None:
             tag = f"stage {stage[0] + 1}, mu {state['mu']:.0e}, " if barrier else ""
             progress(f"{tag}iteration {n_iter[0]}: J {eg.value:.6f}, {'KKT residual' if barrier else 'projected gradient'} "
                      f"{trace_pg[-1]:.2e}, condition {eg.condition:.1e}, {obj.n_eval} evaluations "
-                     f"({obj.n_rejected} rejected), {time.perf_counter() - t0:.0f} s")
+                     f"({describe_rejections(obj.n_rejected, obj.n_untrusted)}), {trace_t[-1]:.0f} s")
 
     bounds = None if config.bound is None else [(-config.bound, config.bound)] * theta0.size
     mus = barrier_schedule(config) if barrier else [0.0]
@@ -329,10 +338,18 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
     if trace_pg[-1] != pg or trace_v[-1] != eg.value:
         trace_v.append(eg.value)
         trace_pg.append(pg)
+        trace_t.append(seconds)
     return StartResult(int(start), theta0, theta, float(eg0.value), float(eg.value), np.array(trace_v),
                        np.array(trace_pg), int(n_iter[0]), int(obj.n_eval), seconds, bool(finished and pg <= config.pgtol), message,
                        int(obj.n_rejected), float(eg.condition), float(multiplier(eg)), float(state["mu"]),
-                       int(np.argmax(eg.pi)))
+                       int(np.argmax(eg.pi)), np.array(trace_t), int(obj.n_untrusted))
+
+
+def describe_rejections(n_rejected: int, n_untrusted: int) -> str:
+    """'k rejected' and, when some were, why: beyond the fence or an untrusted solve."""
+    if not n_rejected:
+        return "0 rejected"
+    return f"{n_rejected} rejected: {n_rejected - n_untrusted} fence, {n_untrusted} solve"
 
 
 def barrier_schedule(config: OptimizeConfig) -> list[float]:
@@ -382,5 +399,6 @@ def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, wei
         if log is not None:
             log(f"start {i + 1}/{len(starts)}: J {r.value0:.6f} -> {r.value:.6f}, certificate "
                 f"{r.pg_norm:.2e} (condition {r.condition:.1e}, multiplier {r.multiplier:.2e}), {r.n_iter} "
-                f"iterations, {r.n_eval} evaluations ({r.n_rejected} rejected), {r.seconds:.1f} s ({r.message})")
+                f"iterations, {r.n_eval} evaluations ({describe_rejections(r.n_rejected, r.n_untrusted)}), {r.seconds:.1f} s "
+                f"({r.message})")
     return ExactOptimum(tuple(out), config)

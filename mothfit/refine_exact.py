@@ -34,7 +34,7 @@ import pandas as pd
 from ._io import InputError
 from .chain import eval_headings
 from .evaluate import FOG_EVAL, PolicyAssessment, assess
-from .optimize import ExactOptimum, OptimizeConfig, StartResult, optimize_exact, perturbed_starts
+from .optimize import ExactOptimum, OptimizeConfig, StartResult, describe_rejections, optimize_exact, perturbed_starts
 from .policy_features import PolicyFeatures
 from .refine import data_inputs
 from .reward import RewardConfig, reward_map
@@ -136,20 +136,21 @@ class ExactRefinement:
 
     def runs_frame(self) -> pd.DataFrame:
         """One row per start (runs.csv): start, origin, n_iter, n_eval, seconds, converged,
-        message, J0, J, pg_norm (the certificate: KKT residual), n_rejected, condition,
-        multiplier and mu (evaluations rejected for their chain's conditioning, the end
-        point's conditioning, the fence's multiplier and the last barrier weight:
-        ``mothfit.optimize``),
+        message, J0, J, pg_norm (the certificate: KKT residual), n_rejected, n_untrusted,
+        condition, multiplier and mu (evaluations rejected, those of them for an untrusted
+        stationary solve rather than the fence, the end point's conditioning, the fence's
+        multiplier and the last barrier weight: ``mothfit.optimize``),
         theta0_<name> (the start), theta_<name> (the end point),
-        best, trace_J and trace_pg (J and the certificate at the start and after
-        every iteration, ``;``-joined)."""
+        best, trace_J, trace_pg and trace_seconds (J, the certificate and the seconds
+        since the start, at the start and after every iteration, ``;``-joined)."""
         s = self.optimum.starts
         rows = pd.DataFrame({"start": [r.start for r in s], "origin": list(self.origins),
                              "n_iter": [r.n_iter for r in s], "n_eval": [r.n_eval for r in s],
                              "seconds": [r.seconds for r in s], "converged": [r.converged for r in s],
                              "message": [r.message for r in s], "J0": [r.value0 for r in s],
                              "J": [r.value for r in s], "pg_norm": [r.pg_norm for r in s],
-                             "n_rejected": [r.n_rejected for r in s], "condition": [r.condition for r in s],
+                             "n_rejected": [r.n_rejected for r in s],
+                             "n_untrusted": [r.n_untrusted for r in s], "condition": [r.condition for r in s],
                              "multiplier": [r.multiplier for r in s], "mu": [r.mu for r in s]})
         for j, n in enumerate(self.features):
             rows[f"theta0_{n}"] = [float(r.theta0[j]) for r in s]
@@ -158,6 +159,7 @@ class ExactRefinement:
         rows["best"] = rows["start"] == self.best.start
         rows["trace_J"] = [join_trace(r.trace_value) for r in s]
         rows["trace_pg"] = [join_trace(r.trace_pg) for r in s]
+        rows["trace_seconds"] = [join_trace(r.trace_seconds) for r in s]
         return rows
 
 
@@ -231,7 +233,7 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
         r = replace(one.starts[0], start=i)
         results.append(r)
         say(f"start {i + 1}/{len(labelled)} ({label}): J {r.value0:.6f} -> {r.value:.6f}, KKT "
-            f"residual {r.pg_norm:.2e}, {r.n_iter} iterations, {r.n_eval} evaluations ({r.n_rejected} rejected, "
+            f"residual {r.pg_norm:.2e}, {r.n_iter} iterations, {r.n_eval} evaluations ({describe_rejections(r.n_rejected, r.n_untrusted)}, "
             f"end condition {r.condition:.1e}, multiplier {r.multiplier:.2e}), {r.seconds:.1f} s "
             f"({r.message})")
     t_opt = time.perf_counter() - t0

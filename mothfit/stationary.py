@@ -59,6 +59,8 @@ PIN_SHARE: float = 1e-3
 #: Negative weight a trusted raw solution may carry (normalized): what rounding leaves in the
 #: cells of least mass of a chain of conditioning 1e8.
 NEGATIVE_TOL: float = 1e-8
+#: Solves :func:`stationary_solve` tries, each fixing the cell the last one points at.
+MAX_SOLVES: int = 3
 
 
 @dataclass(frozen=True)
@@ -157,12 +159,15 @@ def stationary_solve(T: sp.spmatrix, shape: tuple[int, int] | None = None, pin: 
     experimental forest, under a policy that gathers the agents round a few trees, fixing cell
     0 (pi_0 1.8e-17, the largest pi 0.035) gave a raw solution with most of its weight
     negative, ``||pi T - pi||_1`` = 6e-8 and J = 0.014; fixing the cell of the largest pi gave
-    J = 0.632 with ``||pi T - pi||_1`` = 1.5e-16 (``docs/evaluate.md``). So a trusted solve
-    whose cell carries less than :data:`PIN_SHARE` of the largest pi is redone with the cell of
-    the largest pi fixed (the Poisson solves need it); an untrusted one (:data:`TRUST_TOL`) is
-    returned marked ``trusted = False``: its pi cannot say where the mass is (neither iterative
-    refinement nor the damped iteration's heaviest cell rescued the case above), and the
-    caller decides (the exact optimizer rejects the point, or passes a better ``pin``).
+    J = 0.632 with ``||pi T - pi||_1`` = 1.5e-16 (``docs/evaluate.md``). So a solve is redone,
+    up to :data:`MAX_SOLVES` in all, fixing the cell of the raw solution's largest magnitude,
+    when it is untrusted (:data:`TRUST_TOL`) or its cell carries less than :data:`PIN_SHARE` of
+    the largest pi (the Poisson solves need that too). Even a failed solve points at the
+    heavy cells: ``x = pi / pi_pin`` is huge there, whatever the rounding did to its signs
+    (in the case above it named the heaviest cell, where neither iterative refinement nor the
+    damped iteration's heaviest cell, at 6e-10 of the largest pi, helped). The trusted solve
+    whose cell carries most is returned; when none is trusted, the first, marked
+    ``trusted = False``, and the caller decides (the exact optimizer rejects the point).
 
     Parameters
     ----------
@@ -174,23 +179,26 @@ def stationary_solve(T: sp.spmatrix, shape: tuple[int, int] | None = None, pin: 
         SuperLU's ``MMD_AT_PLUS_A`` ordering with partial pivoting.
     pin : int
         The unknown fixed first (default 0; a caller that solves a sequence of nearby chains
-        passes the last solve's ``argmax pi`` and mostly saves the second solve).
+        passes the last solve's ``argmax pi`` and mostly saves the later solves).
     """
     n = T.shape[0]
     if n == 1:
         return StationarySolve(np.ones(1), 0.0, None)
     T = sp.csr_matrix(T)
     A = (T.T - sp.identity(n, format="csr")).tocsc()
-    sol = _pinned_solve(T, A, shape, int(pin) % n)
-    if sol.trusted and sol.pi[sol.pin] < PIN_SHARE * sol.pi.max():
-        again = _pinned_solve(T, A, shape, int(np.argmax(sol.pi)))
-        if again.trusted:
-            return again
-    return sol
+    solves, cell = [], int(pin) % n
+    while cell not in [s.pin for s in solves] and len(solves) < MAX_SOLVES:
+        sol, cell = _pinned_solve(T, A, shape, cell)
+        if sol.trusted and sol.pi[sol.pin] >= PIN_SHARE * sol.pi.max():
+            return sol
+        solves.append(sol)
+    trusted = [s for s in solves if s.trusted]
+    return max(trusted, key=lambda s: s.pi[s.pin] / s.pi.max()) if trusted else solves[0]
 
 
-def _pinned_solve(T: sp.csr_matrix, A: sp.csc_matrix, shape, pin: int) -> StationarySolve:
-    """The solve with pi_pin = 1, marked trusted or not (:func:`_normalized`)."""
+def _pinned_solve(T: sp.csr_matrix, A: sp.csc_matrix, shape, pin: int) -> tuple[StationarySolve, int]:
+    """The solve with pi_pin = 1, marked trusted or not (:func:`_normalized`), and the cell of
+    the raw solution's largest magnitude (where the next solve should fix pi)."""
     n = T.shape[0]
     keep = np.delete(np.arange(n), pin)
     rhs = -A[keep, pin].toarray().ravel()
@@ -202,8 +210,12 @@ def _pinned_solve(T: sp.csr_matrix, A: sp.csc_matrix, shape, pin: int) -> Statio
                                  options=dict(SymmetricMode=True)), order)
     else:
         lu = sla.splu(A[keep][:, keep].tocsc(), permc_spec="MMD_AT_PLUS_A")
-    pi, residual, trusted = _normalized(T, lu.solve(rhs), keep, pin)
-    return StationarySolve(pi, residual, lu, pin, trusted)
+    x = lu.solve(rhs)
+    with np.errstate(invalid="ignore"):
+        big = int(np.nanargmax(np.abs(x))) if np.isfinite(x).any() else -1
+    heavy = pin if big < 0 or not abs(x[big]) > 1.0 else int(keep[big])
+    pi, residual, trusted = _normalized(T, x, keep, pin)
+    return StationarySolve(pi, residual, lu, pin, trusted), heavy
 
 
 def _normalized(T, x, keep, pin) -> tuple[np.ndarray, float, bool]:

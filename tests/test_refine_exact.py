@@ -106,7 +106,8 @@ def test_exact_writes_the_outputs(theta_file, exact_out):
 
     runs = pd.read_csv(out / "runs.csv")
     assert len(runs) == 2 and runs["best"].sum() == 1 and list(runs["origin"]) == ["moth", "perturbed 1"]
-    assert {"n_iter", "n_eval", "seconds", "converged", "J0", "J", "pg_norm", "trace_J", "trace_pg"} <= set(runs)
+    assert {"n_iter", "n_eval", "seconds", "converged", "J0", "J", "pg_norm", "n_rejected", "n_untrusted",
+            "trace_J", "trace_pg", "trace_seconds"} <= set(runs)
     best = runs[runs["best"]].iloc[0]
     assert best["J"] == runs["J"].max() and best["start"] == prov["best_start"]
     assert best["pg_norm"] < 1e-6 and best["J"] > best["J0"]
@@ -115,8 +116,10 @@ def test_exact_writes_the_outputs(theta_file, exact_out):
     moth_row = runs[runs["origin"] == "moth"].iloc[0]
     np.testing.assert_array_equal([moth_row[f"theta0_{n}"] for n in tf.features], MOTH)
     for _, r in runs.iterrows():
-        tj, tp = _trace(r["trace_J"]), _trace(r["trace_pg"])
-        assert tj.size == tp.size >= 2 and tj[0] == r["J0"] and tj[-1] == r["J"] and tp[-1] == r["pg_norm"]
+        tj, tp, ts = _trace(r["trace_J"]), _trace(r["trace_pg"]), _trace(r["trace_seconds"])
+        assert tj.size == tp.size == ts.size >= 2 and tj[0] == r["J0"] and tj[-1] == r["J"] and tp[-1] == r["pg_norm"]
+        assert ts[0] == 0.0 and (np.diff(ts) >= 0).all() and ts[-1] <= r["seconds"]
+        assert 0 <= r["n_untrusted"] <= r["n_rejected"]
         assert tj.size <= r["n_iter"] + 2 and tj[-1] >= tj[0]
 
     ev = json.loads((out / "evaluation.json").read_text())

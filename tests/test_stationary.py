@@ -77,3 +77,45 @@ def test_a_cell_of_tiny_mass_is_not_the_fixed_one():
     ref /= ref.sum()
     big = ref > 1e-6 * ref.max()
     np.testing.assert_allclose(sol.pi[big], ref[big], rtol=1e-12)
+
+
+def drift_chain(n_x: int, n_y: int, eps: float, seed: int) -> sp.csr_matrix:
+    """A 4-neighbour walk on a torus drawn to its centre: a move that brings the walker closer
+    has weight 1, any other ``eps`` (times a random factor in [0.5, 1.5]); pi decays like
+    eps^distance, so the cells far from the centre, cell 0 among them, carry almost nothing."""
+    rng = np.random.default_rng(seed)
+    n = n_x * n_y
+    x, y = np.divmod(np.arange(n), n_y)
+    nb = np.stack([((x + 1) % n_x) * n_y + y, x * n_y + (y + 1) % n_y,
+                   ((x - 1) % n_x) * n_y + y, x * n_y + (y - 1) % n_y], axis=1)
+
+    def distance(c):
+        cx, cy = np.divmod(c, n_y)
+        dx, dy = (cx - n_x // 2) % n_x, (cy - n_y // 2) % n_y
+        return np.minimum(dx, n_x - dx) + np.minimum(dy, n_y - dy)
+
+    W = np.where(distance(nb) < distance(np.arange(n))[:, None], 1.0, eps) * rng.uniform(0.5, 1.5, (n, 4))
+    P = W / W.sum(axis=1, keepdims=True)
+    return sp.csr_matrix((P.ravel(), nb.ravel(), np.arange(0, 4 * n + 1, 4)), shape=(n, n))
+
+
+@pytest.mark.parametrize("grid", [True, False])
+@pytest.mark.parametrize("shape,eps", [((20, 20), 0.1), ((30, 31), 3e-3)])
+def test_a_failed_solve_points_at_the_cell_to_fix(shape, eps, grid):
+    """Fixing cell 0 (pi_0 below 1e-17 of the largest) the raw solution is rounding noise and
+    the solve is untrusted; stationary_solve then fixes the cell of that solution's largest
+    magnitude, is trusted, and equals the lazy chain's power iteration on the visible mass."""
+    from mothfit.stationary import _pinned_solve
+
+    T = drift_chain(*shape, eps, seed=0)
+    A = (T.T - sp.identity(T.shape[0], format="csr")).tocsc()
+    failed, _ = _pinned_solve(T, A, shape if grid else None, 0)
+    assert not failed.trusted
+    sol = stationary_solve(T, shape if grid else None)
+    assert sol.trusted and sol.pin == int(np.argmax(sol.pi)) and sol.residual < 1e-15
+    lazy = (0.5 * (T + sp.identity(T.shape[0]))).T.tocsr()  # the same pi, aperiodic
+    p = np.full(T.shape[0], 1.0 / T.shape[0])
+    for _ in range(3000):
+        p = lazy @ p
+    big = p > 1e-6 * p.max()
+    np.testing.assert_allclose(sol.pi[big], p[big], rtol=1e-9)
