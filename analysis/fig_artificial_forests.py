@@ -141,7 +141,7 @@ def main(argv=None) -> int:
     args.study = ns if args.study_n is None else [n for n in _range(args.study_n) if n in ns]
     args.opt = args.study if args.optimize_n is None else [n for n in _range(args.optimize_n) if n in args.study]
     args.sim = None if args.simulate == "none" else parse_budget(args.simulate, burn_in=args.burn_in, start="uniform")
-    args.optimizer = OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol, **fence_config(args.fence, args.max_condition))
+    args.optimizer = OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol, **fence_config(args.fence, args.max_condition, args.barrier_mu0))
     moth, refined = load_theta(args.moth), load_theta(args.refined)
     args.refined_by = refined_by(refined)
     if tuple(moth.features) != tuple(refined.features):

@@ -15,7 +15,7 @@ longer determined by the arithmetic. On the experimental forest J climbs towards
 policies, so the fence is where the optimum lies (``docs/evaluate.md``). Two ways to keep it:
 
 * ``fence="barrier"`` (default): a log barrier, L-BFGS-B on
-  ``J + mu log(log kappa_max - log kappa)`` for mu = 1e-4, 1e-5, 1e-6, each stage from
+  ``J + mu log(log kappa_max - log kappa)`` for mu = 1e-2, 1e-3, ..., 1e-6, each stage from
   the last one's end (``d log kappa / dtheta`` by a second adjoint solve,
   :func:`mothfit.gradient.log_condition_gradient`). Every iterate lies inside the fence; the
   end point is certified by the KKT residual (:func:`kkt_residual`) with the multiplier
@@ -58,9 +58,10 @@ REJECTED_VALUE: float = -1.0
 #: How the conditioning fence is kept: a log barrier, or rejection of the points beyond it.
 FENCES: tuple = ("barrier", "reject")
 #: First weight mu of the log barrier: its pull (mu / s) d log kappa against J's gradient
-#: (about 1e-2 near the experimental forest's optima). With 1e-2 a climb there stayed inside,
-#: in the first stage; with 1e-4 it reaches the fence and follows it (docs/benchmarks.md).
-BARRIER_MU0: float = 1e-4
+#: (about 1e-2 near the experimental forest's optima). With 1e-2 a climb there keeps away
+#: from the fence and goes higher on the same budget; with 1e-4 it reaches the fence and
+#: follows it (docs/benchmarks.md).
+BARRIER_MU0: float = 1e-2
 #: Last weight mu of the log barrier: the complementarity gap of the end point, about the
 #: resolution of J at :data:`MAX_CONDITION` (1e10 x 1e-16).
 BARRIER_MU_MIN: float = 1e-6

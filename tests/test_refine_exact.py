@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mothfit._io import run_cli
+from mothfit._io import InputError, run_cli
 from mothfit.cli.refine import main
 from mothfit.data import load_dataset
 from mothfit.synthetic import DEFAULT_DATA_DIR
@@ -262,7 +262,7 @@ def test_bad_exact_arguments_refused(theta_file, tmp_path, capsys, extra, messag
 def test_exact_options_refused_with_the_actor_critic(theta_file, tmp_path, capsys):
     path, _ = theta_file
     for opt in (["--starts", "2"], ["--bound", "none"], ["--max-iter", "3"], ["--ac-runs", "r.csv"],
-                ["--fence", "reject"], ["--max-condition", "1e8"], ["--max-eval", "9"]):
+                ["--fence", "reject"], ["--max-condition", "1e8"], ["--max-eval", "9"], ["--barrier-mu0", "1e-3"]):
         assert run_cli(main, ["--theta", str(path), *opt, "--out", str(tmp_path / "o")]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"{opt[0]} applies to --method exact only, not --method ac" in err[0], err
@@ -276,6 +276,11 @@ def test_fence_options_give_the_optimizer_config():
     assert fence_config("reject", "1e8") == {"fence": "reject", "max_condition": 1e8}
     assert fence_config("none", None) == {"max_condition": None}
     assert OptimizeConfig(**fence_config("reject", "1e8")).fence == "reject"
+    assert OptimizeConfig(**fence_config(None, None, "1e-3")).barrier_mu0 == 1e-3
+    for args, field in (((None, None, "x"), "--barrier-mu0"), ((None, None, "1e-9"), "--barrier-mu0"),
+                        (("reject", None, "1e-3"), "--barrier-mu0"), ((None, "0.5"), "--max-condition")):
+        with pytest.raises(InputError, match=field):
+            fence_config(*args)
 
 
 def test_bound_none_leaves_theta_free():

@@ -65,8 +65,9 @@ def count(name: str, text) -> int:
 
 
 def fence_options(p, prefix: str = "") -> None:
-    """``--fence barrier|reject|none`` and ``--max-condition K`` of the exact optimizer."""
-    from ..optimize import FENCES, MAX_CONDITION
+    """``--fence barrier|reject|none``, ``--max-condition K`` and ``--barrier-mu0 MU`` of the
+    exact optimizer."""
+    from ..optimize import BARRIER_MU0, BARRIER_MU_MIN, FENCES, MAX_CONDITION
 
     p.add_argument("--fence", choices=(*FENCES, "none"), default=None,
                    help=f"{prefix}how the exact optimizer keeps the chain's conditioning below "
@@ -74,24 +75,39 @@ def fence_options(p, prefix: str = "") -> None:
                         f"(points beyond it rejected) or none (every J trusted)")
     p.add_argument("--max-condition", default=None, metavar="K",
                    help=f"{prefix}the fence on the reduced chain's conditioning (default {MAX_CONDITION:.0e})")
+    p.add_argument("--barrier-mu0", default=None, metavar="MU",
+                   help=f"{prefix}the barrier's first weight, divided by 10 each stage down to "
+                        f"{BARRIER_MU_MIN:.0e} (default {BARRIER_MU0:.0e})")
 
 
-def fence_config(fence: str | None, max_condition) -> dict:
-    """``OptimizeConfig`` fields from ``--fence`` / ``--max-condition`` (one-line errors)."""
-    from ..optimize import MAX_CONDITION
+def fence_config(fence: str | None, max_condition, barrier_mu0=None) -> dict:
+    """``OptimizeConfig`` fields from ``--fence`` / ``--max-condition`` / ``--barrier-mu0``
+    (one-line errors)."""
+    from ..optimize import BARRIER_MU_MIN, MAX_CONDITION
 
     fence = "barrier" if fence is None else fence
+    if fence != "barrier" and barrier_mu0 is not None:
+        raise InputError(f"--barrier-mu0 has no effect with --fence {fence}")
     if fence == "none":
         if max_condition is not None:
             raise InputError("--max-condition has no effect with --fence none")
         return {"max_condition": None}
+    extra = {}
+    if barrier_mu0 is not None:
+        try:
+            mu0 = float(barrier_mu0)
+        except ValueError:
+            mu0 = float("nan")
+        if not (np.isfinite(mu0) and mu0 >= BARRIER_MU_MIN):
+            raise InputError(f"--barrier-mu0 must be a number >= {BARRIER_MU_MIN:g}. Got {barrier_mu0!r} instead.")
+        extra["barrier_mu0"] = mu0
     try:
         k = MAX_CONDITION if max_condition is None else float(max_condition)
     except ValueError:
         k = float("nan")
     if not (np.isfinite(k) and k > 1):
         raise InputError(f"--max-condition must be a number > 1. Got {max_condition!r} instead.")
-    return {"fence": fence, "max_condition": k}
+    return {"fence": fence, "max_condition": k, **extra}
 
 
 def bound(text: str) -> float | None:
