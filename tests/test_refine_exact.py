@@ -134,7 +134,9 @@ def test_exact_writes_the_outputs(theta_file, exact_out):
     assert st["pi_refined"].sum() == pytest.approx(1.0)
     assert "kept the exact optimum" in stdout
     assert "refine: start 2/2 (perturbed 1)" in stderr and "8 headings" in stderr
-    assert "refine: start 1/2: stage 1, mu 1e-04, iteration 1: J " in stderr  # one progress line per iteration
+    from mothfit.optimize import BARRIER_MU0
+
+    assert f"refine: start 1/2: stage 1, mu {BARRIER_MU0:.0e}, iteration 1: J " in stderr  # one progress line per iteration
 
 
 @pytest.mark.slow
