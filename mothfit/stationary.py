@@ -211,9 +211,9 @@ def _pinned_solve(T: sp.csr_matrix, A: sp.csc_matrix, shape, pin: int) -> tuple[
     else:
         lu = sla.splu(A[keep][:, keep].tocsc(), permc_spec="MMD_AT_PLUS_A")
     x = lu.solve(rhs)
-    with np.errstate(invalid="ignore"):
-        big = int(np.nanargmax(np.abs(x))) if np.isfinite(x).any() else -1
-    heavy = pin if big < 0 or not abs(x[big]) > 1.0 else int(keep[big])
+    size = np.nan_to_num(np.abs(x), nan=0.0, posinf=np.inf)
+    big = int(np.argmax(size)) if size.size else 0
+    heavy = int(keep[big]) if size.size and size[big] > 1.0 else pin  # x_pin = 1
     pi, residual, trusted = _normalized(T, x, keep, pin)
     return StationarySolve(pi, residual, lu, pin, trusted), heavy
 
