@@ -23,7 +23,7 @@ policies, so the fence is where the optimum lies (``docs/evaluate.md``). Two way
   the last mu (1e-6, the resolution of J at kappa_max).
 * ``fence="reject"``: points beyond the fence get the value :data:`REJECTED_VALUE` and a zero
   gradient, so that L-BFGS-B's line search steps back. It does not see the fence coming: on
-  the experimental forest it spent 16 of 40 evaluations on rejected points (docs/benchmarks.md).
+  the experimental forest it spent 16 of 43 evaluations on rejected points (docs/benchmarks.md).
 """
 
 from __future__ import annotations

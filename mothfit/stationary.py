@@ -54,7 +54,7 @@ DISSECTION_LEAF: int = 16
 #: negative weight at most :data:`NEGATIVE_TOL`; :func:`stationary_solve`).
 TRUST_TOL: float = 1e-12
 #: The fixed unknown's pi must be at least this share of the largest pi, or the solve is
-#: redone with the largest one's fixed (the Poisson solves need that too).
+#: redone fixing the cell the raw solution points at (the Poisson solves need that too).
 PIN_SHARE: float = 1e-3
 #: Negative weight a trusted raw solution may carry (normalized): what rounding leaves in the
 #: cells of least mass of a chain of conditioning 1e8.
@@ -211,9 +211,9 @@ def _pinned_solve(T: sp.csr_matrix, A: sp.csc_matrix, shape, pin: int) -> tuple[
     else:
         lu = sla.splu(A[keep][:, keep].tocsc(), permc_spec="MMD_AT_PLUS_A")
     x = lu.solve(rhs)
-    size = np.nan_to_num(np.abs(x), nan=0.0, posinf=np.inf)
-    big = int(np.argmax(size)) if size.size else 0
-    heavy = int(keep[big]) if size.size and size[big] > 1.0 else pin  # x_pin = 1
+    size = np.nan_to_num(np.abs(x), nan=0.0, posinf=np.inf)  # x has n - 1 >= 1 entries
+    big = int(np.argmax(size))
+    heavy = int(keep[big]) if size[big] > 1.0 else pin  # x_pin = 1
     pi, residual, trusted = _normalized(T, x, keep, pin)
     return StationarySolve(pi, residual, lu, pin, trusted), heavy
 
