@@ -158,6 +158,7 @@ def forest_tables(plan: ForestPlan, units: pd.DataFrame, optima: pd.DataFrame | 
                                "iterations": int(s["n_iter"]), "evaluations": int(s["n_eval"]),
                                "converged": bool(s["converged"]), "condition": s.get("condition", np.nan),
                                "multiplier": s.get("multiplier", np.nan), "rejected": s.get("n_rejected", np.nan),
+                               "newton_steps": s.get("n_newton", np.nan),
                                "message": s["message"], **{f"theta_{f}": t for f, t in zip(feats, s["theta"])}})
     forests = _ratios(pd.DataFrame(rows), names)
     return ForestTables(forests, pd.DataFrame(searches), pd.DataFrame(starts), secs)

@@ -258,7 +258,7 @@ def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, sta
                            OptimizeConfig(**{k: v for k, v in optimizer.items() if k != "method"})).starts[0]
         out.update(value0=r.value0, value=r.value, pg_norm=r.pg_norm, n_iter=r.n_iter, n_eval=r.n_eval,
                    converged=bool(r.converged), message=r.message, theta=[float(t) for t in r.theta],
-                   condition=r.condition, multiplier=r.multiplier, n_rejected=r.n_rejected)
+                   condition=r.condition, multiplier=r.multiplier, n_rejected=r.n_rejected, n_newton=r.n_newton)
     else:
         raise ValueError(f"unknown forest task {unit.task!r}")
     out.update(seconds_table=t_table, seconds=time.perf_counter() - t0)

@@ -24,6 +24,10 @@ policies, so the fence is where the optimum lies (``docs/evaluate.md``). Two way
 * ``fence="reject"``: points beyond the fence get the value :data:`REJECTED_VALUE` and a zero
   gradient, so that L-BFGS-B's line search steps back. It does not see the fence coming: on
   the experimental forest it spent 16 of 43 evaluations on rejected points (docs/benchmarks.md).
+
+When L-BFGS-B slows (an iteration gains less than :data:`NEWTON_SWITCH`) or its line search
+fails, projected trust-region Newton steps with Hessians by differences of the exact
+gradient take over (:func:`mothfit.newton.newton_stage`), for that stage and the later ones.
 """
 
 from __future__ import annotations
@@ -37,9 +41,11 @@ from scipy.optimize import minimize
 
 from ._io import InputError
 from .gradient import average_reward_gradient
+from .newton import newton_stage, projected_gradient_norm
 from .policy_features import PolicyFeatures
 
 __all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "FENCES", "BARRIER_MU0", "BARRIER_MU_MIN",
+           "NEWTON_SWITCH",
            "OptimizeConfig", "StartResult", "ExactOptimum", "projected_gradient_norm", "kkt_residual",
            "barrier_schedule", "perturbed_starts", "describe_rejections", "optimize_exact"]
 
@@ -62,6 +68,11 @@ FENCES: tuple = ("barrier", "reject")
 #: from the fence and goes higher on the same budget; with 1e-4 it reaches the fence and
 #: follows it (docs/benchmarks.md).
 BARRIER_MU0: float = 1e-2
+#: L-BFGS-B hands over to projected Newton steps (``mothfit.newton``) when an iteration
+#: raises the objective by less than this (relative to max(|f|, 1): scipy's ``ftol``), or
+#: its line search fails. On the experimental forest L-BFGS-B spent 45 evaluations (about
+#: 1000 s) of the study's run gaining less than 1e-7 in all (docs/benchmarks.md).
+NEWTON_SWITCH: float = 1e-5
 #: Last weight mu of the log barrier: the complementarity gap of the end point, about the
 #: resolution of J at :data:`MAX_CONDITION` (1e10 x 1e-16).
 BARRIER_MU_MIN: float = 1e-6
@@ -96,6 +107,10 @@ class OptimizeConfig:
     barrier_mu0, barrier_mu_min : float
         First and last barrier weight (:data:`BARRIER_MU0`, :data:`BARRIER_MU_MIN`), a factor
         10 between stages; ``max_iter`` counts the iterations of all stages.
+    newton_switch : float or None
+        L-BFGS-B's smallest relative gain per iteration before projected Newton steps take
+        over, for that stage and the later ones (:data:`NEWTON_SWITCH`); None: L-BFGS-B alone.
+        ``max_iter`` and ``max_eval`` count the Newton steps and the Hessians' differences.
     """
 
     max_iter: int = 300
@@ -107,6 +122,7 @@ class OptimizeConfig:
     fence: str = "barrier"
     barrier_mu0: float = BARRIER_MU0
     barrier_mu_min: float = BARRIER_MU_MIN
+    newton_switch: float | None = NEWTON_SWITCH
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:
@@ -124,13 +140,18 @@ class OptimizeConfig:
         if not (0 < self.barrier_mu_min <= self.barrier_mu0):
             raise InputError(f"The barrier weights must satisfy 0 < barrier_mu_min <= barrier_mu0. Got "
                              f"{self.barrier_mu_min!r} and {self.barrier_mu0!r} instead.")
+        if self.newton_switch is not None and not (0 < self.newton_switch < 1):
+            raise InputError(f"The 'newton_switch' parameter must be a float in (0, 1) or None. Got "
+                             f"{self.newton_switch!r} instead.")
 
     def to_dict(self) -> dict:
         """The settings, with ``method`` naming the algorithm (not a field)."""
-        return {"method": "L-BFGS-B (scipy)", "max_iter": int(self.max_iter),
+        method = "L-BFGS-B (scipy)" + ("" if self.newton_switch is None else ", then projected Newton")
+        return {"method": method, "max_iter": int(self.max_iter),
                 "max_eval": None if self.max_eval is None else int(self.max_eval), "pgtol": self.pgtol,
                 "bound": self.bound, "memory": int(self.memory), "max_condition": self.max_condition,
-                "fence": self.fence, "barrier_mu0": self.barrier_mu0, "barrier_mu_min": self.barrier_mu_min}
+                "fence": self.fence, "barrier_mu0": self.barrier_mu0, "barrier_mu_min": self.barrier_mu_min,
+                "newton_switch": self.newton_switch}
 
 
 @dataclass(frozen=True)
@@ -149,17 +170,19 @@ class StartResult:
         barrier holds J back) and the seconds since the start's first evaluation, at the
         start and after every iteration.
     n_iter, n_eval : int
-        Iterations and evaluations of (J, gradient).
+        Iterations (L-BFGS-B's and Newton steps) and evaluations of (J, gradient).
     seconds : float
     converged : bool
         The certificate reached ``pgtol`` (in the barrier's last stage).
     message : str
-        scipy's message.
+        The last stage's message (scipy's, or "Newton: ..." from ``mothfit.newton``).
     n_rejected : int
         Evaluations rejected: their chain's conditioning beyond the fence
         (``OptimizeConfig.max_condition``), or an untrusted stationary solve.
     n_untrusted : int
         Those of them rejected for an untrusted solve (``mothfit.stationary.stationary_solve``).
+    n_newton : int
+        Of the iterations, projected Newton steps.
     condition : float
         The conditioning of the end point's chain.
     multiplier : float
@@ -190,6 +213,7 @@ class StartResult:
     pin: int = 0
     trace_seconds: np.ndarray = field(default=None, repr=False)
     n_untrusted: int = 0
+    n_newton: int = 0
 
     @property
     def pg_norm(self) -> float:
@@ -206,15 +230,6 @@ class ExactOptimum:
     @property
     def best(self) -> StartResult:
         return max(self.starts, key=lambda s: s.value)
-
-
-def projected_gradient_norm(theta: np.ndarray, grad: np.ndarray, bound: float | None) -> float:
-    """Largest entry of the gradient of J projected on the box (ascent directions only)."""
-    g = np.asarray(grad, dtype=float).copy()
-    if bound is not None:
-        g[(theta >= bound) & (g > 0)] = 0.0
-        g[(theta <= -bound) & (g < 0)] = 0.0
-    return float(np.max(np.abs(g))) if g.size else 0.0
 
 
 def perturbed_starts(theta0, k: int, seed: int = 0, scale: float = 0.5) -> list[np.ndarray]:
@@ -240,11 +255,14 @@ def kkt_residual(theta: np.ndarray, grad: np.ndarray, multiplier: float, log_con
 
 
 class _Objective:
-    """J, its gradient and the conditioning at the last point asked for, counted."""
+    """J, its gradient and the conditioning, counted; the last :data:`_KEEP` points are kept
+    (a Newton step comes back to its point after the Hessian's differences)."""
+
+    _KEEP = 4
 
     def __init__(self, pf, reward, weights, kernel, limit: float):
         self.args, self.limit = (pf, reward, weights, kernel), limit
-        self.key, self.eg, self.n_eval, self.n_rejected, self.n_untrusted = None, None, 0, 0, 0
+        self.cache, self.eg, self.n_eval, self.n_rejected, self.n_untrusted = {}, None, 0, 0, 0
 
     def determined(self, eg) -> bool:
         """J is determined at eg's point: a trusted solve, inside the fence, finite."""
@@ -252,16 +270,18 @@ class _Objective:
 
     def __call__(self, theta: np.ndarray):
         key = np.asarray(theta, dtype=float).tobytes()
-        if key != self.key:
+        if key not in self.cache:
             pf, reward, weights, kernel = self.args
             pin = 0 if self.eg is None else int(np.argmax(self.eg.pi))  # pi moves little between points
             self.eg = average_reward_gradient(pf, theta, reward, weights, kernel, pin=pin)
-            self.key = key
+            self.cache[key] = self.eg
+            if len(self.cache) > self._KEEP:
+                del self.cache[next(iter(self.cache))]
             self.n_eval += 1
             counted = self.n_eval > 1  # the start is refused instead
             self.n_rejected += counted and not self.determined(self.eg)
             self.n_untrusted += counted and not self.eg.trusted
-        return self.eg
+        return self.cache[key]
 
 
 def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None) -> StartResult:
@@ -303,23 +323,25 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
 
     trace_v, trace_pg, trace_t = [eg0.value], [certificate(theta0, eg0)], [0.0]
     t0 = time.perf_counter()
-    n_iter, stage = [0], [0]
+    n_iter, stage, n_newton = [0], [0], [0]
 
     def callback(xk):
         eg = obj(np.asarray(xk))
         n_iter[0] += 1
+        n_newton[0] += bool(state.get("newton"))
         trace_v.append(eg.value)
         trace_pg.append(certificate(xk, eg))
         trace_t.append(time.perf_counter() - t0)
         if progress is not None:
             tag = f"stage {stage[0] + 1}, mu {state['mu']:.0e}, " if barrier else ""
-            progress(f"{tag}iteration {n_iter[0]}: J {eg.value:.6f}, {'KKT residual' if barrier else 'projected gradient'} "
+            tag += "Newton step" if state.get("newton") else "iteration"
+            progress(f"{tag} {n_iter[0]}: J {eg.value:.6f}, {'KKT residual' if barrier else 'projected gradient'} "
                      f"{trace_pg[-1]:.2e}, condition {eg.condition:.1e}, {obj.n_eval} evaluations "
                      f"({describe_rejections(obj.n_rejected, obj.n_untrusted)}), {trace_t[-1]:.0f} s")
 
     bounds = None if config.bound is None else [(-config.bound, config.bound)] * theta0.size
     mus = barrier_schedule(config) if barrier else [0.0]
-    theta, message = theta0, ""
+    theta, message, curvature = theta0, "", [None]
     for stage[0], mu in enumerate(mus):
         left = int(config.max_iter) - n_iter[0]
         evals = np.inf if config.max_eval is None else int(config.max_eval) - obj.n_eval
@@ -328,10 +350,20 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
         state["mu"] = float(mu)
         last = stage[0] == len(mus) - 1  # earlier stages only need to be near their own optimum
         gtol = float(config.pgtol) if last else max(float(config.pgtol), 1e-2 * mu)
-        res = minimize(fun, theta, jac=True, method="L-BFGS-B", bounds=bounds, callback=callback,
-                       options={"maxiter": left, "maxfun": int(min(evals, 10**9)), "gtol": gtol, "ftol": 0.0,
-                                "maxcor": int(config.memory)})
-        theta, message = np.asarray(res.x, dtype=float), str(res.message)
+        if not state.get("newton"):
+            res = minimize(fun, theta, jac=True, method="L-BFGS-B", bounds=bounds, callback=callback,
+                           options={"maxiter": left, "maxfun": int(min(evals, 10**9)), "gtol": gtol,
+                                    "ftol": config.newton_switch or 0.0, "maxcor": int(config.memory)})
+            theta, message = np.asarray(res.x, dtype=float), str(res.message)
+            # slowed down (ftol) or stuck (line search), not at the stage's tolerance nor out of budget
+            state["newton"] = (config.newton_switch is not None and res.status != 1
+                               and certificate(theta, obj(theta)) > gtol)
+        if state.get("newton"):
+            left = int(config.max_iter) - n_iter[0]
+            evals = np.inf if config.max_eval is None else int(config.max_eval) - obj.n_eval
+            nr = newton_stage(obj, theta, state["mu"], log_limit, config.bound, gtol, left, evals, curvature[0],
+                              callback=callback)
+            theta, message, curvature[0] = nr.theta, nr.message, nr.curvature
     seconds = time.perf_counter() - t0
     eg = obj(theta)
     pg = certificate(theta, eg)
@@ -343,7 +375,7 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
     return StartResult(int(start), theta0, theta, float(eg0.value), float(eg.value), np.array(trace_v),
                        np.array(trace_pg), int(n_iter[0]), int(obj.n_eval), seconds, bool(finished and pg <= config.pgtol), message,
                        int(obj.n_rejected), float(eg.condition), float(multiplier(eg)), float(state["mu"]),
-                       int(np.argmax(eg.pi)), np.array(trace_t), int(obj.n_untrusted))
+                       int(np.argmax(eg.pi)), np.array(trace_t), int(obj.n_untrusted), int(n_newton[0]))
 
 
 def describe_rejections(n_rejected: int, n_untrusted: int) -> str:

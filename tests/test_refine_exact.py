@@ -106,7 +106,7 @@ def test_exact_writes_the_outputs(theta_file, exact_out):
 
     runs = pd.read_csv(out / "runs.csv")
     assert len(runs) == 2 and runs["best"].sum() == 1 and list(runs["origin"]) == ["moth", "perturbed 1"]
-    assert {"n_iter", "n_eval", "seconds", "converged", "J0", "J", "pg_norm", "n_rejected", "n_untrusted",
+    assert {"n_iter", "n_newton", "n_eval", "seconds", "converged", "J0", "J", "pg_norm", "n_rejected", "n_untrusted",
             "trace_J", "trace_pg", "trace_seconds"} <= set(runs)
     best = runs[runs["best"]].iloc[0]
     assert best["J"] == runs["J"].max() and best["start"] == prov["best_start"]
@@ -119,7 +119,7 @@ def test_exact_writes_the_outputs(theta_file, exact_out):
         tj, tp, ts = _trace(r["trace_J"]), _trace(r["trace_pg"]), _trace(r["trace_seconds"])
         assert tj.size == tp.size == ts.size >= 2 and tj[0] == r["J0"] and tj[-1] == r["J"] and tp[-1] == r["pg_norm"]
         assert ts[0] == 0.0 and (np.diff(ts) >= 0).all() and ts[-1] <= r["seconds"]
-        assert 0 <= r["n_untrusted"] <= r["n_rejected"]
+        assert 0 <= r["n_untrusted"] <= r["n_rejected"] and 0 <= r["n_newton"] <= r["n_iter"]
         assert tj.size <= r["n_iter"] + 2 and tj[-1] >= tj[0]
 
     ev = json.loads((out / "evaluation.json").read_text())
@@ -248,6 +248,8 @@ def test_exact_keeps_the_moth_theta_when_the_optimum_is_worse(theta_file, world,
     (["--max-condition", "0.5"], "--max-condition must be a number > 1. Got '0.5' instead."),
     (["--max-condition", "huge"], "--max-condition must be a number > 1. Got 'huge' instead."),
     (["--fence", "none", "--max-condition", "1e8"], "--max-condition has no effect with --fence none"),
+    (["--newton-switch", "1"], "--newton-switch must be a number in (0, 1) or 'none'. Got '1' instead."),
+    (["--newton-switch", "soon"], "--newton-switch must be a number in (0, 1) or 'none'. Got 'soon' instead."),
     (["--ac-runs", "runs.csv"], "--ac-runs gives the starts after the first: it needs --starts K >= 2"),
     (["--starts", "2", "--ac-runs", "none.csv"], "none.csv: no such file"),
     (["--runs", "5"], "--runs applies to --method ac only, not --method exact"),
@@ -264,7 +266,8 @@ def test_bad_exact_arguments_refused(theta_file, tmp_path, capsys, extra, messag
 def test_exact_options_refused_with_the_actor_critic(theta_file, tmp_path, capsys):
     path, _ = theta_file
     for opt in (["--starts", "2"], ["--bound", "none"], ["--max-iter", "3"], ["--ac-runs", "r.csv"],
-                ["--fence", "reject"], ["--max-condition", "1e8"], ["--max-eval", "9"], ["--barrier-mu0", "1e-3"]):
+                ["--fence", "reject"], ["--max-condition", "1e8"], ["--max-eval", "9"], ["--barrier-mu0", "1e-3"],
+                ["--newton-switch", "none"]):
         assert run_cli(main, ["--theta", str(path), *opt, "--out", str(tmp_path / "o")]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"{opt[0]} applies to --method exact only, not --method ac" in err[0], err
@@ -272,13 +275,16 @@ def test_exact_options_refused_with_the_actor_critic(theta_file, tmp_path, capsy
 
 def test_fence_options_give_the_optimizer_config():
     from mothfit.cli._options import fence_config
-    from mothfit.optimize import MAX_CONDITION, OptimizeConfig
+    from mothfit.optimize import MAX_CONDITION, NEWTON_SWITCH, OptimizeConfig
 
     assert fence_config(None, None) == {"fence": "barrier", "max_condition": MAX_CONDITION}
     assert fence_config("reject", "1e8") == {"fence": "reject", "max_condition": 1e8}
     assert fence_config("none", None) == {"max_condition": None}
     assert OptimizeConfig(**fence_config("reject", "1e8")).fence == "reject"
     assert OptimizeConfig(**fence_config(None, None, "1e-3")).barrier_mu0 == 1e-3
+    assert OptimizeConfig(**fence_config(None, None, None, "none")).newton_switch is None
+    assert OptimizeConfig(**fence_config("reject", None, None, "1e-4")).newton_switch == 1e-4
+    assert OptimizeConfig(**fence_config(None, None)).newton_switch == NEWTON_SWITCH
     for args, field in (((None, None, "x"), "--barrier-mu0"), ((None, None, "1e-9"), "--barrier-mu0"),
                         (("reject", None, "1e-3"), "--barrier-mu0"), ((None, "0.5"), "--max-condition")):
         with pytest.raises(InputError, match=field):

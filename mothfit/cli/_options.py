@@ -65,9 +65,9 @@ def count(name: str, text) -> int:
 
 
 def fence_options(p, prefix: str = "") -> None:
-    """``--fence barrier|reject|none``, ``--max-condition K`` and ``--barrier-mu0 MU`` of the
-    exact optimizer."""
-    from ..optimize import BARRIER_MU0, BARRIER_MU_MIN, FENCES, MAX_CONDITION
+    """``--fence barrier|reject|none``, ``--max-condition K``, ``--barrier-mu0 MU`` and
+    ``--newton-switch F|none`` of the exact optimizer."""
+    from ..optimize import BARRIER_MU0, BARRIER_MU_MIN, FENCES, MAX_CONDITION, NEWTON_SWITCH
 
     p.add_argument("--fence", choices=(*FENCES, "none"), default=None,
                    help=f"{prefix}how the exact optimizer keeps the chain's conditioning below "
@@ -78,11 +78,31 @@ def fence_options(p, prefix: str = "") -> None:
     p.add_argument("--barrier-mu0", default=None, metavar="MU",
                    help=f"{prefix}the barrier's first weight, divided by 10 each stage down to "
                         f"{BARRIER_MU_MIN:.0e} (default {BARRIER_MU0:.0e})")
+    p.add_argument("--newton-switch", default=None, metavar="F|none",
+                   help=f"{prefix}L-BFGS-B hands over to projected Newton steps when an iteration gains "
+                        f"less than F (relative; default {NEWTON_SWITCH:.0e}); none: L-BFGS-B alone")
 
 
-def fence_config(fence: str | None, max_condition, barrier_mu0=None) -> dict:
-    """``OptimizeConfig`` fields from ``--fence`` / ``--max-condition`` / ``--barrier-mu0``
-    (one-line errors)."""
+def fence_config(fence: str | None, max_condition, barrier_mu0=None, newton_switch=None) -> dict:
+    """``OptimizeConfig`` fields from ``--fence`` / ``--max-condition`` / ``--barrier-mu0`` /
+    ``--newton-switch`` (one-line errors)."""
+    newton = {} if newton_switch is None else {"newton_switch": _newton_switch(newton_switch)}
+    return {**_fence_fields(fence, max_condition, barrier_mu0), **newton}
+
+
+def _newton_switch(text: str) -> float | None:
+    if str(text).strip().lower() == "none":
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (0 < v < 1):
+        raise InputError(f"--newton-switch must be a number in (0, 1) or 'none'. Got {text!r} instead.")
+    return v
+
+
+def _fence_fields(fence: str | None, max_condition, barrier_mu0) -> dict:
     from ..optimize import BARRIER_MU_MIN, MAX_CONDITION
 
     fence = "barrier" if fence is None else fence

@@ -7,6 +7,7 @@ Usage::
         [--best exact ac | --best exact | --best ac | --best none] [--runs R] [--steps T]
         [--top K] [--seeds J] [--variant natural|published] [--protocol paper|code]
         [--pgtol P] [--max-iter N] [--fence barrier|reject|none] [--max-condition K] [--barrier-mu0 MU]
+        [--newton-switch F|none]
         [--simulate AGENTS:STEPS|none] [--burn-in B]
         [--alpha A [A ...]] [--beta B [B ...]] [--seed S] [--data DIR] [--no-cache]
         [--resume] [--backend loky|threads|dask] [--scheduler ADDRESS|local:N] [--n-jobs J]
@@ -165,7 +166,8 @@ def _plan(args) -> dict:
     return dict(layout=args.layout, ns=tuple(ns), study_n=tuple(study), optimize_n=None if opt is None else tuple(opt),
                 rewards=rewards, best=best, search=(runs, args.steps, top), seeds=args.seeds, variant=args.variant,
                 protocol=args.protocol, optimizer=OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol,
-                                                                  **fence_config(args.fence, args.max_condition, args.barrier_mu0)),
+                                                                  **fence_config(args.fence, args.max_condition, args.barrier_mu0,
+                                                                                args.newton_switch)),
                 simulation=sim)
 
 

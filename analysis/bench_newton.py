@@ -1,0 +1,100 @@
+"""Benchmark: the exact optimizer's Newton stage against L-BFGS-B alone (experimental forest).
+
+Usage: ``python analysis/bench_newton.py [--data DIR] [--max-eval 60] [--mu0 1e-3]``.
+
+Both runs start from the exact optimizer's end point of the study (``docs/figures/
+study_policies.json``, policy ``exact``: 200 evaluations of L-BFGS-B, not certified) and run
+the barrier stages from mu_0 (default 1e-3, the stage the study ended in) down to 1e-6 with the
+same budget of evaluations of J and its gradient: with the hand-over to projected
+trust-region Newton steps (``mothfit.newton``, the default ``OptimizeConfig``) and with
+L-BFGS-B alone (``newton_switch=None``, the rival). Reports for each the J and certificate
+(KKT residual) reached, evaluations, seconds, and the seconds to bring the certificate below
+1e-4, 1e-5 and 1e-6 (from the traces), with their ratio.
+
+Writes the section ``newton`` of docs/benchmarks.md; progress lines go to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _benchdoc import machine, update_section  # noqa: E402
+
+from mothfit.data import real_data_dir  # noqa: E402
+from mothfit.design import load_design  # noqa: E402
+from mothfit.optimize import OptimizeConfig, describe_rejections, optimize_exact  # noqa: E402
+from mothfit.policy_features import PolicyFeatures  # noqa: E402
+from mothfit.world import experimental_world  # noqa: E402
+
+STUDY = Path(__file__).resolve().parents[1] / "docs" / "figures" / "study_policies.json"
+#: Certificate levels whose first crossing is timed.
+LEVELS = (1e-4, 1e-5, 1e-6)
+
+
+def _first_below(trace_pg: np.ndarray, trace_s: np.ndarray, level: float) -> float:
+    hit = np.flatnonzero(trace_pg <= level)
+    return float(trace_s[hit[0]]) if hit.size else float("nan")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=str(real_data_dir()))
+    ap.add_argument("--max-eval", type=int, default=60, help="evaluations of each run (default 60)")
+    ap.add_argument("--mu0", type=float, default=1e-3, help="first barrier weight (default 1e-3)")
+    args = ap.parse_args(argv)
+    study = json.loads(STUDY.read_text())
+    names = tuple(study["features"])
+    start = np.array(next(p for p in study["policies"] if p["key"] == "exact")["theta"], dtype=float)
+    load0 = os.getloadavg()[0]
+    world = experimental_world(args.data)
+    std = load_design(args.data, names).standardization
+    pf = PolicyFeatures.compile(world.table(headings="eval"), names, std)
+    R, w = world.reward, world.weights
+    rows, runs = [], {}
+    for label, switch in (("L-BFGS-B, then Newton (ours)", OptimizeConfig.newton_switch), ("L-BFGS-B alone", None)):
+        cfg = OptimizeConfig(max_eval=args.max_eval, barrier_mu0=args.mu0, newton_switch=switch)
+        print(f"{label}: at most {cfg.max_eval} evaluations, mu_0 {cfg.barrier_mu0:g}", flush=True)
+        t0 = time.perf_counter()
+        r = optimize_exact(pf, [start], R, w, cfg, log=print, progress=print).best
+        secs = time.perf_counter() - t0
+        runs[label] = r
+        hits = [_first_below(r.trace_pg, r.trace_seconds, lv) for lv in LEVELS]
+        rows.append(f"| {label} | {secs:.0f} s | {r.n_iter} iterations ({r.n_newton} Newton), {r.n_eval} gradients "
+                    f"({describe_rejections(r.n_rejected, r.n_untrusted)}) | J {r.value0:.5f} -> {r.value:.5f}, "
+                    f"certificate {r.trace_pg[0]:.1e} -> {r.pg_norm:.1e} (mu {r.mu:.0e}, condition {r.condition:.1e}; "
+                    f"{r.message}) | " + ", ".join("-" if np.isnan(h) else f"{h:.0f} s" for h in hits) + " |")
+    ours, rival = runs.values()
+    ratios = []
+    for lv in LEVELS:
+        a, b = (_first_below(x.trace_pg, x.trace_seconds, lv) for x in (ours, rival))
+        ratios.append(f"{lv:.0e}: " + (f"{b / a:.1f}x" if np.isfinite(a) and np.isfinite(b) else
+                                       "ours only" if np.isfinite(a) else "rival only" if np.isfinite(b) else "neither"))
+    body = f"""## newton: the exact optimizer's Newton stage against L-BFGS-B alone (`analysis/bench_newton.py`)
+
+Machine: {machine()}; numba threads {numba.get_num_threads()}; load average {load0:.1f} at the start,
+{os.getloadavg()[0]:.1f} at the end. Experimental forest ({world.grid.n_x} x {world.grid.n_y} cells). Both runs
+start from the study's exact end point (`docs/figures/study_policies.json`, `exact`) with the barrier's stages
+from mu_0 = {args.mu0:g} to 1e-6 and at most {args.max_eval} evaluations of J and its gradient.
+
+| run | seconds | work | reached | seconds to a certificate <= {', '.join(f'{lv:.0e}' for lv in LEVELS)} |
+| --- | ---: | --- | --- | --- |
+{chr(10).join(rows)}
+
+Time to each certificate level, L-BFGS-B alone over ours: {'; '.join(ratios)}.
+"""
+    update_section("newton", body)
+    print(body)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

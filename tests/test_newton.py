@@ -1,0 +1,153 @@
+"""The projected Newton stage of the exact optimizer (``mothfit.newton``).
+
+On functions whose maximizer is known, Newton's steps must reach it (a concave quadratic in a
+box: the box-constrained maximizer, in a few steps), climb from a saddle, and keep inside the
+fence; on the small periodic forest the Hessian of the barrier objective assembled from the
+differences of J and log kappa must equal differences of the barrier gradient, and the
+optimizer with the hand-over must end where L-BFGS-B alone ends, certified.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from mothfit.chain import eval_headings
+from mothfit.features import DEFAULT_FEATURES, state_space_table
+from mothfit.gradient import average_reward_gradient
+from mothfit.newton import Curvature, barrier_value, newton_stage
+from mothfit.optimize import OptimizeConfig, optimize_exact, perturbed_starts
+from mothfit.policy_features import PolicyFeatures
+from mothfit.reward import RewardConfig, reward_map
+
+from forest_cases import MOTH, STD, periodic_forest
+
+
+class _Function:
+    """An objective with the interface of the optimizer's (value, gradient, condition,
+    log_condition_gradient, trusted), counted; ``condition`` 1 (no fence) unless given."""
+
+    def __init__(self, f, grad, condition=None, limit=np.inf):
+        self.f, self.grad, self.cond, self.limit, self.n_eval, self.points = f, grad, condition, limit, 0, []
+
+    def determined(self, eg) -> bool:
+        return bool(eg.condition <= self.limit)
+
+    def __call__(self, theta):
+        theta = np.asarray(theta, dtype=float)
+        self.n_eval += 1
+        self.points.append(theta.copy())
+        c = 1.0 if self.cond is None else float(self.cond(theta))
+        return SimpleNamespace(value=float(self.f(theta)), gradient=np.asarray(self.grad(theta), dtype=float),
+                               condition=c, log_condition_gradient=np.zeros(theta.size), trusted=True)
+
+
+def _quadratic(seed=0, p=5):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((p, p))
+    Q = A @ A.T + 0.1 * np.eye(p)  # J = -1/2 (x - c) Q (x - c): concave
+    c = 3.0 * rng.standard_normal(p)
+    return Q, c, _Function(lambda x: -0.5 * (x - c) @ Q @ (x - c), lambda x: -Q @ (x - c))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_newton_reaches_the_box_constrained_maximizer_of_a_quadratic(seed):
+    Q, c, obj = _quadratic(seed)
+    bound = 2.0
+    res = newton_stage(obj, np.zeros(c.size), 0.0, np.inf, bound, 1e-10, 50, np.inf)
+    ref = minimize(lambda x: 0.5 * (x - c) @ Q @ (x - c), np.zeros(c.size), jac=lambda x: Q @ (x - c),
+                   method="L-BFGS-B", bounds=[(-bound, bound)] * c.size, options={"gtol": 1e-13, "ftol": 0})
+    assert res.converged
+    np.testing.assert_allclose(res.theta, ref.x, atol=1e-7)
+    assert np.any(np.abs(res.theta) == bound)  # the box binds (c is outside it)
+    assert res.n_steps <= 2 * c.size  # one step per change of the active set, about
+
+
+def test_newton_on_an_unconstrained_quadratic_needs_one_hessian():
+    """The model is exact: the trust radius (1 at first) doubles until the Newton step fits,
+    with the one Hessian kept throughout (p differences, then one evaluation per step)."""
+    Q, c, obj = _quadratic(3)
+    res = newton_stage(obj, np.zeros(c.size), 0.0, np.inf, None, 1e-9, 10, np.inf)
+    assert res.converged
+    np.testing.assert_allclose(res.theta, c, atol=1e-8)
+    assert res.n_steps <= int(np.ceil(np.log2(np.linalg.norm(c)))) + 1
+    assert obj.n_eval == 1 + c.size + res.n_steps
+
+
+def test_newton_climbs_from_a_saddle():
+    """J = -x^2 + y^2 - y^4 / 4 from next to the saddle at the origin: the model's flipped
+    curvature must give an ascent step, to the maxima at (0, +-sqrt(2))."""
+    obj = _Function(lambda t: -t[0] ** 2 + t[1] ** 2 - t[1] ** 4 / 4,
+                    lambda t: np.array([-2 * t[0], 2 * t[1] - t[1] ** 3]))
+    res = newton_stage(obj, np.array([0.3, 1e-3]), 0.0, np.inf, None, 1e-10, 50, np.inf)
+    assert res.converged
+    np.testing.assert_allclose(np.abs(res.theta), [0.0, np.sqrt(2.0)], atol=1e-8)
+
+
+def test_newton_keeps_inside_the_fence_and_its_budget():
+    """A fence |x|^2 <= 1 around the origin (rejected beyond) and the maximizer outside it:
+    no accepted point lies beyond, and the evaluation budget is kept."""
+    Q, c, obj = _quadratic(4)
+    fenced = _Function(obj.f, obj.grad, condition=lambda x: x @ x, limit=1.0)
+    res = newton_stage(fenced, np.zeros(c.size), 0.0, np.inf, None, 1e-10, 50, 40)
+    assert res.theta @ res.theta <= 1.0
+    assert fenced.n_eval <= 40 + 1  # the start's evaluation and 40
+    assert res.eg.value > fenced.f(np.zeros(c.size))
+
+
+@pytest.fixture(scope="module")
+def small():
+    grid, trees, _ = periodic_forest(7, 5, (0.4, 0.3, 0.03))
+    table = state_space_table(trees, grid, fog=6.6, headings=eval_headings())
+    w = np.random.default_rng(0).dirichlet(np.ones(19))
+    return PolicyFeatures.compile(table, DEFAULT_FEATURES, STD), reward_map(trees, grid, RewardConfig()), (w + w[::-1]) / 2
+
+
+def test_barrier_hessian_equals_differences_of_the_barrier_gradient(small):
+    """Hess phi = Hess J - (mu / s) Hess log kappa - (mu / s^2) g g^T, from differences of
+    J's and log kappa's gradients, against central differences of phi's gradient."""
+    pf, R, w = small
+    theta = np.array([1.5, -2.0, 0.7, -1.2, 0.4, 2.5])
+    ev = lambda t: average_reward_gradient(pf, t, R, w)  # noqa: E731
+    eg = ev(theta)
+    mu, log_limit = 1e-2, np.log(10 * eg.condition)
+    h, p = 1e-5, theta.size
+    HJ, HL, Hphi = np.zeros((p, p)), np.zeros((p, p)), np.zeros((p, p))
+    for j in range(p):
+        e = np.zeros(p)
+        e[j] = h
+        hi, lo = ev(theta + e), ev(theta - e)
+        HJ[:, j] = (hi.gradient - lo.gradient) / (2 * h)
+        HL[:, j] = (hi.log_condition_gradient - lo.log_condition_gradient) / (2 * h)
+        Hphi[:, j] = (barrier_value(hi, mu, log_limit)[1] - barrier_value(lo, mu, log_limit)[1]) / (2 * h)
+    curv = Curvature(theta, np.ones(p, dtype=bool), 0.5 * (HJ + HJ.T), 0.5 * (HL + HL.T))
+    H = curv.hessian(eg, mu, log_limit)
+    assert np.max(np.abs(H - 0.5 * (Hphi + Hphi.T))) < 1e-6 * np.max(np.abs(Hphi))
+    np.testing.assert_allclose(curv.hessian(eg, 0.0, log_limit), curv.hess_value[np.ix_(curv.free, curv.free)])
+
+
+@pytest.mark.parametrize("fence", ["barrier", "reject"])
+def test_hand_over_ends_where_lbfgsb_alone_ends(small, fence):
+    pf, R, w = small
+    for theta0 in [MOTH] + perturbed_starts(MOTH, 1, seed=0):
+        alone = optimize_exact(pf, [theta0], R, w, OptimizeConfig(bound=20.0, fence=fence, newton_switch=None)).starts[0]
+        both = optimize_exact(pf, [theta0], R, w, OptimizeConfig(bound=20.0, fence=fence, newton_switch=1e-5)).starts[0]
+        assert alone.n_newton == 0 and both.n_newton >= 1
+        assert both.converged and both.pg_norm < 1e-6 and both.message.startswith("Newton")
+        # the optimum is a ridge: OSD(0) and OSD(0.5) trade against each other over several
+        # units while J moves by less than 1e-8 (both certificates <= pgtol 1e-8 per unit)
+        assert both.value == pytest.approx(alone.value, abs=1e-7)
+        ridge = np.isin(pf.names, ["OSD(0)", "OSD(0.5)"])
+        np.testing.assert_allclose(both.theta[~ridge], alone.theta[~ridge], atol=1e-4)
+        assert np.all(np.abs(both.theta) <= 20.0)
+
+
+def test_newton_switch_is_checked():
+    from mothfit._io import InputError
+
+    with pytest.raises(InputError, match="newton_switch"):
+        OptimizeConfig(newton_switch=0.0)
+    assert OptimizeConfig(newton_switch=None).to_dict()["method"] == "L-BFGS-B (scipy)"
