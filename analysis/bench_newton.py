@@ -6,10 +6,10 @@ Both runs start from the exact optimizer's end point of the study (``docs/figure
 study_policies.json``, policy ``exact``: 200 evaluations of L-BFGS-B, not certified) and run
 the barrier stages from mu_0 (default 1e-3, the stage the study ended in) down to 1e-6 with the
 same budget of evaluations of J and its gradient: with the hand-over to projected
-trust-region Newton steps (``mothfit.newton``, the default ``OptimizeConfig``) and with
-L-BFGS-B alone (``newton_switch=None``, the rival). Reports for each the J and certificate
-(KKT residual) reached, evaluations, seconds, and the seconds to bring the certificate below
-1e-4, 1e-5 and 1e-6 (from the traces), with their ratio.
+trust-region Newton steps (``mothfit.newton``, ``newton_switch=NEWTON_SWITCH``) and with
+L-BFGS-B alone (the default ``OptimizeConfig``, the rival). Reports for each the J and
+certificate (KKT residual) reached, evaluations, seconds, and the seconds and evaluations at
+which each barrier stage reached its tolerance (from the progress lines), with their ratio.
 
 Writes the section ``newton`` of docs/benchmarks.md; progress lines go to stdout.
 """
@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -31,18 +32,25 @@ from _benchdoc import machine, update_section  # noqa: E402
 
 from mothfit.data import real_data_dir  # noqa: E402
 from mothfit.design import load_design  # noqa: E402
-from mothfit.optimize import OptimizeConfig, describe_rejections, optimize_exact  # noqa: E402
+from mothfit.optimize import NEWTON_SWITCH, OptimizeConfig, describe_rejections, optimize_exact  # noqa: E402
 from mothfit.policy_features import PolicyFeatures  # noqa: E402
 from mothfit.world import experimental_world  # noqa: E402
 
 STUDY = Path(__file__).resolve().parents[1] / "docs" / "figures" / "study_policies.json"
-#: Certificate levels whose first crossing is timed.
-LEVELS = (1e-4, 1e-5, 1e-6)
+_LINE = re.compile(r"^stage (\d+), mu (\S+), .*KKT residual (\S+), .* (\d+) evaluations .*, (\d+) s$")
 
 
-def _first_below(trace_pg: np.ndarray, trace_s: np.ndarray, level: float) -> float:
-    hit = np.flatnonzero(trace_pg <= level)
-    return float(trace_s[hit[0]]) if hit.size else float("nan")
+def _stage_ends(lines: list[str], cfg: OptimizeConfig) -> dict[int, tuple[float, int, float]]:
+    """For each barrier stage whose certificate reached its tolerance (max(pgtol, 1e-2 mu),
+    ``mothfit.optimize``): (seconds, evaluations, certificate) at its first line below it."""
+    out = {}
+    for line in lines:
+        m = _LINE.match(line)
+        if m:
+            k, mu, kkt, n, t = int(m[1]), float(m[2]), float(m[3]), int(m[4]), float(m[5])
+            if k not in out and kkt <= max(cfg.pgtol, 1e-2 * mu):
+                out[k] = (t, n, kkt)
+    return out
 
 
 def main(argv=None) -> int:
@@ -59,25 +67,25 @@ def main(argv=None) -> int:
     std = load_design(args.data, names).standardization
     pf = PolicyFeatures.compile(world.table(headings="eval"), names, std)
     R, w = world.reward, world.weights
-    rows, runs = [], {}
-    for label, switch in (("L-BFGS-B, then Newton (ours)", OptimizeConfig.newton_switch), ("L-BFGS-B alone", None)):
+    rows, ends = [], []
+    for label, switch in (("L-BFGS-B, then Newton (ours)", NEWTON_SWITCH), ("L-BFGS-B alone (default)", None)):
         cfg = OptimizeConfig(max_eval=args.max_eval, barrier_mu0=args.mu0, newton_switch=switch)
         print(f"{label}: at most {cfg.max_eval} evaluations, mu_0 {cfg.barrier_mu0:g}", flush=True)
+        lines: list[str] = []
         t0 = time.perf_counter()
-        r = optimize_exact(pf, [start], R, w, cfg, log=print, progress=print).best
+        r = optimize_exact(pf, [start], R, w, cfg, log=print,
+                           progress=lambda line: (lines.append(line), print(line, flush=True))).best
         secs = time.perf_counter() - t0
-        runs[label] = r
-        hits = [_first_below(r.trace_pg, r.trace_seconds, lv) for lv in LEVELS]
+        end = _stage_ends(lines, cfg)
+        ends.append(end)
+        stages = "; ".join(f"stage {k} (mu {args.mu0 / 10 ** (k - 1):.0e}) at {t:.0f} s, {n} evaluations" for k, (t, n, _) in
+                           sorted(end.items())) or "none"
         rows.append(f"| {label} | {secs:.0f} s | {r.n_iter} iterations ({r.n_newton} Newton), {r.n_eval} gradients "
                     f"({describe_rejections(r.n_rejected, r.n_untrusted)}) | J {r.value0:.5f} -> {r.value:.5f}, "
                     f"certificate {r.trace_pg[0]:.1e} -> {r.pg_norm:.1e} (mu {r.mu:.0e}, condition {r.condition:.1e}; "
-                    f"{r.message}) | " + ", ".join("-" if np.isnan(h) else f"{h:.0f} s" for h in hits) + " |")
-    ours, rival = runs.values()
-    ratios = []
-    for lv in LEVELS:
-        a, b = (_first_below(x.trace_pg, x.trace_seconds, lv) for x in (ours, rival))
-        ratios.append(f"{lv:.0e}: " + (f"{b / a:.1f}x" if np.isfinite(a) and np.isfinite(b) else
-                                       "ours only" if np.isfinite(a) else "rival only" if np.isfinite(b) else "neither"))
+                    f"{r.message}) | {stages} |")
+    ratios = [f"stage {k}: {ends[1][k][0] / ends[0][k][0]:.2f}x" if k in ends[0] and k in ends[1] else
+              f"stage {k}: {'ours only' if k in ends[0] else 'L-BFGS-B only'}" for k in sorted(set(ends[0]) | set(ends[1]))]
     body = f"""## newton: the exact optimizer's Newton stage against L-BFGS-B alone (`analysis/bench_newton.py`)
 
 Machine: {machine()}; numba threads {numba.get_num_threads()}; load average {load0:.1f} at the start,
@@ -85,11 +93,11 @@ Machine: {machine()}; numba threads {numba.get_num_threads()}; load average {loa
 start from the study's exact end point (`docs/figures/study_policies.json`, `exact`) with the barrier's stages
 from mu_0 = {args.mu0:g} to 1e-6 and at most {args.max_eval} evaluations of J and its gradient.
 
-| run | seconds | work | reached | seconds to a certificate <= {', '.join(f'{lv:.0e}' for lv in LEVELS)} |
+| run | seconds | work | reached | barrier stages at their tolerance (max(pgtol, 1e-2 mu)) |
 | --- | ---: | --- | --- | --- |
 {chr(10).join(rows)}
 
-Time to each certificate level, L-BFGS-B alone over ours: {'; '.join(ratios)}.
+Seconds to finish each stage, L-BFGS-B alone over ours: {'; '.join(ratios) or 'no stage finished'}.
 """
     update_section("newton", body)
     print(body)

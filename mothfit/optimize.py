@@ -68,10 +68,11 @@ FENCES: tuple = ("barrier", "reject")
 #: from the fence and goes higher on the same budget; with 1e-4 it reaches the fence and
 #: follows it (docs/benchmarks.md).
 BARRIER_MU0: float = 1e-2
-#: L-BFGS-B hands over to projected Newton steps (``mothfit.newton``) when an iteration
-#: raises the objective by less than this (relative to max(|f|, 1): scipy's ``ftol``), or
-#: its line search fails. On the experimental forest L-BFGS-B spent 45 evaluations (about
-#: 1000 s) of the study's run gaining less than 1e-7 in all (docs/benchmarks.md).
+#: A switch for the Newton stage (``OptimizeConfig.newton_switch``; off by default): L-BFGS-B
+#: hands over to projected Newton steps (``mothfit.newton``) when an iteration raises the
+#: objective by less than this (relative to max(|f|, 1): scipy's ``ftol``), or its line
+#: search fails. On the small test forest it certifies with fewer evaluations; on the
+#: experimental forest L-BFGS-B alone finished the barrier stages sooner (docs/benchmarks.md).
 NEWTON_SWITCH: float = 1e-5
 #: Last weight mu of the log barrier: the complementarity gap of the end point, about the
 #: resolution of J at :data:`MAX_CONDITION` (1e10 x 1e-16).
@@ -109,7 +110,8 @@ class OptimizeConfig:
         10 between stages; ``max_iter`` counts the iterations of all stages.
     newton_switch : float or None
         L-BFGS-B's smallest relative gain per iteration before projected Newton steps take
-        over, for that stage and the later ones (:data:`NEWTON_SWITCH`); None: L-BFGS-B alone.
+        over, for that stage and the later ones (e.g. :data:`NEWTON_SWITCH`); None (default):
+        L-BFGS-B alone.
         ``max_iter`` and ``max_eval`` count the Newton steps and the Hessians' differences.
     """
 
@@ -122,7 +124,7 @@ class OptimizeConfig:
     fence: str = "barrier"
     barrier_mu0: float = BARRIER_MU0
     barrier_mu_min: float = BARRIER_MU_MIN
-    newton_switch: float | None = NEWTON_SWITCH
+    newton_switch: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:

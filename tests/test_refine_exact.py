@@ -275,7 +275,7 @@ def test_exact_options_refused_with_the_actor_critic(theta_file, tmp_path, capsy
 
 def test_fence_options_give_the_optimizer_config():
     from mothfit.cli._options import fence_config
-    from mothfit.optimize import MAX_CONDITION, NEWTON_SWITCH, OptimizeConfig
+    from mothfit.optimize import MAX_CONDITION, OptimizeConfig
 
     assert fence_config(None, None) == {"fence": "barrier", "max_condition": MAX_CONDITION}
     assert fence_config("reject", "1e8") == {"fence": "reject", "max_condition": 1e8}
@@ -284,7 +284,7 @@ def test_fence_options_give_the_optimizer_config():
     assert OptimizeConfig(**fence_config(None, None, "1e-3")).barrier_mu0 == 1e-3
     assert OptimizeConfig(**fence_config(None, None, None, "none")).newton_switch is None
     assert OptimizeConfig(**fence_config("reject", None, None, "1e-4")).newton_switch == 1e-4
-    assert OptimizeConfig(**fence_config(None, None)).newton_switch == NEWTON_SWITCH
+    assert OptimizeConfig(**fence_config(None, None)).newton_switch is None  # L-BFGS-B alone by default
     for args, field in (((None, None, "x"), "--barrier-mu0"), ((None, None, "1e-9"), "--barrier-mu0"),
                         (("reject", None, "1e-3"), "--barrier-mu0"), ((None, "0.5"), "--max-condition")):
         with pytest.raises(InputError, match=field):

@@ -80,7 +80,7 @@ def fence_options(p, prefix: str = "") -> None:
                         f"{BARRIER_MU_MIN:.0e} (default {BARRIER_MU0:.0e})")
     p.add_argument("--newton-switch", default=None, metavar="F|none",
                    help=f"{prefix}L-BFGS-B hands over to projected Newton steps when an iteration gains "
-                        f"less than F (relative; default {NEWTON_SWITCH:.0e}); none: L-BFGS-B alone")
+                        f"less than F (relative, e.g. {NEWTON_SWITCH:.0e}); none (default): L-BFGS-B alone")
 
 
 def fence_config(fence: str | None, max_condition, barrier_mu0=None, newton_switch=None) -> dict:
