@@ -91,14 +91,19 @@ def fence_config(fence: str | None, max_condition, barrier_mu0=None, newton_swit
 
 
 def _newton_switch(text: str) -> float | None:
+    return _number_or_none(text, "newton-switch", lambda v: 0 < v < 1, "a number in (0, 1)")
+
+
+def _number_or_none(text: str, option: str, valid, expected: str) -> float | None:
+    """``--option``: a number for which ``valid`` holds, or None for ``none`` (one-line error)."""
     if str(text).strip().lower() == "none":
         return None
     try:
         v = float(text)
     except ValueError:
         v = float("nan")
-    if not (0 < v < 1):
-        raise InputError(f"--newton-switch must be a number in (0, 1) or 'none'. Got {text!r} instead.")
+    if not valid(v):
+        raise InputError(f"--{option} must be {expected} or 'none'. Got {text!r} instead.")
     return v
 
 
@@ -132,15 +137,7 @@ def _fence_fields(fence: str | None, max_condition, barrier_mu0) -> dict:
 
 def bound(text: str) -> float | None:
     """``--bound``: a number > 0, or None for ``none``."""
-    if str(text).strip().lower() == "none":
-        return None
-    try:
-        v = float(text)
-    except ValueError:
-        v = float("nan")
-    if not (np.isfinite(v) and v > 0):
-        raise InputError(f"--bound must be a number > 0 or 'none'. Got {text!r} instead.")
-    return v
+    return _number_or_none(text, "bound", lambda v: np.isfinite(v) and v > 0, "a number > 0")
 
 
 def backend_options(parser, default: str = "loky", what: str | None = None, resume: bool = True,
