@@ -41,7 +41,7 @@ from scipy.optimize import minimize
 
 from ._io import InputError
 from .gradient import average_reward_gradient
-from .newton import newton_stage, projected_gradient_norm
+from .newton import barrier_value, newton_stage, projected_gradient_norm
 from .policy_features import PolicyFeatures
 
 __all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "FENCES", "BARRIER_MU0", "BARRIER_MU_MIN",
@@ -317,11 +317,8 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
         eg = obj(theta)
         if not obj.determined(eg):  # step back
             return -(REJECTED_VALUE + state["mu"] * np.log(1e-300)), np.zeros(theta.size)
-        if not barrier:
-            return -eg.value, -eg.gradient
-        s = margin(eg)
-        mu = state["mu"]
-        return -(eg.value + mu * np.log(s)), -(eg.gradient - (mu / s) * eg.log_condition_gradient)
+        value, grad = barrier_value(eg, state["mu"], log_limit)  # J alone without the barrier
+        return -value, -grad
 
     trace_v, trace_pg, trace_t = [eg0.value], [certificate(theta0, eg0)], [0.0]
     t0 = time.perf_counter()
