@@ -46,10 +46,13 @@ from .policy_features import (
 from .simulate import Simulation, SimulationConfig, simulate
 from .stationary import (
     DAMPING,
+    LU_BACKENDS,
     N_DAMPED,
+    PARDISO_MIN_CELLS,
     UNIFORM_MIX,
     StationarySolve,
     damped_iteration,
+    lu_backend,
     stationary_distribution,
     stationary_solve,
     torus_dissection,
@@ -76,6 +79,9 @@ __all__ = [
     "stationary_distribution",
     "damped_iteration",
     "torus_dissection",
+    "LU_BACKENDS",
+    "PARDISO_MIN_CELLS",
+    "lu_backend",
     "Evaluation",
     "damped_start",
     "evaluate_policy",

@@ -13,7 +13,10 @@ no policy:
   ``(I - T)`` without a row and column is a nonsingular M-matrix, and Gaussian elimination
   keeps that property. On the 605 x 599-cell experimental forest this cuts the fill by a
   sixth and the factorization time by about three against SuperLU's minimum-degree ordering
-  (``docs/benchmarks.md``); any other chain uses that ordering (``MMD_AT_PLUS_A``).  A power
+  (``docs/benchmarks.md``); any other chain uses that ordering (``MMD_AT_PLUS_A``). With the
+  optional extra ``[pardiso]`` installed, chains of at least :data:`PARDISO_MIN_CELLS` cells
+  are factorized by MKL's PARDISO instead (``mothfit.pardiso``: the ordering done once per
+  pattern, the numbers on every core); ``lu=`` or ``$MOTHFIT_LU`` chooses (:func:`lu_backend`).  A power
   method would need on the order of the chain's mixing time (tens of thousands of steps on a
   600 x 600 torus) and never converges for periodic chains (even-sized artificial forests
   make the 4-neighbour walk bipartite); the direct solve has neither problem.
@@ -27,12 +30,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import os
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from ._io import InputError
+
 __all__ = [
     "DAMPING",
+    "LU_BACKENDS",
+    "PARDISO_MIN_CELLS",
     "N_DAMPED",
     "UNIFORM_MIX",
     "StationarySolve",
@@ -40,6 +49,7 @@ __all__ = [
     "stationary_distribution",
     "damped_iteration",
     "torus_dissection",
+    "lu_backend",
 ]
 
 #: Weight kept on p in the published damped iteration p <- 0.01 p + 0.99 T'p.
@@ -61,6 +71,40 @@ PIN_SHARE: float = 1e-3
 NEGATIVE_TOL: float = 1e-8
 #: Solves :func:`stationary_solve` tries, each fixing the cell the last one points at.
 MAX_SOLVES: int = 3
+#: The sparse LU of a stationary solve: ``"superlu"`` (scipy's, always there), ``"pardiso"``
+#: (MKL's, the optional extra ``[pardiso]``, ``mothfit.pardiso``) or ``"auto"``: PARDISO for
+#: chains of at least :data:`PARDISO_MIN_CELLS` cells when it is installed, else SuperLU.
+LU_BACKENDS: tuple[str, ...] = ("auto", "superlu", "pardiso")
+#: Smallest chain ``"auto"`` gives to PARDISO; below it SuperLU takes milliseconds anyway.
+PARDISO_MIN_CELLS: int = 20_000
+
+
+def lu_backend(n: int, lu: str | None = None) -> str:
+    """The LU a stationary solve of an n-cell chain uses: ``"superlu"`` or ``"pardiso"``.
+
+    Parameters
+    ----------
+    n : int
+        Cells of the chain.
+    lu : {"auto", "superlu", "pardiso"}, optional
+        The choice; by default ``$MOTHFIT_LU``, else ``"auto"`` (:data:`LU_BACKENDS`).
+
+    Raises
+    ------
+    InputError
+        An unknown choice, or ``"pardiso"`` without the extra (the message names it).
+    """
+    from . import pardiso
+
+    source = "lu" if lu is not None else "MOTHFIT_LU"
+    choice = (lu if lu is not None else os.environ.get("MOTHFIT_LU", "") or "auto").strip().lower()
+    if choice not in LU_BACKENDS:
+        raise InputError(f"{source}={choice!r}: expected one of {', '.join(LU_BACKENDS)}")
+    if choice == "pardiso" and not pardiso.available():
+        raise InputError(f"{source}=pardiso: {pardiso.EXTRA_MESSAGE}")
+    if choice == "auto":
+        return "pardiso" if n >= PARDISO_MIN_CELLS and pardiso.available() else "superlu"
+    return choice
 
 
 @dataclass(frozen=True)
@@ -81,6 +125,8 @@ class StationarySolve:
         The unknown fixed by the solve.
     trusted : bool
         The raw solution's residual is at rounding level (:data:`TRUST_TOL`, :data:`NEGATIVE_TOL`).
+    backend : str
+        The LU that factorized B (:func:`lu_backend`).
     """
 
     pi: np.ndarray
@@ -88,6 +134,7 @@ class StationarySolve:
     lu: object
     pin: int = 0
     trusted: bool = True
+    backend: str = "superlu"
 
     def _solve_others(self, b: np.ndarray, trans: str) -> np.ndarray:
         """x with ``x_pin = 0`` and ``B x = b`` ("N") or ``B' x = b`` ("T") on the other entries."""
@@ -149,7 +196,8 @@ def torus_dissection(n_x: int, n_y: int, leaf: int = DISSECTION_LEAF) -> np.ndar
     return np.concatenate(parts).astype(np.int64)
 
 
-def stationary_solve(T: sp.spmatrix, shape: tuple[int, int] | None = None, pin: int = 0) -> StationarySolve:
+def stationary_solve(T: sp.spmatrix, shape: tuple[int, int] | None = None, pin: int = 0,
+                     lu: str | None = None) -> StationarySolve:
     """Exact stationary distribution pi = pi T of an irreducible chain (sparse direct solve).
 
     Solves ``(T' - I) pi = 0`` with pi_pin = 1 by removing that equation and unknown, then
@@ -180,15 +228,19 @@ def stationary_solve(T: sp.spmatrix, shape: tuple[int, int] | None = None, pin: 
     pin : int
         The unknown fixed first (default 0; a caller that solves a sequence of nearby chains
         passes the last solve's ``argmax pi`` and mostly saves the later solves).
+    lu : {"auto", "superlu", "pardiso"}, optional
+        The sparse LU (:func:`lu_backend`; by default ``$MOTHFIT_LU``, else ``"auto"``). PARDISO
+        orders the unknowns itself (METIS), so ``shape`` then only names the chain's size.
     """
     n = T.shape[0]
+    backend = lu_backend(n, lu)
     if n == 1:
         return StationarySolve(np.ones(1), 0.0, None)
     T = sp.csr_matrix(T)
     A = (T.T - sp.identity(n, format="csr")).tocsc()
     solves, cell = [], int(pin) % n
     while cell not in [s.pin for s in solves] and len(solves) < MAX_SOLVES:
-        sol, cell = _pinned_solve(T, A, shape, cell)
+        sol, cell = _pinned_solve(T, A, shape, cell, backend)
         if sol.trusted and sol.pi[sol.pin] >= PIN_SHARE * sol.pi.max():
             return sol
         solves.append(sol)
@@ -196,13 +248,18 @@ def stationary_solve(T: sp.spmatrix, shape: tuple[int, int] | None = None, pin: 
     return max(trusted, key=lambda s: s.pi[s.pin] / s.pi.max()) if trusted else solves[0]
 
 
-def _pinned_solve(T: sp.csr_matrix, A: sp.csc_matrix, shape, pin: int) -> tuple[StationarySolve, int]:
+def _pinned_solve(T: sp.csr_matrix, A: sp.csc_matrix, shape, pin: int,
+                  backend: str = "superlu") -> tuple[StationarySolve, int]:
     """The solve with pi_pin = 1, marked trusted or not (:func:`_normalized`), and the cell of
     the raw solution's largest magnitude (where the next solve should fix pi)."""
     n = T.shape[0]
     keep = np.delete(np.arange(n), pin)
     rhs = -A[keep, pin].toarray().ravel()
-    if shape is not None and int(shape[0]) * int(shape[1]) == n and min(shape) > 1:
+    if backend == "pardiso":
+        from . import pardiso
+
+        lu = pardiso.factorize(A[keep][:, keep])
+    elif shape is not None and int(shape[0]) * int(shape[1]) == n and min(shape) > 1:
         cells = torus_dissection(int(shape[0]), int(shape[1]))
         cells = cells[cells != pin]  # B's unknowns in elimination order, one indexing of A
         order = np.where(cells > pin, cells - 1, cells)  # the same, as indices into B
@@ -215,7 +272,7 @@ def _pinned_solve(T: sp.csr_matrix, A: sp.csc_matrix, shape, pin: int) -> tuple[
     big = int(np.argmax(size))
     heavy = int(keep[big]) if size[big] > 1.0 else pin  # x_pin = 1
     pi, residual, trusted = _normalized(T, x, keep, pin)
-    return StationarySolve(pi, residual, lu, pin, trusted), heavy
+    return StationarySolve(pi, residual, lu, pin, trusted, backend), heavy
 
 
 def _normalized(T, x, keep, pin) -> tuple[np.ndarray, float, bool]:
