@@ -21,14 +21,14 @@ PACKAGE = Path(__file__).resolve().parents[1] / "mothfit"
 #: The stages of the data flow, in order (docs/architecture.md). Each entry is a top-level
 #: module or subpackage of ``mothfit``; "" is the package root (``__version__``, lazy API).
 STAGES: tuple[tuple[str, ...], ...] = (
-    ("", "_io", "_prefetch", "plotting"),           # shared helpers
+    ("", "_io", "_prefetch", "plotting", "pardiso"),  # shared helpers
     ("sweep",),                                      # the sweep runner (imports only _io)
     ("grid",), ("kernel",), ("data", "tables", "cache"), ("samples",),  # trajectories -> samples
     ("visibility",), ("visibility_kernels",), ("features",), ("design",),  # -> features
     ("policy", "datafit", "penalty", "solvers"), ("path",), ("cv",), ("audit",),  # -> fit
     ("theta",),                                      # -> theta.json
     ("synthetic", "testing"),                        # data made from a known theta
-    ("reward",), ("policy_features",), ("chain", "stationary", "full_chain"), ("gradient",),
+    ("reward",), ("policy_features",), ("chain", "stationary", "full_chain"), ("gradient_kernels",), ("gradient",),
     ("actor_critic_kernels",), ("actor_critic",), ("protocols",), ("simulate",), ("evaluate",), ("newton",), ("optimize",),  # -> evaluate / refine
     ("refine",), ("refine_exact",), ("forests",), ("forest_study",), ("forest_units",), ("forest_sweep",), ("world",), ("env",),  # -> forests; the world of an evaluation
     ("cli",),                                        # the command lines, on top
