@@ -1,7 +1,7 @@
 """Benchmark: full-MDP simulation, the exact gradient and the exact optimizer (experimental forest).
 
 Usage: ``python analysis/bench_evaluate.py [--data DIR] [--theta theta.json] [--no-optimize] [--max-eval N]
-[--runs barrier:1e-2,barrier:1e-4,reject]``.
+[--runs barrier:1e-2,barrier:1e-2:restart,reject] [--pgtol G]``.
 Times, in one run on this machine:
 
 * the Monte Carlo of the full MDP (``mothfit.simulate``): agent-steps per second of the
@@ -41,10 +41,10 @@ from mothfit.features import DEFAULT_FEATURES, Standardization  # noqa: E402
 from mothfit.data import real_data_dir  # noqa: E402
 from mothfit.gradient import average_reward_gradient  # noqa: E402
 from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel  # noqa: E402
-from mothfit.optimize import OptimizeConfig, describe_rejections, optimize_exact  # noqa: E402
+from mothfit.optimize import RESTART_TOL, OptimizeConfig, describe_rejections, optimize_exact  # noqa: E402
 from mothfit.policy_features import PolicyFeatures, _history_terms  # noqa: E402
 from mothfit.simulate import SimulationConfig, _state_scores, simulate  # noqa: E402
-from mothfit.stationary import stationary_solve  # noqa: E402
+from mothfit.stationary import lu_backend, stationary_solve  # noqa: E402
 from mothfit.theta import load_theta  # noqa: E402
 from mothfit.world import experimental_world  # noqa: E402
 
@@ -83,8 +83,11 @@ def main(argv=None) -> int:
     ap.add_argument("--no-optimize", action="store_true", help="skip the exact optimization")
     ap.add_argument("--max-eval", type=int, default=40,
                     help="evaluations (J and gradient) of each optimization (default 40)")
-    ap.add_argument("--runs", default="barrier:1e-2,barrier:1e-4,reject",
-                    help="the fences compared, a barrier with its first weight mu_0 (default %(default)s)")
+    ap.add_argument("--runs", default="barrier:1e-2,barrier:1e-2:restart,reject",
+                    help="the fences compared, a barrier with its first weight mu_0, ':restart' for "
+                         "L-BFGS-B's restarts (default %(default)s)")
+    ap.add_argument("--pgtol", type=float, default=OptimizeConfig.pgtol,
+                    help="the certificate at which an optimization stops (default %(default)g)")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
     world = experimental_world(args.data)
@@ -126,9 +129,9 @@ def main(argv=None) -> int:
 
     # ---- the stationary solve: the torus ordering against SuperLU's minimum degree
     T = eg.chain
-    t_torus = min(_timed(lambda: stationary_solve(T, pfe.grid.shape)) for _ in range(2))
-    t_mmd = min(_timed(lambda: stationary_solve(T)) for _ in range(2))
-    d_pi = float(np.abs(stationary_solve(T, pfe.grid.shape).pi - stationary_solve(T).pi).max())
+    t_torus = min(_timed(lambda: stationary_solve(T, pfe.grid.shape, lu="superlu")) for _ in range(2))
+    t_mmd = min(_timed(lambda: stationary_solve(T, lu="superlu")) for _ in range(2))
+    d_pi = float(np.abs(stationary_solve(T, pfe.grid.shape, lu="superlu").pi - stationary_solve(T, lu="superlu").pi).max())
     print(f"LU: torus {t_torus:.1f} s, minimum degree {t_mmd:.1f} s, max |d pi| {d_pi:.1e}", flush=True)
 
     # ---- exact optimization
@@ -137,11 +140,14 @@ def main(argv=None) -> int:
         opt_rows = []
         j_ac = _ac_reference()
         for run in [r.strip() for r in args.runs.split(",") if r.strip()]:
-            fence, _, mu0 = run.partition(":")
+            fence, *rest = run.split(":")
+            mu0 = next((x for x in rest if x != "restart"), None)
             t0 = time.perf_counter()
-            cfg_opt = OptimizeConfig(max_eval=args.max_eval, fence=fence,
+            cfg_opt = OptimizeConfig(max_eval=args.max_eval, fence=fence, pgtol=args.pgtol,
+                                     restart_tol=RESTART_TOL if "restart" in rest else None,
                                      **({"barrier_mu0": float(mu0)} if mu0 else {}))
             tag = f"barrier, mu_0 {cfg_opt.barrier_mu0:.0e}" if fence == "barrier" else fence
+            tag += f", restarts at gains below {RESTART_TOL:.0e}" if cfg_opt.restart_tol else ""
             print(f"exact optimization, fence {tag}, at most {cfg_opt.max_eval} evaluations", flush=True)
             opt = optimize_exact(pfe, [theta], R, w, cfg_opt, log=print, progress=print)
             t_opt = time.perf_counter() - t0
@@ -152,15 +158,15 @@ def main(argv=None) -> int:
             opt_rows.append(
                 f"| exact optimization from the moth theta (L-BFGS-B, bound {cfg_opt.bound:g}, fence {tag} at "
                 f"condition {cfg_opt.max_condition:.0e}, at most {cfg_opt.max_eval} evaluations) | {t_opt:.0f} s | "
-                f"{b.n_iter} iterations, {b.n_eval} gradients ({describe_rejections(b.n_rejected, b.n_untrusted)}); J "
+                f"{b.n_iter} iterations ({b.n_restarts} restarts), {b.n_eval} gradients ({describe_rejections(b.n_rejected, b.n_untrusted)}); J "
                 f"{b.value0:.4f} -> {b.value:.4f} (end condition {b.condition:.1e}), certificate {b.pg_norm:.1e} "
                 f"({b.message}){to_ac} | goal: a stationary point in < 600 s; "
-                f"{'reached' if b.converged else 'not reached (no convergence)'} |")
+                f"{'reached' if b.converged else 'not reached (no convergence)'} (certificate goal {cfg_opt.pgtol:g}) |")
     opt_row = "\n".join(opt_rows)
 
     body = f"""## evaluate: full-MDP simulation, exact gradient, exact optimizer (`analysis/bench_evaluate.py`)
 
-Machine: {machine()}; numba threads {threads}; load average {load0:.1f} at the start,
+Machine: {machine()}; numba threads {threads}; stationary solves by {lu_backend(pfe.grid.n_cells)} (`mothfit.stationary.lu_backend`); load average {load0:.1f} at the start,
 {os.getloadavg()[0]:.1f} at the end (other jobs share the cores: times are upper bounds). Experimental forest ({world.grid.n_x} x {world.grid.n_y}
 cells), moth policy ({'--theta' if args.theta else 'Table 1 weights on our standardization'}).
 
@@ -170,7 +176,7 @@ cells), moth policy ({'--theta' if args.theta else 'Table 1 weights on our stand
 | default budget ({default.config.agents} agents x {default.config.steps:,} steps + {default.config.burn_in:,} burn-in) | {default.seconds:.1f} s | | {default.mean:.5f} +- {default.ci95:.5f}: interval {100 * default.ci95 / default.mean:.2f}% of the mean (goal < 1%) |
 | one exact evaluation (reduced chain + sparse LU) | {t_ev:.1f} s | | |
 | one exact gradient (chain and derivative in one pass + LU + adjoint) | {t_gr:.1f} s | | {t_gr / t_ev:.2f}x an evaluation (goal < 2x); pass {eg.seconds['chain_and_derivative']:.1f} s, LU {eg.seconds['stationary']:.1f} s, adjoint {eg.seconds['adjoint']:.2f} s |
-| stationary solve: LU with the torus's nested dissection, no pivoting | {t_torus:.1f} s | {t_mmd:.1f} s (SuperLU, minimum degree on A + A') | {t_mmd / t_torus:.1f}x; max difference in pi {d_pi:.1e} |
+| stationary solve (SuperLU): LU with the torus's nested dissection, no pivoting | {t_torus:.1f} s | {t_mmd:.1f} s (SuperLU, minimum degree on A + A') | {t_mmd / t_torus:.1f}x; max difference in pi {d_pi:.1e} |
 {opt_row}
 """
     update_section("evaluate", body)

@@ -37,7 +37,7 @@ from typing import Callable
 import numpy as np
 
 __all__ = ["FD_STEP", "ETA", "RADIUS0", "MAX_REFUSALS", "KEEP_RATIO", "TRUSTED", "VALUE_RESOLUTION", "Curvature", "NewtonResult",
-           "barrier_value", "trust_region_step", "projected_gradient_norm", "newton_stage"]
+           "barrier_value", "trust_region_step", "projected_gradient_norm", "kkt_residual", "newton_stage"]
 
 #: Relative forward-difference step of the Hessian: h_j = FD_STEP * max(1, |theta_j|). The
 #: gradient is exact to about condition x 1e-16 (1e-6 at the fence), so 1e-4 keeps the
@@ -155,6 +155,20 @@ def projected_gradient_norm(theta: np.ndarray, grad: np.ndarray, bound: float | 
         g[(theta >= bound) & (g > 0)] = 0.0
         g[(theta <= -bound) & (g < 0)] = 0.0
     return float(np.max(np.abs(g))) if g.size else 0.0
+
+
+def kkt_residual(theta: np.ndarray, grad: np.ndarray, multiplier: float, log_condition_gradient: np.ndarray | None,
+                 bound: float | None) -> float:
+    """Stationarity of the Lagrangian of ``max J s.t. log kappa <= log kappa_max, |theta| <= bound``.
+
+    The projected gradient (:func:`projected_gradient_norm`) of ``J - lambda log kappa``, with
+    ``lambda`` the conditioning constraint's multiplier (0 when it is not enforced); with
+    ``lambda = 0`` it is the projected gradient of J.
+    """
+    g = np.asarray(grad, dtype=float)
+    if multiplier:
+        g = g - float(multiplier) * np.asarray(log_condition_gradient, dtype=float)
+    return projected_gradient_norm(theta, g, bound)
 
 
 def _curvature(obj, theta, eg, free, bound, radius) -> Curvature:

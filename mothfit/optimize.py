@@ -25,9 +25,10 @@ policies, so the fence is where the optimum lies (``docs/evaluate.md``). Two way
   gradient, so that L-BFGS-B's line search steps back. It does not see the fence coming: on
   the experimental forest it spent 16 of 43 evaluations on rejected points (docs/benchmarks.md).
 
-When L-BFGS-B slows (an iteration gains less than :data:`NEWTON_SWITCH`) or its line search
-fails, projected trust-region Newton steps with Hessians by differences of the exact
-gradient take over (:func:`mothfit.newton.newton_stage`), for that stage and the later ones.
+Optionally, when L-BFGS-B slows (an iteration gains less than ``newton_switch``) or its line
+search fails, projected trust-region Newton steps with Hessians by differences of the exact
+gradient take over (:func:`mothfit.newton.newton_stage`), for that stage and the later ones;
+or (``restart_tol``) L-BFGS-B starts again from that point with an empty memory.
 """
 
 from __future__ import annotations
@@ -41,11 +42,11 @@ from scipy.optimize import minimize
 
 from ._io import InputError
 from .gradient import average_reward_gradient
-from .newton import barrier_value, newton_stage, projected_gradient_norm
+from .newton import barrier_value, kkt_residual, newton_stage, projected_gradient_norm
 from .policy_features import PolicyFeatures
 
 __all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "FENCES", "BARRIER_MU0", "BARRIER_MU_MIN",
-           "NEWTON_SWITCH",
+           "NEWTON_SWITCH", "RESTART_TOL",
            "OptimizeConfig", "StartResult", "ExactOptimum", "projected_gradient_norm", "kkt_residual",
            "barrier_schedule", "perturbed_starts", "describe_rejections", "optimize_exact"]
 
@@ -74,6 +75,10 @@ BARRIER_MU0: float = 1e-2
 #: search fails. On the small test forest it certifies with fewer evaluations; on the
 #: experimental forest L-BFGS-B alone finished the barrier stages sooner (docs/benchmarks.md).
 NEWTON_SWITCH: float = 1e-5
+#: A relative gain per iteration below which L-BFGS-B starts again with an empty memory
+#: (``OptimizeConfig.restart_tol``, the default): on the experimental forest a run without it
+#: spent 100 evaluations of the barrier's first stage in failing line searches (docs/benchmarks.md).
+RESTART_TOL: float = 1e-6
 #: Last weight mu of the log barrier: the complementarity gap of the end point, about the
 #: resolution of J at :data:`MAX_CONDITION` (1e10 x 1e-16).
 BARRIER_MU_MIN: float = 1e-6
@@ -113,6 +118,12 @@ class OptimizeConfig:
         over, for that stage and the later ones (e.g. :data:`NEWTON_SWITCH`); None (default):
         L-BFGS-B alone.
         ``max_iter`` and ``max_eval`` count the Newton steps and the Hessians' differences.
+    restart_tol : float or None
+        Without the Newton stage: when an L-BFGS-B iteration raises the objective by less than
+        this (relative, scipy's ``ftol``) or its line search fails, before the stage's
+        tolerance, L-BFGS-B starts again from that point with an empty memory (default
+        :data:`RESTART_TOL`). When a fresh start cannot move either, the stage ends there (the
+        last stage goes on without the gain test). None: one L-BFGS-B run per stage.
     """
 
     max_iter: int = 300
@@ -125,6 +136,7 @@ class OptimizeConfig:
     barrier_mu0: float = BARRIER_MU0
     barrier_mu_min: float = BARRIER_MU_MIN
     newton_switch: float | None = None
+    restart_tol: float | None = RESTART_TOL
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:
@@ -142,9 +154,10 @@ class OptimizeConfig:
         if not (0 < self.barrier_mu_min <= self.barrier_mu0):
             raise InputError(f"The barrier weights must satisfy 0 < barrier_mu_min <= barrier_mu0. Got "
                              f"{self.barrier_mu_min!r} and {self.barrier_mu0!r} instead.")
-        if self.newton_switch is not None and not (0 < self.newton_switch < 1):
-            raise InputError(f"The 'newton_switch' parameter must be a float in (0, 1) or None. Got "
-                             f"{self.newton_switch!r} instead.")
+        for name in ("newton_switch", "restart_tol"):  # relative gains per iteration
+            if getattr(self, name) is not None and not (0 < getattr(self, name) < 1):
+                raise InputError(f"The {name!r} parameter must be a float in (0, 1) or None. Got "
+                                 f"{getattr(self, name)!r} instead.")
 
     def to_dict(self) -> dict:
         """The settings, with ``method`` naming the algorithm (not a field)."""
@@ -153,7 +166,7 @@ class OptimizeConfig:
                 "max_eval": None if self.max_eval is None else int(self.max_eval), "pgtol": self.pgtol,
                 "bound": self.bound, "memory": int(self.memory), "max_condition": self.max_condition,
                 "fence": self.fence, "barrier_mu0": self.barrier_mu0, "barrier_mu_min": self.barrier_mu_min,
-                "newton_switch": self.newton_switch}
+                "newton_switch": self.newton_switch, "restart_tol": self.restart_tol}
 
 
 @dataclass(frozen=True)
@@ -185,6 +198,8 @@ class StartResult:
         Those of them rejected for an untrusted solve (``mothfit.stationary.stationary_solve``).
     n_newton : int
         Of the iterations, projected Newton steps.
+    n_restarts : int
+        Times L-BFGS-B was started again with a fresh memory (``OptimizeConfig.restart_tol``).
     condition : float
         The conditioning of the end point's chain.
     multiplier : float
@@ -216,6 +231,7 @@ class StartResult:
     trace_seconds: np.ndarray = field(default=None, repr=False)
     n_untrusted: int = 0
     n_newton: int = 0
+    n_restarts: int = 0
 
     @property
     def pg_norm(self) -> float:
@@ -240,20 +256,6 @@ def perturbed_starts(theta0, k: int, seed: int = 0, scale: float = 0.5) -> list[
     rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(0x5EED,)))
     return [theta0 + scale * np.maximum(np.abs(theta0), 1.0) * rng.standard_normal(theta0.size)
             for _ in range(int(k))]
-
-
-def kkt_residual(theta: np.ndarray, grad: np.ndarray, multiplier: float, log_condition_gradient: np.ndarray | None,
-                 bound: float | None) -> float:
-    """Stationarity of the Lagrangian of ``max J s.t. log kappa <= log kappa_max, |theta| <= bound``.
-
-    The projected gradient (:func:`projected_gradient_norm`) of ``J - lambda log kappa``, with
-    ``lambda`` the conditioning constraint's multiplier (0 when it is not enforced); with
-    ``lambda = 0`` it is the projected gradient of J.
-    """
-    g = np.asarray(grad, dtype=float)
-    if multiplier:
-        g = g - float(multiplier) * np.asarray(log_condition_gradient, dtype=float)
-    return projected_gradient_norm(theta, g, bound)
 
 
 class _Objective:
@@ -322,7 +324,7 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
 
     trace_v, trace_pg, trace_t = [eg0.value], [certificate(theta0, eg0)], [0.0]
     t0 = time.perf_counter()
-    n_iter, stage, n_newton = [0], [0], [0]
+    n_iter, stage, n_newton, n_restarts = [0], [0], [0], [0]
 
     def callback(xk):
         eg = obj(np.asarray(xk))
@@ -341,25 +343,35 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
     bounds = None if config.bound is None else [(-config.bound, config.bound)] * theta0.size
     mus = barrier_schedule(config) if barrier else [0.0]
     theta, message, curvature = theta0, "", [None]
+    def budget():  # iterations and evaluations left
+        return (int(config.max_iter) - n_iter[0],
+                np.inf if config.max_eval is None else int(config.max_eval) - obj.n_eval)
+
     for stage[0], mu in enumerate(mus):
-        left = int(config.max_iter) - n_iter[0]
-        evals = np.inf if config.max_eval is None else int(config.max_eval) - obj.n_eval
+        left, evals = budget()
         if left < 1 or evals < 1:
             break
         state["mu"] = float(mu)
         last = stage[0] == len(mus) - 1  # earlier stages only need to be near their own optimum
         gtol = float(config.pgtol) if last else max(float(config.pgtol), 1e-2 * mu)
-        if not state.get("newton"):
+        ftol = config.newton_switch or config.restart_tol or 0.0
+        while not state.get("newton") and left >= 1 and evals >= 1:
             res = minimize(fun, theta, jac=True, method="L-BFGS-B", bounds=bounds, callback=callback,
                            options={"maxiter": left, "maxfun": int(min(evals, 10**9)), "gtol": gtol,
-                                    "ftol": config.newton_switch or 0.0, "maxcor": int(config.memory)})
+                                    "ftol": ftol, "maxcor": int(config.memory)})
             theta, message = np.asarray(res.x, dtype=float), str(res.message)
             # slowed down (ftol) or stuck (line search), not at the stage's tolerance nor out of budget
-            state["newton"] = (config.newton_switch is not None and res.status != 1
-                               and certificate(theta, obj(theta)) > gtol)
+            stalled = res.status != 1 and certificate(theta, obj(theta)) > gtol
+            state["newton"] = config.newton_switch is not None and stalled
+            if state["newton"] or not (ftol and stalled) or (res.nit <= 1 and not last):
+                break  # a fresh memory could not move either: on to the next stage
+            # again from here with an empty memory (in the last stage, after a run that could
+            # not move, without the gain test)
+            n_restarts[0] += 1
+            ftol = ftol if res.nit > 1 else 0.0
+            left, evals = budget()
         if state.get("newton"):
-            left = int(config.max_iter) - n_iter[0]
-            evals = np.inf if config.max_eval is None else int(config.max_eval) - obj.n_eval
+            left, evals = budget()
             nr = newton_stage(obj, theta, state["mu"], log_limit, config.bound, gtol, left, evals, curvature[0],
                               callback=callback)
             theta, message, curvature[0] = nr.theta, nr.message, nr.curvature
@@ -374,7 +386,8 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
     return StartResult(int(start), theta0, theta, float(eg0.value), float(eg.value), np.array(trace_v),
                        np.array(trace_pg), int(n_iter[0]), int(obj.n_eval), seconds, bool(finished and pg <= config.pgtol), message,
                        int(obj.n_rejected), float(eg.condition), float(multiplier(eg)), float(state["mu"]),
-                       int(np.argmax(eg.pi)), np.array(trace_t), int(obj.n_untrusted), int(n_newton[0]))
+                       int(np.argmax(eg.pi)), np.array(trace_t), int(obj.n_untrusted), int(n_newton[0]),
+                       int(n_restarts[0]))
 
 
 def describe_rejections(n_rejected: int, n_untrusted: int) -> str:

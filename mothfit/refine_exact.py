@@ -136,7 +136,7 @@ class ExactRefinement:
 
     def runs_frame(self) -> pd.DataFrame:
         """One row per start (runs.csv): start, origin, n_iter (of them n_newton projected
-        Newton steps), n_eval, seconds, converged, message, J0, J, pg_norm (the certificate: KKT residual), n_rejected, n_untrusted,
+        Newton steps), n_restarts (L-BFGS-B's fresh starts), n_eval, seconds, converged, message, J0, J, pg_norm (the certificate: KKT residual), n_rejected, n_untrusted,
         condition, multiplier and mu (evaluations rejected, those of them for an untrusted
         stationary solve rather than the fence, the end point's conditioning, the fence's
         multiplier and the last barrier weight: ``mothfit.optimize``),
@@ -146,6 +146,7 @@ class ExactRefinement:
         s = self.optimum.starts
         rows = pd.DataFrame({"start": [r.start for r in s], "origin": list(self.origins),
                              "n_iter": [r.n_iter for r in s], "n_newton": [r.n_newton for r in s],
+                             "n_restarts": [r.n_restarts for r in s],
                              "n_eval": [r.n_eval for r in s],
                              "seconds": [r.seconds for r in s], "converged": [r.converged for r in s],
                              "message": [r.message for r in s], "J0": [r.value0 for r in s],
@@ -234,7 +235,7 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
         r = replace(one.starts[0], start=i)
         results.append(r)
         say(f"start {i + 1}/{len(labelled)} ({label}): J {r.value0:.6f} -> {r.value:.6f}, KKT "
-            f"residual {r.pg_norm:.2e}, {r.n_iter} iterations ({r.n_newton} Newton), {r.n_eval} evaluations ({describe_rejections(r.n_rejected, r.n_untrusted)}, "
+            f"residual {r.pg_norm:.2e}, {r.n_iter} iterations ({r.n_newton} Newton, {r.n_restarts} restarts), {r.n_eval} evaluations ({describe_rejections(r.n_rejected, r.n_untrusted)}, "
             f"end condition {r.condition:.1e}, multiplier {r.multiplier:.2e}), {r.seconds:.1f} s "
             f"({r.message})")
     t_opt = time.perf_counter() - t0

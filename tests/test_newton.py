@@ -151,3 +151,36 @@ def test_newton_switch_is_checked():
     with pytest.raises(InputError, match="newton_switch"):
         OptimizeConfig(newton_switch=0.0)
     assert OptimizeConfig(newton_switch=None).to_dict()["method"] == "L-BFGS-B (scipy)"
+
+
+@pytest.mark.parametrize("fence", ["barrier", "reject"])
+@pytest.mark.parametrize("restart_tol", [1e-2, 1e-6])
+def test_restarts_end_certified(small, fence, restart_tol):
+    """With ``restart_tol`` L-BFGS-B starts again from where it slowed, with an empty memory;
+    a stage whose fresh start cannot move ends there, the last one goes on without the gain
+    test. Every run ends certified above its start. At the default 1e-6 it ends where one run
+    per stage ends (the same J; off the OSD(0)/OSD(0.5) ridge the same theta); a gain of 1e-2
+    per iteration is more than L-BFGS-B makes here, so those runs restart (and, leaving the
+    first stages early, may end at another stationary point)."""
+    pf, R, w = small
+    for theta0 in [MOTH] + perturbed_starts(MOTH, 1, seed=0):
+        once = optimize_exact(pf, [theta0], R, w, OptimizeConfig(bound=20.0, fence=fence, restart_tol=None)).starts[0]
+        again = optimize_exact(pf, [theta0], R, w, OptimizeConfig(bound=20.0, fence=fence,
+                                                                  restart_tol=restart_tol)).starts[0]
+        assert once.n_restarts == 0 and again.n_newton == 0
+        assert again.converged and again.pg_norm < 1e-6 and again.value > again.value0
+        if restart_tol == 1e-2:
+            assert again.n_restarts >= 1
+        else:
+            assert again.value == pytest.approx(once.value, abs=1e-7)
+            ridge = np.isin(pf.names, ["OSD(0)", "OSD(0.5)"])
+            np.testing.assert_allclose(again.theta[~ridge], once.theta[~ridge], atol=1e-4)
+
+
+def test_restart_tol_is_checked():
+    from mothfit._io import InputError
+
+    with pytest.raises(InputError, match="restart_tol"):
+        OptimizeConfig(restart_tol=1.0)
+    assert OptimizeConfig().to_dict()["restart_tol"] == 1e-6  # the default
+    assert OptimizeConfig(restart_tol=None).restart_tol is None

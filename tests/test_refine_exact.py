@@ -106,7 +106,7 @@ def test_exact_writes_the_outputs(theta_file, exact_out):
 
     runs = pd.read_csv(out / "runs.csv")
     assert len(runs) == 2 and runs["best"].sum() == 1 and list(runs["origin"]) == ["moth", "perturbed 1"]
-    assert {"n_iter", "n_newton", "n_eval", "seconds", "converged", "J0", "J", "pg_norm", "n_rejected", "n_untrusted",
+    assert {"n_iter", "n_newton", "n_restarts", "n_eval", "seconds", "converged", "J0", "J", "pg_norm", "n_rejected", "n_untrusted",
             "trace_J", "trace_pg", "trace_seconds"} <= set(runs)
     best = runs[runs["best"]].iloc[0]
     assert best["J"] == runs["J"].max() and best["start"] == prov["best_start"]
@@ -250,6 +250,7 @@ def test_exact_keeps_the_moth_theta_when_the_optimum_is_worse(theta_file, world,
     (["--fence", "none", "--max-condition", "1e8"], "--max-condition has no effect with --fence none"),
     (["--newton-switch", "1"], "--newton-switch must be a number in (0, 1) or 'none'. Got '1' instead."),
     (["--newton-switch", "soon"], "--newton-switch must be a number in (0, 1) or 'none'. Got 'soon' instead."),
+    (["--restart-tol", "0"], "--restart-tol must be a number in (0, 1) or 'none'. Got '0' instead."),
     (["--ac-runs", "runs.csv"], "--ac-runs gives the starts after the first: it needs --starts K >= 2"),
     (["--starts", "2", "--ac-runs", "none.csv"], "none.csv: no such file"),
     (["--runs", "5"], "--runs applies to --method ac only, not --method exact"),
@@ -267,7 +268,7 @@ def test_exact_options_refused_with_the_actor_critic(theta_file, tmp_path, capsy
     path, _ = theta_file
     for opt in (["--starts", "2"], ["--bound", "none"], ["--max-iter", "3"], ["--ac-runs", "r.csv"],
                 ["--fence", "reject"], ["--max-condition", "1e8"], ["--max-eval", "9"], ["--barrier-mu0", "1e-3"],
-                ["--newton-switch", "none"]):
+                ["--newton-switch", "none"], ["--restart-tol", "1e-6"]):
         assert run_cli(main, ["--theta", str(path), *opt, "--out", str(tmp_path / "o")]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and f"{opt[0]} applies to --method exact only, not --method ac" in err[0], err
@@ -285,6 +286,9 @@ def test_fence_options_give_the_optimizer_config():
     assert OptimizeConfig(**fence_config(None, None, None, "none")).newton_switch is None
     assert OptimizeConfig(**fence_config("reject", None, None, "1e-4")).newton_switch == 1e-4
     assert OptimizeConfig(**fence_config(None, None)).newton_switch is None  # L-BFGS-B alone by default
+    assert OptimizeConfig(**fence_config(None, None, None, None, "1e-6")).restart_tol == 1e-6
+    assert OptimizeConfig(**fence_config(None, None, None, None, "none")).restart_tol is None
+    assert OptimizeConfig(**fence_config(None, None)).restart_tol == 1e-6  # restarts by default
     for args, field in (((None, None, "x"), "--barrier-mu0"), ((None, None, "1e-9"), "--barrier-mu0"),
                         (("reject", None, "1e-3"), "--barrier-mu0"), ((None, "0.5"), "--max-condition")):
         with pytest.raises(InputError, match=field):

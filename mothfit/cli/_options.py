@@ -65,9 +65,9 @@ def count(name: str, text) -> int:
 
 
 def fence_options(p, prefix: str = "") -> None:
-    """``--fence barrier|reject|none``, ``--max-condition K``, ``--barrier-mu0 MU`` and
-    ``--newton-switch F|none`` of the exact optimizer."""
-    from ..optimize import BARRIER_MU0, BARRIER_MU_MIN, FENCES, MAX_CONDITION, NEWTON_SWITCH
+    """``--fence barrier|reject|none``, ``--max-condition K``, ``--barrier-mu0 MU``,
+    ``--newton-switch F|none`` and ``--restart-tol F|none`` of the exact optimizer."""
+    from ..optimize import BARRIER_MU0, BARRIER_MU_MIN, FENCES, MAX_CONDITION, NEWTON_SWITCH, RESTART_TOL
 
     p.add_argument("--fence", choices=(*FENCES, "none"), default=None,
                    help=f"{prefix}how the exact optimizer keeps the chain's conditioning below "
@@ -81,17 +81,18 @@ def fence_options(p, prefix: str = "") -> None:
     p.add_argument("--newton-switch", default=None, metavar="F|none",
                    help=f"{prefix}L-BFGS-B hands over to projected Newton steps when an iteration gains "
                         f"less than F (relative, e.g. {NEWTON_SWITCH:.0e}); none (default): L-BFGS-B alone")
+    p.add_argument("--restart-tol", default=None, metavar="F|none",
+                   help=f"{prefix}L-BFGS-B starts again with an empty memory when an iteration gains less than "
+                        f"F (relative; default {RESTART_TOL:.0e}) or its line search fails; none: "
+                        f"one run per barrier stage")
 
 
-def fence_config(fence: str | None, max_condition, barrier_mu0=None, newton_switch=None) -> dict:
+def fence_config(fence: str | None, max_condition, barrier_mu0=None, newton_switch=None, restart_tol=None) -> dict:
     """``OptimizeConfig`` fields from ``--fence`` / ``--max-condition`` / ``--barrier-mu0`` /
-    ``--newton-switch`` (one-line errors)."""
-    newton = {} if newton_switch is None else {"newton_switch": _newton_switch(newton_switch)}
-    return {**_fence_fields(fence, max_condition, barrier_mu0), **newton}
-
-
-def _newton_switch(text: str) -> float | None:
-    return _number_or_none(text, "newton-switch", lambda v: 0 < v < 1, "a number in (0, 1)")
+    ``--newton-switch`` / ``--restart-tol`` (one-line errors)."""
+    gains = {name: _number_or_none(text, name.replace("_", "-"), lambda v: 0 < v < 1, "a number in (0, 1)")
+             for name, text in (("newton_switch", newton_switch), ("restart_tol", restart_tol)) if text is not None}
+    return {**_fence_fields(fence, max_condition, barrier_mu0), **gains}
 
 
 def _number_or_none(text: str, option: str, valid, expected: str) -> float | None:

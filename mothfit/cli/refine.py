@@ -106,7 +106,7 @@ _AC_DEFAULTS = {"protocol": "paper", "variant": "natural", "a0": None, "runs": N
                 "top": None, "actor": "code"}  # runs, top: the protocol's; a0: the variant's
 _EXACT_DEFAULTS = {"starts": "1", "ac_runs": None, "bound": str(DEFAULT_BOUND), "max_iter": str(OptimizeConfig.max_iter),
                    "max_eval": None, "fence": None, "max_condition": None, "barrier_mu0": None,
-                   "newton_switch": None}
+                   "newton_switch": None, "restart_tol": None}
 
 __all__ = ["main", "run"]
 
@@ -348,7 +348,8 @@ def _main_exact(args) -> int:
     if max_eval == 1:
         raise InputError("--max-eval must be an int >= 2 (the start is one evaluation). Got '1' instead.")
     cfg = OptimizeConfig(max_iter=_count("max-iter", args.max_iter), bound=_bound(args.bound), max_eval=max_eval,
-                         **fence_config(args.fence, args.max_condition, args.barrier_mu0, args.newton_switch))
+                         **fence_config(args.fence, args.max_condition, args.barrier_mu0, args.newton_switch,
+                                       args.restart_tol))
     if args.ac_runs is not None and k < 2:
         raise InputError(f"--ac-runs gives the starts after the first: it needs --starts K >= 2. Got {k}.")
     runs_csv = read_table(args.ac_runs) if args.ac_runs is not None else None
