@@ -158,7 +158,7 @@ def main(argv=None) -> int:
             opt_rows.append(
                 f"| exact optimization from the moth theta (L-BFGS-B, bound {cfg_opt.bound:g}, fence {tag} at "
                 f"condition {cfg_opt.max_condition:.0e}, at most {cfg_opt.max_eval} evaluations) | {t_opt:.0f} s | "
-                f"{b.n_iter} iterations ({b.n_restarts} restarts), {b.n_eval} gradients ({describe_rejections(b.n_rejected, b.n_untrusted)}); J "
+                f"{b.n_iter} iterations ({b.n_restarts} restart{'' if b.n_restarts == 1 else 's'}), {b.n_eval} gradients ({describe_rejections(b.n_rejected, b.n_untrusted)}); J "
                 f"{b.value0:.4f} -> {b.value:.4f} (end condition {b.condition:.1e}), certificate {b.pg_norm:.1e} "
                 f"({b.message}){to_ac} | goal: a stationary point in < 600 s; "
                 f"{'reached' if b.converged else 'not reached (no convergence)'} (certificate goal {cfg_opt.pgtol:g}) |")
