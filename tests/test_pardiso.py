@@ -130,3 +130,16 @@ def test_threads_sharing_one_analysis_get_their_own_solutions():
     with ThreadPoolExecutor(4) as ex:
         errors = list(ex.map(work, mats))
     assert max(max(e) for e in errors) < 1e-12
+
+
+def test_a_bad_lu_choice_is_refused_before_any_work(monkeypatch, tmp_path, capsys):
+    """``MOTHFIT_LU`` is checked with the other options: one line, exit 2, no output folder."""
+    from mothfit._io import run_cli
+    from mothfit.cli.evaluate import main
+
+    monkeypatch.setenv("MOTHFIT_LU", "umfpack")
+    out = tmp_path / "o"
+    assert run_cli(main, ["--theta", str(tmp_path / "theta.json"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "MOTHFIT_LU='umfpack': expected one of auto, superlu, pardiso" in err[0], err
+    assert not out.exists()

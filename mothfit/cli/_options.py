@@ -148,7 +148,12 @@ def backend_options(parser, default: str = "loky", what: str | None = None, resu
 
 
 def backend_config(args, default: str = "loky") -> SweepConfig:
-    """The parsed backend options (the extra checked for ``--backend dask``), before any work."""
+    """The parsed backend options (the extra checked for ``--backend dask``), before any work;
+    ``$MOTHFIT_LU`` checked too (a value outside auto|superlu|pardiso, or pardiso without
+    its extra, is refused now rather than at the first stationary solve)."""
+    from ..stationary import lu_backend
+
+    lu_backend(0)
     return sweep_config(args, default=default)
 
 
