@@ -25,10 +25,10 @@ policies, so the fence is where the optimum lies (``docs/evaluate.md``). Two way
   gradient, so that L-BFGS-B's line search steps back. It does not see the fence coming: on
   the experimental forest it spent 16 of 43 evaluations on rejected points (docs/benchmarks.md).
 
-Optionally, when L-BFGS-B slows (an iteration gains less than ``newton_switch``) or its line
-search fails, projected trust-region Newton steps with Hessians by differences of the exact
-gradient take over (:func:`mothfit.newton.newton_stage`), for that stage and the later ones;
-or (``restart_tol``) L-BFGS-B starts again from that point with an empty memory.
+When L-BFGS-B slows (an iteration gains less than ``restart_tol``, by default) or its line
+search fails, it starts again from that point with an empty memory; or, with ``newton_switch``
+set, projected trust-region Newton steps with Hessians by differences of the exact gradient
+take over (:func:`mothfit.newton.newton_stage`), for that stage and the later ones.
 """
 
 from __future__ import annotations
