@@ -343,6 +343,7 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
     bounds = None if config.bound is None else [(-config.bound, config.bound)] * theta0.size
     mus = barrier_schedule(config) if barrier else [0.0]
     theta, message, curvature = theta0, "", [None]
+
     def budget():  # iterations and evaluations left
         return (int(config.max_iter) - n_iter[0],
                 np.inf if config.max_eval is None else int(config.max_eval) - obj.n_eval)
@@ -364,10 +365,8 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
             stalled = res.status != 1 and certificate(theta, obj(theta)) > gtol
             state["newton"] = config.newton_switch is not None and stalled
             if state["newton"] or not (ftol and stalled) or (res.nit <= 1 and not last):
-                break  # a fresh memory could not move either: on to the next stage
-            # again from here with an empty memory (in the last stage, after a run that could
-            # not move, without the gain test)
-            n_restarts[0] += 1
+                break  # handed over, done, or (a fresh start that could not move) on to the next stage
+            n_restarts[0] += 1  # again with an empty memory; in the last stage, stuck: without ftol
             ftol = ftol if res.nit > 1 else 0.0
             left, evals = budget()
         if state.get("newton"):

@@ -55,30 +55,32 @@ class PardisoError(RuntimeError):
     """PARDISO returned an error code, or MKL could not be loaded."""
 
 
+#: The loaded ``mkl_rt``; False once it was looked for in vain (every stationary solve of a
+#: large chain asks, so the search runs once).
 _LIB = None
 
 
 def _library():
-    """The loaded ``mkl_rt`` (searched in the environment's ``lib`` folder, then by the
-    loader), or :class:`PardisoError` naming the extra."""
+    """The loaded ``mkl_rt`` (``$MOTHFIT_MKL_RT``, else searched in the environment's ``lib``
+    folder, then by the loader), or :class:`PardisoError` naming the extra."""
     global _LIB
     if _LIB is None:
-        names = os.environ.get("MOTHFIT_MKL_RT")
-        paths = [names] if names else sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*"))
-                                             + glob.glob(os.path.join(sys.prefix, "Library", "bin", "mkl_rt*.dll"))
-                                             + glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt*.dylib")),
-                                             key=len) + ["libmkl_rt.so.2", "libmkl_rt.so"]
+        override = os.environ.get("MOTHFIT_MKL_RT")
+        paths = [override] if override else sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*"))
+                                                   + glob.glob(os.path.join(sys.prefix, "Library", "bin", "mkl_rt*.dll"))
+                                                   + glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt*.dylib")),
+                                                   key=len) + ["libmkl_rt.so.2", "libmkl_rt.so"]
+        _LIB = False
         for path in paths:
             try:
                 lib = ctypes.CDLL(path)
-                lib.pardiso  # noqa: B018 (raises AttributeError if absent)
+                lib.pardiso.restype = None  # raises AttributeError if absent
             except (OSError, AttributeError):
                 continue
             _LIB = lib
             break
-        else:
-            raise PardisoError(EXTRA_MESSAGE)
-        _LIB.pardiso.restype = None
+    if _LIB is False:
+        raise PardisoError(EXTRA_MESSAGE)
     return _LIB
 
 
@@ -114,7 +116,6 @@ class _Handle:
         on M (None for the release, which reads no matrix)."""
         lib = _library()
         c_int = ctypes.c_int32
-        nrhs = 1
         if b is None:
             b = np.zeros(self.n)
         b = np.ascontiguousarray(b, dtype=np.float64)
@@ -126,7 +127,7 @@ class _Handle:
         lib.pardiso(self.pt.ctypes.data_as(ctypes.c_void_p), ctypes.byref(c_int(1)), ctypes.byref(c_int(1)),
                     ctypes.byref(c_int(MTYPE_REAL_UNSYMMETRIC)), ctypes.byref(c_int(phase)),
                     ctypes.byref(c_int(self.n)), *matrix,
-                    ctypes.c_void_p(None), ctypes.byref(c_int(nrhs)), self.iparm.ctypes.data_as(ctypes.c_void_p),
+                    ctypes.c_void_p(None), ctypes.byref(c_int(1)), self.iparm.ctypes.data_as(ctypes.c_void_p),
                     ctypes.byref(c_int(0)), b.ctypes.data_as(ctypes.c_void_p), x.ctypes.data_as(ctypes.c_void_p),
                     ctypes.byref(err))
         if err.value != 0:
@@ -135,7 +136,7 @@ class _Handle:
         return x
 
     def release(self):
-        if self.alive and _LIB is not None:
+        if self.alive and _LIB:
             try:
                 self.call(-1, None)
             except Exception:  # noqa: BLE001 (at interpreter exit nothing is left to report to)

@@ -28,14 +28,14 @@ no policy:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import os
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from . import pardiso
 from ._io import InputError
 
 __all__ = [
@@ -94,8 +94,6 @@ def lu_backend(n: int, lu: str | None = None) -> str:
     InputError
         An unknown choice, or ``"pardiso"`` without the extra (the message names it).
     """
-    from . import pardiso
-
     source = "lu" if lu is not None else "MOTHFIT_LU"
     choice = (lu if lu is not None else os.environ.get("MOTHFIT_LU", "") or "auto").strip().lower()
     if choice not in LU_BACKENDS:
@@ -256,8 +254,6 @@ def _pinned_solve(T: sp.csr_matrix, A: sp.csc_matrix, shape, pin: int,
     keep = np.delete(np.arange(n), pin)
     rhs = -A[keep, pin].toarray().ravel()
     if backend == "pardiso":
-        from . import pardiso
-
         lu = pardiso.factorize(A[keep][:, keep])
     elif shape is not None and int(shape[0]) * int(shape[1]) == n and min(shape) > 1:
         cells = torus_dissection(int(shape[0]), int(shape[1]))
