@@ -34,7 +34,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
+import mothfit.kms as kms  # noqa: E402
 from mothfit.actor_critic import _move_cdf  # noqa: E402
+from mothfit.chain import reduced_chain  # noqa: E402
 from mothfit.design import load_design  # noqa: E402
 from mothfit.evaluate import evaluate_policy  # noqa: E402
 from mothfit.features import DEFAULT_FEATURES, Standardization  # noqa: E402
@@ -127,6 +129,17 @@ def main(argv=None) -> int:
     eg = average_reward_gradient(pfe, theta, R, w)
     print(f"evaluation {t_ev:.1f} s, gradient {t_gr:.1f} s ({eg.seconds})", flush=True)
 
+    # ---- the evaluation's pass: History's sums by the recursions against the direct sums
+    t_kms = min(_timed(lambda: reduced_chain(pfe, theta, w)) for _ in range(3))
+    span, kms.KMS_SPAN = kms.KMS_SPAN, -1.0  # every sum formed directly
+    try:
+        T_direct = reduced_chain(pfe, theta, w)  # compile
+        t_direct = min(_timed(lambda: reduced_chain(pfe, theta, w)) for _ in range(3))
+    finally:
+        kms.KMS_SPAN = span
+    d_T = float(abs(reduced_chain(pfe, theta, w) - T_direct).max())
+    print(f"chain pass: recursions {t_kms:.2f} s, direct {t_direct:.2f} s, max |dT| {d_T:.1e}", flush=True)
+
     # ---- the stationary solve: the torus ordering against SuperLU's minimum degree
     T = eg.chain
     t_torus = min(_timed(lambda: stationary_solve(T, pfe.grid.shape, lu="superlu")) for _ in range(2))
@@ -175,6 +188,7 @@ cells), moth policy ({'--theta' if args.theta else 'Table 1 weights on our stand
 | simulation, agent-steps per second ({cfg.agents} agents x {cfg.steps:,} steps) | {rate:.3g} | {rate_np:.3g} (plain numpy, {n_ref} agents x {steps_ref} steps) | {rate / rate_np:.0f}x; 10^9 agent-steps in {1e9 / rate:.0f} s (goal < 180 s) |
 | default budget ({default.config.agents} agents x {default.config.steps:,} steps + {default.config.burn_in:,} burn-in) | {default.seconds:.1f} s | | {default.mean:.5f} +- {default.ci95:.5f}: interval {100 * default.ci95 / default.mean:.2f}% of the mean (goal < 1%) |
 | one exact evaluation (reduced chain + sparse LU) | {t_ev:.1f} s | | |
+| its reduced chain (Eq. 11): History's sums by the r^\\|u - u'\\| recursions (`mothfit.kms`) | {t_kms:.2f} s | {t_direct:.2f} s (the same compiled pass forming every 19 x 19 sum) | {t_direct / t_kms:.1f}x; max difference in T {d_T:.1e} |
 | one exact gradient (chain and derivative in one pass + LU + adjoint) | {t_gr:.1f} s | | {t_gr / t_ev:.2f}x an evaluation (goal < 2x); pass {eg.seconds['chain_and_derivative']:.1f} s, LU {eg.seconds['stationary']:.1f} s, adjoint {eg.seconds['adjoint']:.2f} s |
 | stationary solve (SuperLU): LU with the torus's nested dissection, no pivoting | {t_torus:.1f} s | {t_mmd:.1f} s (SuperLU, minimum degree on A + A') | {t_mmd / t_torus:.1f}x; max difference in pi {d_pi:.1e} |
 {opt_row}

@@ -14,6 +14,11 @@ neighbour cell with a periodic boundary.  The chain (:func:`reduced_chain`) is a
 ``scipy.sparse`` CSR matrix T of n_cells x n_cells with 4 entries per row, cells numbered
 ``c = cell_x * n_y + cell_y`` (the numbering of :func:`empirical_occupancy` too).
 
+The compiled pass over the cells forms the sums over previous actions u' by products with
+r^|u - u'| (``mothfit.kms``: History makes mu(. | u') proportional to E(u) r^|u - u'|), the
+5 columns of each of the 8 headings of a cell in one product; where History's span is too
+wide for those powers every 19 x 19 sum is formed directly.
+
 Its stationary distribution is found by ``mothfit.stationary``; the expected average reward
 of Eq. (3) by ``mothfit.evaluate``.
 """
@@ -27,6 +32,7 @@ import scipy.sparse as sp
 from ._io import InputError
 from .grid import Grid, N_ACTIONS, N_HEADINGS
 from .kernel import MOVE_DX, MOVE_DY, transition_kernel
+from .kms import _kms, history_ratio
 from .policy_features import PolicyFeatures, _history_terms, _raw_feature
 
 __all__ = [
@@ -107,6 +113,24 @@ def _policy_row(E, base, G, H, up, s):
     return z
 
 
+@numba.njit(cache=True, inline="always")
+def _heading_base(osd, of, cx, cy, h, kinds, thr, coef, energy, base, E):
+    """For cell (cx, cy) and heading bin h: the score base[u] of every feature but History, and
+    E[u] = exp(base[u] - max_u base)."""
+    n_a, p = base.shape[0], kinds.shape[0]
+    m = -np.inf
+    for u in range(n_a):
+        b = 0.0
+        for f in range(p):
+            if kinds[f] != 3:
+                b += coef[f] * _raw_feature(kinds[f], thr[f], osd[cx, cy, h, u], of[cx, cy, h, u], u, 0, energy)
+        base[u] = b
+        if b > m:
+            m = b
+    for u in range(n_a):
+        E[u] = np.exp(base[u] - m)
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _move_probabilities(osd, of, hidx, headings, kinds, thr, coef, energy, weights, H, G, K, out):
     """P(d | c) of Eq. (11) for every cell; out has shape (n_x * n_y, 4).
@@ -118,31 +142,19 @@ def _move_probabilities(osd, of, hidx, headings, kinds, thr, coef, energy, weigh
     """
     n_x, n_y = osd.shape[0], osd.shape[1]
     n_a = osd.shape[3]
-    p = kinds.shape[0]
     nh = headings.shape[0]
     for c in numba.prange(n_x * n_y):
         cx = c // n_y
         cy = c - cx * n_y
-        base = np.zeros(n_a)
+        base = np.empty(n_a)
         E = np.empty(n_a)
         s = np.empty(n_a)
         mbar = np.empty(n_a)
         acc = np.zeros(4)
         for i in range(nh):
-            h = hidx[headings[i]]
-            m = -np.inf
-            for u in range(n_a):  # the part of the score that does not depend on u'
-                b = 0.0
-                for f in range(p):
-                    if kinds[f] != 3:
-                        b += coef[f] * _raw_feature(kinds[f], thr[f], osd[cx, cy, h, u],
-                                                    of[cx, cy, h, u], u, 0, energy)
-                base[u] = b
-                if b > m:
-                    m = b
-                mbar[u] = 0.0
+            _heading_base(osd, of, cx, cy, hidx[headings[i]], kinds, thr, coef, energy, base, E)
             for u in range(n_a):
-                E[u] = np.exp(base[u] - m)
+                mbar[u] = 0.0
             for up in range(n_a):
                 w = weights[up]
                 if w == 0.0:
@@ -153,6 +165,47 @@ def _move_probabilities(osd, of, hidx, headings, kinds, thr, coef, energy, weigh
             for u in range(n_a):
                 for d in range(4):
                     acc[d] += mbar[u] * K[i, u, d]
+        tot = acc[0] + acc[1] + acc[2] + acc[3]
+        for d in range(4):
+            out[c, d] = acc[d] / tot
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _move_probabilities_kms(osd, of, hidx, headings, kinds, thr, coef, energy, weights, r, K, out):
+    """:func:`_move_probabilities` for History's form G[u', u] proportional to r^|u - u'|.
+
+    For heading i and previous action u', ``sum_u mu(u | u') P(d | u) = (Q X_d)[u'] / (Q E)[u']``
+    with Q[u', u] = r^|u - u'| and X_d = E P(d | .): the 5 columns of every heading of a cell go
+    through one product with Q (``mothfit.kms``), O(19) per column instead of O(19^2).
+    """
+    n_x, n_y = osd.shape[0], osd.shape[1]
+    n_a = osd.shape[3]
+    nh = headings.shape[0]
+    for c in numba.prange(n_x * n_y):
+        cx = c // n_y
+        cy = c - cx * n_y
+        base = np.empty(n_a)
+        E = np.empty(n_a)
+        X = np.empty((n_a, 5 * nh))
+        Y = np.empty((n_a, 5 * nh))
+        F = np.empty((n_a, 5 * nh))
+        Bk = np.empty((n_a, 5 * nh))
+        acc = np.zeros(4)
+        for i in range(nh):
+            _heading_base(osd, of, cx, cy, hidx[headings[i]], kinds, thr, coef, energy, base, E)
+            for u in range(n_a):
+                X[u, i] = E[u]
+                for d in range(4):
+                    X[u, nh + 4 * i + d] = E[u] * K[i, u, d]
+        _kms(X, r, Y, F, Bk)
+        for up in range(n_a):
+            w = weights[up]
+            if w == 0.0:
+                continue
+            for i in range(nh):
+                v = w / Y[up, i]
+                for d in range(4):
+                    acc[d] += v * Y[up, nh + 4 * i + d]
         tot = acc[0] + acc[1] + acc[2] + acc[3]
         for d in range(4):
             out[c, d] = acc[d] / tot
@@ -196,9 +249,14 @@ def reduced_chain(pf: PolicyFeatures, theta, weights, kernel: np.ndarray | None 
     g = pf.grid
     out = np.empty((g.n_cells, 4))
     coef = pf.coef(theta)
-    H, G = _history_terms(pf, coef)
-    _move_probabilities(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds,
-                        coef, pf.energy, w, H, G, K, out)
+    r = history_ratio(pf.kinds, coef)
+    if r is not None:  # History's sums by the r^|u - u'| recursions
+        _move_probabilities_kms(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds,
+                                coef, pf.energy, w, r, K, out)
+    else:
+        H, G = _history_terms(pf, coef)
+        _move_probabilities(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds,
+                            coef, pf.energy, w, H, G, K, out)
     n = g.n_cells
     return sp.csr_matrix((out.ravel(), _neighbours(g).ravel(), np.arange(0, 4 * n + 1, 4)),
                          shape=(n, n))

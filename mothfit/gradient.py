@@ -20,7 +20,7 @@ previous action instead of 4 p per action. The previous action enters mu only th
 History factor exp(c |u - u'|) = r^|u - u'|, so those sums over u for all 19 u' at once are
 products with the matrix r^|u - u'|, formed by two short recursions per column
 (``mothfit.gradient_kernels``) rather than a 19 x 19 product; where the History span
-|c| 18 exceeds :data:`KMS_SPAN` nats every sum is formed directly. The Poisson equation is solved with the LU of the
+|c| 18 exceeds ``mothfit.kms.KMS_SPAN`` nats every sum is formed directly. The Poisson equation is solved with the LU of the
 stationary solve (``mothfit.stationary.StationarySolve.poisson``): one transposed pair of
 triangular solves.
 """
@@ -38,15 +38,11 @@ from .chain import _neighbours, eval_headings
 from .gradient_kernels import _chain_and_derivative, _chain_and_derivative_kms
 from .grid import N_ACTIONS
 from .kernel import transition_kernel
-from .policy_features import KIND_HISTORY, PolicyFeatures, _history_terms
+from .kms import KMS_SPAN, history_ratio
+from .policy_features import PolicyFeatures, _history_terms
 from .stationary import stationary_solve
 
 __all__ = ["KMS_SPAN", "ExactGradient", "chain_and_derivative", "average_reward_gradient", "log_condition_gradient"]
-
-#: Largest History span |c| * 18 (nats) for which the pass uses the r^|u - u'| recursions;
-#: beyond it (r^18 near the limits of float64) every sum is formed directly.
-KMS_SPAN: float = 600.0
-
 
 def chain_and_derivative(pf: PolicyFeatures, theta, weights, kernel: np.ndarray | None = None,
                          headings: np.ndarray | None = None) -> tuple[sp.csr_matrix, np.ndarray]:
@@ -72,11 +68,11 @@ def chain_and_derivative(pf: PolicyFeatures, theta, weights, kernel: np.ndarray 
     coef = pf.coef(theta)
     out = np.empty((g.n_cells, 4))
     dout = np.empty((g.n_cells, 4, pf.p))
-    c_hist = float(coef[pf.kinds == KIND_HISTORY].sum())  # H[u', u] = c_hist |u - u'|
     scale = np.asarray(pf.scale, dtype=float)
-    if abs(c_hist) * (N_ACTIONS - 1) <= KMS_SPAN:
+    r = history_ratio(pf.kinds, coef)  # H[u', u] = c_hist |u - u'|, r = exp(c_hist)
+    if r is not None:
         _chain_and_derivative_kms(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds, coef, scale,
-                                  pf.energy, w, float(np.exp(c_hist)), K, out, dout)
+                                  pf.energy, w, r, K, out, dout)
     else:
         H, G = _history_terms(pf, coef)
         _chain_and_derivative(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds, coef, scale,

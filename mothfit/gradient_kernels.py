@@ -7,7 +7,7 @@ probabilities, and from them the row of T and its derivative in the score-functi
 kernels). Two forms: :func:`_chain_and_derivative` forms every sum over u directly (any
 History weight); :func:`_chain_and_derivative_kms` uses that History makes mu(. | u')
 proportional to E(u) r^|u - u'|, so all sums for all u' are products with the matrix
-r^|u - u'|, formed by recursions (:func:`_kms`, :func:`_kms_moments`).
+r^|u - u'|, formed by recursions (``mothfit.kms``).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import numba
 import numpy as np
 
 from .chain import _policy_row
+from .kms import _kms, _kms_moments
 from .policy_features import _raw_feature
 
 __all__: list[str] = []
@@ -116,52 +117,6 @@ def _chain_and_derivative(osd, of, hidx, headings, kinds, thr, coef, scale, ener
         _finish_row(acc, dacc, scale, c, out, dout)
 
 
-@numba.njit(cache=True, inline="always")
-def _kms(X, r, Y, F, Bk):
-    """Y = Q X for Q[i, j] = r^|i-j|, every column of X at once; F and Bk keep the recursions.
-
-    Two recursions down the rows instead of a 19 x 19 product: with F_i = x_i + r F_{i-1}
-    (the sum over j <= i) and B_i = x_i + r B_{i+1} (over j >= i), ``(Q x)_i = F_i + r B_{i+1}``.
-    The inner loops run along a row, over all columns, so they vectorize. Every term is added,
-    none subtracted.
-    """
-    n, ncol = X.shape
-    for j in range(ncol):
-        F[0, j] = X[0, j]
-        Bk[n - 1, j] = X[n - 1, j]
-    for i in range(1, n):
-        for j in range(ncol):
-            F[i, j] = X[i, j] + r * F[i - 1, j]
-    for i in range(n - 2, -1, -1):
-        for j in range(ncol):
-            Bk[i, j] = X[i, j] + r * Bk[i + 1, j]
-    for i in range(n - 1):
-        for j in range(ncol):
-            Y[i, j] = F[i, j] + r * Bk[i + 1, j]
-    for j in range(ncol):
-        Y[n - 1, j] = F[n - 1, j]
-
-
-@numba.njit(cache=True, inline="always")
-def _kms_moments(F, Bk, r, YD, FD, BD):
-    """YD = D X for D[i, j] = |i-j| r^|i-j|, for the first ``YD.shape[1]`` columns of the X
-    whose recursions :func:`_kms` left in F and Bk: the first moments obey
-    ``FD_i = r (FD_{i-1} + F_{i-1})`` and ``BD_i = r (BD_{i+1} + B_{i+1})``, ``(D x)_i = FD_i + BD_i``."""
-    n, ncol = YD.shape
-    for j in range(ncol):
-        FD[0, j] = 0.0
-        BD[n - 1, j] = 0.0
-    for i in range(1, n):
-        for j in range(ncol):
-            FD[i, j] = r * (FD[i - 1, j] + F[i - 1, j])
-    for i in range(n - 2, -1, -1):
-        for j in range(ncol):
-            BD[i, j] = r * (BD[i + 1, j] + Bk[i + 1, j])
-    for i in range(n):
-        for j in range(ncol):
-            YD[i, j] = FD[i, j] + BD[i, j]
-
-
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _chain_and_derivative_kms(osd, of, hidx, headings, kinds, thr, coef, scale, energy, weights, r, K,
                               out, dout):
@@ -169,8 +124,8 @@ def _chain_and_derivative_kms(osd, of, hidx, headings, kinds, thr, coef, scale, 
 
     The previous action enters mu only through the History factor r^|u - u'| (up to a factor
     per u' that cancels in mu), so every sum over u of mu(u | u') times a function of u is a
-    product with the Kac-Murdock-Szego matrix Q[u', u] = r^|u - u'| (:func:`_kms`), and the
-    History feature's own sums a product with |u - u'| Q (:func:`_kms_moments`): O(19) per
+    product with the Kac-Murdock-Szego matrix Q[u', u] = r^|u - u'| (``mothfit.kms``), and the
+    History feature's own sums a product with |u - u'| Q: O(19) per
     column instead of O(19^2). The columns of all headings of a cell go through one product:
     for heading i, ``E`` (column i), ``E P(d | u)`` (``nh + 4 i + d``) and ``E phi_f`` for the
     features but History (``5 nh + nf i + k``); History's moments are needed for the first

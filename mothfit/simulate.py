@@ -49,9 +49,10 @@ import numpy as np
 from ._io import InputError, check_memory
 from ._prefetch import prefetch
 from .actor_critic import _draw
+from .chain import _heading_base
 from .grid import N_ACTIONS, N_HEADINGS
 from .kernel import MOVE_DX, MOVE_DY, transition_kernel
-from .policy_features import KIND_HISTORY, PolicyFeatures, _history_terms, _raw_feature
+from .policy_features import KIND_HISTORY, PolicyFeatures, _history_terms
 
 __all__ = [
     "AGENT_BLOCK", "DEFAULT_AGENTS", "DEFAULT_STEPS", "DEFAULT_BURN_IN", "EXACT_SCORE_RANGE", "Z_95",
@@ -200,24 +201,15 @@ def _seed_stream(root, agent, s):
 def _state_scores(osd, of, hidx, kinds, thr, coef, energy, as_exp, out):
     """out[cx, cy, w, u]: the non-History part of the score (or its exp minus the row max)."""
     n_x, n_y, n_a = osd.shape[0], osd.shape[1], osd.shape[3]
-    p = kinds.shape[0]
     for c in numba.prange(n_x * n_y):
         cx = c // n_y
         cy = c - cx * n_y
-        s = np.empty(n_a)
+        base = np.empty(n_a)
+        E = np.empty(n_a)
         for w in range(N_HEADINGS):
-            h = hidx[w]
-            m = -np.inf
+            _heading_base(osd, of, cx, cy, hidx[w], kinds, thr, coef, energy, base, E)
             for u in range(n_a):
-                b = 0.0
-                for f in range(p):
-                    if kinds[f] != 3:
-                        b += coef[f] * _raw_feature(kinds[f], thr[f], osd[cx, cy, h, u], of[cx, cy, h, u], u, 0, energy)
-                s[u] = b
-                if b > m:
-                    m = b
-            for u in range(n_a):
-                out[cx, cy, w, u] = np.exp(s[u] - m) if as_exp else s[u]
+                out[cx, cy, w, u] = E[u] if as_exp else base[u]
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)

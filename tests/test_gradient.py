@@ -78,9 +78,10 @@ def test_chain_of_the_gradient_pass_is_the_reduced_chain(small):
 
 @pytest.mark.parametrize("history", [-3.0, -0.4, 0.0, 0.5, 2.0])
 def test_history_recursions_equal_the_direct_sums(small, history, monkeypatch):
-    """The r^|u - u'| recursions of the pass give the chain and derivative of the direct sums,
-    for History weights of either sign and previous-action weights with zeros."""
-    import mothfit.gradient as gm
+    """The r^|u - u'| recursions of the passes give the chain and derivative of the direct
+    sums (both the gradient's pass and the evaluation's), for History weights of either sign
+    and previous-action weights with zeros."""
+    import mothfit.kms as kms
     from mothfit.policy_features import KIND_HISTORY
 
     pf, R, _ = small
@@ -90,9 +91,11 @@ def test_history_recursions_equal_the_direct_sums(small, history, monkeypatch):
     w[[0, 7, 18]] = 0.0
     w /= w.sum()
     T, dT = chain_and_derivative(pf, theta, w)
-    monkeypatch.setattr(gm, "KMS_SPAN", -1.0)  # every sum formed directly
+    Tc = reduced_chain(pf, theta, w)
+    monkeypatch.setattr(kms, "KMS_SPAN", -1.0)  # every sum formed directly
     T0, dT0 = chain_and_derivative(pf, theta, w)
     assert abs(T - T0).max() < 1e-14
+    assert abs(Tc - reduced_chain(pf, theta, w)).max() < 1e-14
     np.testing.assert_allclose(dT, dT0, rtol=0, atol=1e-13 * np.abs(dT0).max())
 
 
