@@ -36,8 +36,9 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["FD_STEP", "ETA", "RADIUS0", "MAX_REFUSALS", "KEEP_RATIO", "TRUSTED", "VALUE_RESOLUTION", "Curvature", "NewtonResult",
-           "barrier_value", "trust_region_step", "projected_gradient_norm", "kkt_residual", "newton_stage"]
+__all__ = ["FD_STEP", "ETA", "RADIUS0", "MAX_REFUSALS", "KEEP_RATIO", "TRUSTED", "VALUE_RESOLUTION", "FLOOR_STEP",
+           "FLOOR_REPEATS", "Curvature", "NewtonResult", "barrier_value", "trust_region_step", "projected_gradient_norm",
+           "kkt_residual", "certificate_floor", "newton_stage"]
 
 #: Relative forward-difference step of the Hessian: h_j = FD_STEP * max(1, |theta_j|). The
 #: gradient is exact to about condition x 1e-16 (1e-6 at the fence), so 1e-4 keeps the
@@ -63,6 +64,13 @@ TRUSTED: float = 0.9
 #: is below it cannot be judged by phi's values and is taken when it cuts the projected
 #: gradient instead.
 VALUE_RESOLUTION: float = 1e-15
+
+#: Size of the seeded perturbations with which :func:`certificate_floor` measures the rounding
+#: of the certificate: they move the gradients by about 1e-9 times the Hessian, far less than
+#: their rounding at a badly conditioned chain (docs/evaluate.md).
+FLOOR_STEP: float = 1e-9
+#: Perturbed points of :func:`certificate_floor`.
+FLOOR_REPEATS: int = 4
 
 
 _OUT_OF_EVALUATIONS = "Newton: STOP: TOTAL NO. OF F,G EVALUATIONS EXCEEDS LIMIT"
@@ -169,6 +177,28 @@ def kkt_residual(theta: np.ndarray, grad: np.ndarray, multiplier: float, log_con
     if multiplier:
         g = g - float(multiplier) * np.asarray(log_condition_gradient, dtype=float)
     return projected_gradient_norm(theta, g, bound)
+
+
+def certificate_floor(gradients: Callable, theta: np.ndarray, multiplier: float = 0.0, eps: float = FLOOR_STEP,
+                      repeats: int = FLOOR_REPEATS, seed: int = 0) -> float:
+    """The rounding of the certificate at ``theta``: how finely the arithmetic resolves the
+    gradient of the Lagrangian ``g - lambda a`` (:func:`kkt_residual`), measured.
+
+    ``gradients(t)`` returns an :class:`mothfit.gradient.ExactGradient` at t; it is called at
+    theta and at ``repeats`` points ``theta + eps N(0, I)`` (seeded). The result is the largest
+    standard deviation over the weights of ``g - multiplier a`` at those points: an upper bound
+    on its rounding (it includes the change over eps, about eps times the Hessian). A
+    certificate below it cannot be reached in double precision (docs/evaluate.md).
+    """
+    theta = np.asarray(theta, dtype=float)
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(0xF100,)))
+    points = [theta] + [theta + eps * rng.standard_normal(theta.size) for _ in range(int(repeats))]
+    rows = []
+    for t in points:
+        eg = gradients(t)
+        g = np.asarray(eg.gradient, dtype=float)
+        rows.append(g - float(multiplier) * np.asarray(eg.log_condition_gradient, dtype=float) if multiplier else g)
+    return float(np.max(np.std(np.array(rows), axis=0)))
 
 
 def _curvature(obj, theta, eg, free, bound, radius) -> Curvature:

@@ -34,6 +34,8 @@ import pandas as pd
 from ._io import InputError
 from .chain import eval_headings
 from .evaluate import FOG_EVAL, PolicyAssessment, assess
+from .gradient import average_reward_gradient
+from .newton import certificate_floor
 from .optimize import ExactOptimum, OptimizeConfig, StartResult, describe_rejections, optimize_exact, perturbed_starts
 from .policy_features import PolicyFeatures
 from .refine import data_inputs
@@ -103,8 +105,12 @@ class ExactRefinement:
         Seed of the perturbed starts.
     n_samples, table_nbytes : int
     seconds : dict
-        Wall-clock seconds of the table (``"table"``) and of the optimization (``"optimize"``).
+        Wall-clock seconds of the table (``"table"``), of the optimization (``"optimize"``)
+        and of the certificate floors (``"certificate_floor"``).
     kept : {"refined", "moth"}
+    floors : tuple of float
+        Each start's certificate floor: how finely the arithmetic resolves its certificate at
+        its end point (:func:`mothfit.newton.certificate_floor`).
     """
 
     features: tuple
@@ -120,6 +126,7 @@ class ExactRefinement:
     table_nbytes: int
     seconds: dict
     kept: str = "refined"
+    floors: tuple = ()
 
     @property
     def config(self) -> OptimizeConfig:
@@ -139,7 +146,8 @@ class ExactRefinement:
         Newton steps), n_restarts (L-BFGS-B's fresh starts), n_eval, seconds, converged, message, J0, J, pg_norm (the certificate: KKT residual), n_rejected, n_untrusted,
         condition, multiplier and mu (evaluations rejected, those of them for an untrusted
         stationary solve rather than the fence, the end point's conditioning, the fence's
-        multiplier and the last barrier weight: ``mothfit.optimize``),
+        multiplier and the last barrier weight: ``mothfit.optimize``), certificate_floor (the
+        rounding of pg_norm at the end point, :func:`mothfit.newton.certificate_floor`),
         theta0_<name> (the start), theta_<name> (the end point),
         best, trace_J, trace_pg and trace_seconds (J, the certificate and the seconds
         since the start, at the start and after every iteration, ``;``-joined)."""
@@ -153,7 +161,8 @@ class ExactRefinement:
                              "J": [r.value for r in s], "pg_norm": [r.pg_norm for r in s],
                              "n_rejected": [r.n_rejected for r in s],
                              "n_untrusted": [r.n_untrusted for r in s], "condition": [r.condition for r in s],
-                             "multiplier": [r.multiplier for r in s], "mu": [r.mu for r in s]})
+                             "multiplier": [r.multiplier for r in s], "mu": [r.mu for r in s],
+                             "certificate_floor": list(self.floors) if self.floors else np.nan})
         for j, n in enumerate(self.features):
             rows[f"theta0_{n}"] = [float(r.theta0[j]) for r in s]
         for j, n in enumerate(self.features):
@@ -227,18 +236,22 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
 
     labelled = [("moth", theta0), *extra]
     t0 = time.perf_counter()
-    results = []
+    results, floors, t_floor = [], [], 0.0
     for i, (label, s) in enumerate(labelled):
         say(f"start {i + 1}/{len(labelled)} ({label}): {config.to_dict()['method']}, at most {config.max_iter} iterations ...")
         one = optimize_exact(pf, [s], R, weights, config, log=None,
                              progress=lambda line, i=i: say(f"start {i + 1}/{len(labelled)}: {line}"))
         r = replace(one.starts[0], start=i)
         results.append(r)
+        t1 = time.perf_counter()
+        floors.append(certificate_floor(lambda t, r=r: average_reward_gradient(pf, t, R, weights, pin=r.pin),
+                                        r.theta, r.multiplier, seed=seed))
+        t_floor += time.perf_counter() - t1
         say(f"start {i + 1}/{len(labelled)} ({label}): J {r.value0:.6f} -> {r.value:.6f}, KKT "
-            f"residual {r.pg_norm:.2e}, {r.n_iter} iterations ({r.n_newton} Newton, {r.n_restarts} restarts), {r.n_eval} evaluations ({describe_rejections(r.n_rejected, r.n_untrusted)}, "
+            f"residual {r.pg_norm:.2e} (its rounding there {floors[-1]:.1e}), {r.n_iter} iterations ({r.n_newton} Newton, {r.n_restarts} restarts), {r.n_eval} evaluations ({describe_rejections(r.n_rejected, r.n_untrusted)}, "
             f"end condition {r.condition:.1e}, multiplier {r.multiplier:.2e}), {r.seconds:.1f} s "
             f"({r.message})")
-    t_opt = time.perf_counter() - t0
+    t_opt = time.perf_counter() - t0 - t_floor
     optimum = ExactOptimum(tuple(results), config)
     best = optimum.best
     a1 = assess(pf, best.theta, R, weights, occupancy, pin=best.pin)
@@ -249,4 +262,4 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
                       RuntimeWarning, stacklevel=2)
     return ExactRefinement(features, theta0, a0, a1, optimum, tuple(lab for lab, _ in labelled), R,
                            reward_config, int(seed), len(samples), int(table.nbytes),
-                           {"table": t_table, "optimize": t_opt}, kept)
+                           {"table": t_table, "optimize": t_opt, "certificate_floor": t_floor}, kept, tuple(floors))

@@ -50,6 +50,7 @@ __all__ = [
     "damped_iteration",
     "torus_dissection",
     "lu_backend",
+    "describe_solve",
 ]
 
 #: Weight kept on p in the published damped iteration p <- 0.01 p + 0.99 T'p.
@@ -103,6 +104,12 @@ def lu_backend(n: int, lu: str | None = None) -> str:
     if choice == "auto":
         return "pardiso" if n >= PARDISO_MIN_CELLS and pardiso.available() else "superlu"
     return choice
+
+
+def describe_solve(n: int, lu: str | None = None) -> str:
+    """One line saying how :func:`stationary_solve` finds pi of an n-cell chain (for outputs)."""
+    return (f"sparse direct LU ({lu_backend(n, lu)}) of (T' - I) pi = 0 with the pi of one heavy cell "
+            "fixed, each solve checked (mothfit.stationary.stationary_solve)")
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from scipy.optimize import minimize
 from mothfit.chain import eval_headings
 from mothfit.features import DEFAULT_FEATURES, state_space_table
 from mothfit.gradient import average_reward_gradient
-from mothfit.newton import Curvature, barrier_value, newton_stage
+from mothfit.newton import Curvature, barrier_value, certificate_floor, newton_stage
 from mothfit.optimize import OptimizeConfig, optimize_exact, perturbed_starts
 from mothfit.policy_features import PolicyFeatures
 from mothfit.reward import RewardConfig, reward_map
@@ -184,3 +184,18 @@ def test_restart_tol_is_checked():
         OptimizeConfig(restart_tol=1.0)
     assert OptimizeConfig().to_dict()["restart_tol"] == 1e-6  # the default
     assert OptimizeConfig(restart_tol=None).restart_tol is None
+
+
+def test_certificate_floor_is_the_spread_of_the_lagrangian_gradient():
+    """For a linear gradient A theta the spread over points eps N(0, I) around theta is eps
+    times A's rows (here the largest 3 eps); the fence's gradient, constant, adds nothing;
+    the seed fixes the points."""
+    from types import SimpleNamespace
+
+    A = np.diag([1.0, 2.0, 3.0])
+    a = np.array([1.0, 0.0, 0.0])
+    grads = lambda t: SimpleNamespace(gradient=A @ t, log_condition_gradient=a.copy())  # noqa: E731
+    theta = np.array([1.0, -2.0, 0.5])
+    floor = certificate_floor(grads, theta, multiplier=0.5, eps=1e-3, repeats=64, seed=1)
+    assert 0.7 * 3e-3 < floor < 1.3 * 3e-3
+    assert floor == certificate_floor(grads, theta, 0.5, eps=1e-3, repeats=64, seed=1)

@@ -130,6 +130,10 @@ def test_exact_writes_the_outputs(theta_file, exact_out):
     assert ev["optimizer"]["bound"] == 2.0 and ev["forest"]["fingerprint"] == tf.data["fingerprint"]
     assert ev["optimizer"]["fence"] == "barrier" and ev["optimizer"]["max_condition"] == 1e10
     assert (runs["condition"] < 1e10).all() and (runs["multiplier"] >= 0).all() and (runs["mu"] == 1e-6).all()
+    # well-conditioned end points: the arithmetic resolves the certificate far below pgtol
+    assert ((runs["certificate_floor"] >= 0) & (runs["certificate_floor"] < 1e-9)).all()
+    assert ev["refined"]["certificate_floor"] == best["certificate_floor"] and ev["seconds"]["certificate_floor"] > 0
+    assert "(its rounding there " in stderr and ev["stationary_method"].startswith("sparse direct LU (superlu)")
     st = np.load(out / "stationary.npz")
     assert st["pi_refined"].sum() == pytest.approx(1.0)
     assert "kept the exact optimum" in stdout

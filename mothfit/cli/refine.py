@@ -95,6 +95,7 @@ from ..optimize import DEFAULT_BOUND, OptimizeConfig
 from ..protocols import PROTOCOLS
 from ..refine import check_theta, diverged_runs, recorded_data_dir, refine_policy
 from ..reward import RewardConfig
+from ..stationary import describe_solve
 from ..theta import ThetaFile, check_grid, grid_record, load_theta, save_theta
 from ._options import backend_config, backend_options, fresh_store, warnings_as_lines
 from ._options import bound as _bound
@@ -295,7 +296,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "features": list(tf.features),
         "top_runs": [{"run": r.run, "estimate": r.estimate, "exact": e if res.protocol.evaluate else None}
                      for e, r in res.top],
-        "stationary_method": "sparse direct LU (SuperLU, MMD_AT_PLUS_A) of (T' - I) pi = 0, pi_0 fixed",
+        "stationary_method": describe_solve(ds.grid.n_cells),
         "damped_method": "1000 steps of p <- 0.01 p + 0.99 T'p from 0.99 occupancy + 0.01 uniform",
         "headings": "every 9th bin (0, 9, ..., 63); previous actions by symmetrized empirical frequencies",
         "forest": {"data_dir": ds.data_dir, "fingerprint": ds.fingerprint, "n_trees": len(ds.forest),
@@ -395,12 +396,13 @@ def _main_exact(args) -> int:
                  "gradient": list(a0.gradient)},
         "refined": {**ev1.to_dict(), "theta": list(best.theta), "percentages": list(_l1(best.theta)),
                     "gradient": list(a1.gradient), "start": best.start, "origin": origin,
-                    "pg_norm": best.pg_norm, "converged": best.converged, "n_iter": best.n_iter},
+                    "pg_norm": best.pg_norm, "certificate_floor": res.floors[best.start],
+                    "converged": best.converged, "n_iter": best.n_iter},
         "improvement_exact": ev1.exact / ev0.exact - 1.0 if ev0.exact != 0 else None,
         "kept": res.kept, "kept_theta": list(res.theta), **({"note": note} if kept_moth else {}),
         "features": list(tf.features),
         "starts": starts,
-        "stationary_method": "sparse direct LU (SuperLU, MMD_AT_PLUS_A) of (T' - I) pi = 0, pi_0 fixed",
+        "stationary_method": describe_solve(ds.grid.n_cells),
         "damped_method": "1000 steps of p <- 0.01 p + 0.99 T'p from 0.99 occupancy + 0.01 uniform",
         "headings": "every 9th bin (0, 9, ..., 63); previous actions by symmetrized empirical frequencies",
         "forest": {"data_dir": ds.data_dir, "fingerprint": ds.fingerprint, "n_trees": len(ds.forest),
@@ -409,6 +411,7 @@ def _main_exact(args) -> int:
         "optimizer": cfg.to_dict(), "ac_runs": provenance["ac_runs"], "seed": args.seed,
         "seconds": {"table": res.seconds["table"], "optimize": res.seconds["optimize"],
                     "per_evaluation_mean": res.seconds["optimize"] / max(n_eval, 1),
+                    "certificate_floor": res.seconds["certificate_floor"],
                     "total": time.perf_counter() - t_start},
         "mothfit_version": __version__,
     }
