@@ -5,7 +5,8 @@ out/real/exact/theta.json] [--eps 1e-9] [--repeats 4] [--seed 0] [--bound 100]``
 
 For each theta file, evaluates the exact Eq. (11) reward J, its gradient and the gradient of
 log kappa (``mothfit.gradient.average_reward_gradient``) at theta and at ``--repeats`` points
-``theta + eps N(0, I)`` (seeded). A step of 1e-9 moves J and the gradients by far less than
+``theta + eps N(0, I)`` (seeded), the points of ``mothfit.newton.certificate_floor``, which
+``mothfit.refine --method exact`` reports at its end points. A step of 1e-9 moves J and the gradients by far less than
 their rounding, so the spread over the points (the standard deviation, the largest over the
 weights) measures the rounding of each quantity at that policy. Beside it: the chain's
 conditioning kappa and the margin s = log kappa_max - log kappa to the fence, J's projected
@@ -44,29 +45,32 @@ def least_squares_multiplier(theta, g, a, bound) -> float:
 
 
 def resolution(pf, theta, R, weights, eps: float, repeats: int, seed: int, bound) -> dict:
-    """J, kappa and the certificate at theta; the spread of each over ``repeats`` points
-    within ``eps`` of theta."""
+    """J, kappa and the certificate at theta; the spread of each over the points of
+    :func:`mothfit.newton.certificate_floor` (``repeats`` within ``eps`` of theta), whose
+    floor is the spread of the Lagrangian's gradient."""
     from mothfit.gradient import average_reward_gradient
-    from mothfit.optimize import kkt_residual
+    from mothfit.newton import certificate_floor
+    from mothfit.optimize import MAX_CONDITION, kkt_residual
 
-    rng = np.random.default_rng(seed)
-    points = [theta] + [theta + eps * rng.standard_normal(theta.size) for _ in range(repeats)]
-    egs = [average_reward_gradient(pf, t, R, weights) for t in points]
-    e0 = egs[0]
+    e0 = average_reward_gradient(pf, theta, R, weights)
     lam = least_squares_multiplier(theta, e0.gradient, e0.log_condition_gradient, bound)
-    J = np.array([e.value for e in egs])
-    G = np.array([e.gradient for e in egs])
-    A = np.array([e.log_condition_gradient for e in egs])
-    spread = lambda X: float(np.max(np.std(X, axis=0)))  # noqa: E731
-    from mothfit.optimize import MAX_CONDITION
+    egs = []
 
+    def gradients(t):  # every point's evaluation kept; theta's already made
+        eg = e0 if not egs and np.array_equal(t, theta) else average_reward_gradient(pf, t, R, weights)
+        egs.append(eg)
+        return eg
+
+    floor = certificate_floor(gradients, theta, lam, eps, repeats, seed)
+    spread = lambda X: float(np.max(np.std(np.array(X), axis=0)))  # noqa: E731
     margin = float(np.log(MAX_CONDITION) - np.log(max(e0.condition, 1.0)))
     return {"J": float(e0.value), "condition": float(e0.condition), "margin": margin, "multiplier": lam,
             "gradient_max": float(np.max(np.abs(e0.gradient))),
             "kkt_residual": kkt_residual(theta, e0.gradient, lam, e0.log_condition_gradient, bound),
             "projected_gradient": kkt_residual(theta, e0.gradient, 0.0, None, bound),
-            "spread_J": float(np.std(J)), "spread_gradient": spread(G), "spread_log_condition_gradient": spread(A),
-            "spread_lagrangian_gradient": spread(G - lam * A)}
+            "spread_J": float(np.std([e.value for e in egs])), "spread_gradient": spread([e.gradient for e in egs]),
+            "spread_log_condition_gradient": spread([e.log_condition_gradient for e in egs]),
+            "spread_lagrangian_gradient": floor}
 
 
 def main(argv=None) -> int:
