@@ -9,7 +9,8 @@ Times, in one run on this machine:
   over agents, a Python loop over steps), and the default budget's interval for the moth
   policy (goal: narrower than 1 % of the mean);
 * one exact gradient of the Eq. (11) average reward (``mothfit.gradient``) against one exact
-  evaluation (``evaluate_policy``, no damped iteration) (goal: under 2x);
+  evaluation (``evaluate_policy``, no damped iteration) (goal: under 2x), and its derivative
+  pass along h against forming the whole dT (one pass per move) and contracting it;
 * the exact optimization (L-BFGS-B from the moth theta, ``mothfit.optimize``) with the log
   barrier on the conditioning (ours, two first weights mu_0) against the rejection of the
   points beyond it (the rival), each with the same budget of evaluations (goal: a stationary
@@ -36,12 +37,12 @@ from _benchdoc import machine, update_section  # noqa: E402
 
 import mothfit.kms as kms  # noqa: E402
 from mothfit.actor_critic import _move_cdf  # noqa: E402
-from mothfit.chain import reduced_chain  # noqa: E402
+from mothfit.chain import _neighbours, reduced_chain  # noqa: E402
 from mothfit.design import load_design  # noqa: E402
 from mothfit.evaluate import evaluate_policy  # noqa: E402
 from mothfit.features import DEFAULT_FEATURES, Standardization  # noqa: E402
 from mothfit.data import real_data_dir  # noqa: E402
-from mothfit.gradient import average_reward_gradient  # noqa: E402
+from mothfit.gradient import average_reward_gradient, chain_and_derivative, derivative_along  # noqa: E402
 from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel  # noqa: E402
 from mothfit.optimize import RESTART_TOL, OptimizeConfig, describe_rejections, optimize_exact  # noqa: E402
 from mothfit.policy_features import PolicyFeatures, _history_terms  # noqa: E402
@@ -128,6 +129,13 @@ def main(argv=None) -> int:
     t_gr = min(_timed(lambda: average_reward_gradient(pfe, theta, R, w)) for _ in range(2))
     eg = average_reward_gradient(pfe, theta, R, w)
     print(f"evaluation {t_ev:.1f} s, gradient {t_gr:.1f} s ({eg.seconds})", flush=True)
+    # the rival of the derivative pass along h: the whole dT (one pass per move), then contracted
+    hn = eg.h.ravel()[_neighbours(pfe.grid)]
+    t_dt = min(_timed(lambda: np.einsum("cd,cdj->j", hn, chain_and_derivative(pfe, theta, w)[1] * eg.pi.reshape(-1, 1, 1)))
+               for _ in range(2))
+    t_along = min(_timed(lambda: eg.pi.ravel() @ derivative_along(pfe, theta, w, hn)) for _ in range(2))
+    d_grad = float(np.abs(np.einsum("c,cd,cdj->j", eg.pi.ravel(), hn, chain_and_derivative(pfe, theta, w)[1])
+                          - eg.gradient).max() / np.abs(eg.gradient).max())
 
     # ---- the evaluation's pass: History's sums by the recursions against the direct sums
     t_kms = min(_timed(lambda: reduced_chain(pfe, theta, w)) for _ in range(3))
@@ -168,12 +176,14 @@ def main(argv=None) -> int:
             passed = np.flatnonzero(b.trace_value > j_ac) if j_ac is not None else np.array([])
             to_ac = (f"; J of the AC-refined theta ({j_ac:.4f}) passed after {b.trace_seconds[passed[0]]:.0f} s"
                      if passed.size else "" if j_ac is None else f"; J of the AC-refined theta ({j_ac:.4f}) not passed")
+            in_time = b.trace_seconds <= 600.0
+            at_600 = f"; J {b.trace_value[in_time][-1]:.4f} at 600 s" if b.trace_seconds[-1] > 600.0 else ""
             opt_rows.append(
                 f"| exact optimization from the moth theta (L-BFGS-B, bound {cfg_opt.bound:g}, fence {tag} at "
                 f"condition {cfg_opt.max_condition:.0e}, at most {cfg_opt.max_eval} evaluations) | {t_opt:.0f} s | "
                 f"{b.n_iter} iterations ({b.n_restarts} restart{'' if b.n_restarts == 1 else 's'}), {b.n_eval} gradients ({describe_rejections(b.n_rejected, b.n_untrusted)}); J "
                 f"{b.value0:.4f} -> {b.value:.4f} (end condition {b.condition:.1e}), certificate {b.pg_norm:.1e} "
-                f"({b.message}){to_ac} | goal: a stationary point in < 600 s; "
+                f"({b.message}){to_ac}{at_600} | goal: a stationary point in < 600 s; "
                 f"{'reached' if b.converged else 'not reached (no convergence)'} (certificate goal {cfg_opt.pgtol:g}) |")
     opt_row = "\n".join(opt_rows)
 
@@ -189,7 +199,8 @@ cells), moth policy ({'--theta' if args.theta else 'Table 1 weights on our stand
 | default budget ({default.config.agents} agents x {default.config.steps:,} steps + {default.config.burn_in:,} burn-in) | {default.seconds:.1f} s | | {default.mean:.5f} +- {default.ci95:.5f}: interval {100 * default.ci95 / default.mean:.2f}% of the mean (goal < 1%) |
 | one exact evaluation (reduced chain + sparse LU) | {t_ev:.1f} s | | |
 | its reduced chain (Eq. 11): History's sums by the r^\\|u - u'\\| recursions (`mothfit.kms`) | {t_kms:.2f} s | {t_direct:.2f} s (the same compiled pass forming every 19 x 19 sum) | {t_direct / t_kms:.1f}x; max difference in T {d_T:.1e} |
-| one exact gradient (chain and derivative in one pass + LU + adjoint) | {t_gr:.1f} s | | {t_gr / t_ev:.2f}x an evaluation (goal < 2x); pass {eg.seconds['chain_and_derivative']:.1f} s, LU {eg.seconds['stationary']:.1f} s, adjoint {eg.seconds['adjoint']:.2f} s |
+| one exact gradient (the evaluation's pass + LU, Poisson solve, derivative pass along h, conditioning's adjoint) | {t_gr:.1f} s | | {t_gr / t_ev:.2f}x an evaluation (goal < 2x); chain {eg.seconds['chain']:.2f} s, LU {eg.seconds['stationary']:.2f} s, Poisson {eg.seconds['adjoint']:.2f} s, derivative {eg.seconds['derivative']:.2f} s, conditioning {eg.seconds['condition']:.2f} s |
+| its derivative: dT contracted with h in the pass (`mothfit.gradient.derivative_along`) | {t_along:.2f} s | {t_dt:.2f} s (the whole dT, one pass per move, then contracted) | {t_dt / t_along:.1f}x; gradients differ by {d_grad:.1e} relative |
 | stationary solve (SuperLU): LU with the torus's nested dissection, no pivoting | {t_torus:.1f} s | {t_mmd:.1f} s (SuperLU, minimum degree on A + A') | {t_mmd / t_torus:.1f}x; max difference in pi {d_pi:.1e} |
 {opt_row}
 """

@@ -30,10 +30,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
 from mothfit import pardiso  # noqa: E402
+from mothfit.chain import reduced_chain  # noqa: E402
 from mothfit.data import real_data_dir  # noqa: E402
 from mothfit.design import load_design  # noqa: E402
 from mothfit.features import DEFAULT_FEATURES  # noqa: E402
-from mothfit.gradient import average_reward_gradient, chain_and_derivative  # noqa: E402
+from mothfit.gradient import average_reward_gradient  # noqa: E402
 from mothfit.policy_features import PolicyFeatures  # noqa: E402
 from mothfit.stationary import stationary_solve  # noqa: E402
 from mothfit.world import experimental_world  # noqa: E402
@@ -71,7 +72,7 @@ def main(argv=None) -> int:
 
     lines = []
     for name, theta in policies.items():
-        T, _ = chain_and_derivative(pf, theta, w)
+        T = reduced_chain(pf, theta, w)
         shape = pf.grid.shape
         t_sup = min(_timed(lambda: stationary_solve(T, shape, lu="superlu"))[0] for _ in range(args.repeat))
         pardiso._CACHE.clear()  # the first call analyses the pattern(s)
@@ -89,7 +90,7 @@ def main(argv=None) -> int:
         lines.append(
             f"| {name} (condition {eg_s.condition:.1e}, {'one solve' if sup.pin == 0 else 'solve redone at cell ' + str(sup.pin)}) "
             f"| {t_sup:.2f} s | {t_first:.2f} s / {t_par:.2f} s | {t_sup / t_par:.1f}x | "
-            f"{g_sup:.1f} s -> {g_par:.1f} s ({g_sup / g_par:.2f}x; pass {eg_p.seconds['chain_and_derivative']:.1f} s) | "
+            f"{g_sup:.1f} s -> {g_par:.1f} s ({g_sup / g_par:.2f}x; passes {eg_p.seconds['chain'] + eg_p.seconds['derivative']:.1f} s) | "
             f"pi {d_pi:.1e}; J {d_j:.1e} (resolution {resolution:.0e}); gradient {d_g:.1e} relative; residuals "
             f"{sup.residual:.1e} / {par.residual:.1e} |")
     body = f"""## pardiso: the stationary solve's LU, MKL PARDISO against SuperLU (`analysis/bench_pardiso.py`)

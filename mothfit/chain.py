@@ -40,6 +40,8 @@ __all__ = [
     "eval_headings",
     "action_frequencies",
     "empirical_occupancy",
+    "move_probabilities",
+    "chain_matrix",
     "reduced_chain",
 ]
 
@@ -217,6 +219,56 @@ def _neighbours(grid: Grid) -> np.ndarray:
     return ((cx[:, None] + MOVE_DX) % grid.n_x) * grid.n_y + (cy[:, None] + MOVE_DY) % grid.n_y
 
 
+def _pass_inputs(pf: PolicyFeatures, weights, kernel: np.ndarray | None,
+                 headings: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The checked inputs of a compiled pass over the cells: headings, weights and the move
+    probabilities ``K[i, u, d] = P(d | headings[i], u)`` (each summing to one over d)."""
+    P = transition_kernel() if kernel is None else kernel
+    hs = eval_headings() if headings is None else np.asarray(headings, dtype=np.int64)
+    if (pf.heading_index[hs] < 0).any():
+        raise InputError(f"feature table lacks some of the heading bins {hs.tolist()}")
+    w = np.asarray(weights, dtype=float).ravel()
+    if w.size != N_ACTIONS or (w < 0).any() or not np.isclose(w.sum(), 1.0):
+        raise InputError("weights must be 19 non-negative numbers summing to one")
+    K = np.ascontiguousarray(P[hs].sum(axis=3))  # (n_h, 19, 4): P(d | w, u)
+    if not np.allclose(K.sum(axis=2), 1.0, rtol=0, atol=1e-12):
+        raise InputError("kernel: the move probabilities P(d | w, u) must sum to one over the 4 moves")
+    return hs, w, K
+
+
+def move_probabilities(pf: PolicyFeatures, theta, weights, kernel: np.ndarray | None = None,
+                       headings: np.ndarray | None = None) -> np.ndarray:
+    """P(d | c) of Eq. (11) for every cell and move: the rows of :func:`reduced_chain`.
+
+    Parameters are those of :func:`reduced_chain`.
+
+    Returns
+    -------
+    ndarray of shape (n_cells, 4)
+        ``P[c, d]`` for the moves d = E, N, W, S (to the cells ``_neighbours(grid)[c, d]``);
+        every row sums to one.
+    """
+    hs, w, K = _pass_inputs(pf, weights, kernel, headings)
+    out = np.empty((pf.grid.n_cells, 4))
+    coef = pf.coef(theta)
+    r = history_ratio(pf.kinds, coef)
+    if r is not None:  # History's sums by the r^|u - u'| recursions
+        _move_probabilities_kms(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds,
+                                coef, pf.energy, w, r, K, out)
+    else:
+        H, G = _history_terms(pf, coef)
+        _move_probabilities(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds,
+                            coef, pf.energy, w, H, G, K, out)
+    return out
+
+
+def chain_matrix(grid: Grid, moves: np.ndarray) -> sp.csr_matrix:
+    """The CSR matrix of n_cells x n_cells with ``moves[c, d]`` at (c, the neighbour d of c)."""
+    n = grid.n_cells
+    return sp.csr_matrix((np.asarray(moves, dtype=float).ravel(), _neighbours(grid).ravel(),
+                          np.arange(0, 4 * n + 1, 4)), shape=(n, n))
+
+
 def reduced_chain(pf: PolicyFeatures, theta, weights, kernel: np.ndarray | None = None,
                   headings: np.ndarray | None = None) -> sp.csr_matrix:
     """The transition matrix of the reduced chain over cells, Eq. (11).
@@ -236,27 +288,7 @@ def reduced_chain(pf: PolicyFeatures, theta, weights, kernel: np.ndarray | None 
     Returns
     -------
     scipy.sparse.csr_matrix of shape (n_cells, n_cells)
-        Row-stochastic, 4 stored entries per row (E, N, W, S neighbours, periodic).
+        Row-stochastic, 4 stored entries per row (E, N, W, S neighbours, periodic;
+        :func:`move_probabilities`).
     """
-    P = transition_kernel() if kernel is None else kernel
-    hs = eval_headings() if headings is None else np.asarray(headings, dtype=np.int64)
-    if (pf.heading_index[hs] < 0).any():
-        raise InputError(f"feature table lacks some of the heading bins {hs.tolist()}")
-    w = np.asarray(weights, dtype=float).ravel()
-    if w.size != N_ACTIONS or (w < 0).any() or not np.isclose(w.sum(), 1.0):
-        raise InputError("weights must be 19 non-negative numbers summing to one")
-    K = np.ascontiguousarray(P[hs].sum(axis=3))  # (n_h, 19, 4): P(d | w, u)
-    g = pf.grid
-    out = np.empty((g.n_cells, 4))
-    coef = pf.coef(theta)
-    r = history_ratio(pf.kinds, coef)
-    if r is not None:  # History's sums by the r^|u - u'| recursions
-        _move_probabilities_kms(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds,
-                                coef, pf.energy, w, r, K, out)
-    else:
-        H, G = _history_terms(pf, coef)
-        _move_probabilities(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds,
-                            coef, pf.energy, w, H, G, K, out)
-    n = g.n_cells
-    return sp.csr_matrix((out.ravel(), _neighbours(g).ravel(), np.arange(0, 4 * n + 1, 4)),
-                         shape=(n, n))
+    return chain_matrix(pf.grid, move_probabilities(pf, theta, weights, kernel, headings))

@@ -28,8 +28,10 @@ from ._io import InputError
 from .chain import (
     EVAL_HEADING_STEP,
     action_frequencies,
+    chain_matrix,
     empirical_occupancy,
     eval_headings,
+    move_probabilities,
     reduced_chain,
 )
 from .full_chain import full_chain, full_chain_average_reward, full_chain_nbytes
@@ -75,6 +77,8 @@ __all__ = [
     "action_frequencies",
     "empirical_occupancy",
     "reduced_chain",
+    "move_probabilities",
+    "chain_matrix",
     "StationarySolve",
     "stationary_solve",
     "stationary_distribution",
@@ -238,8 +242,8 @@ def assess(pf: PolicyFeatures, theta, reward: np.ndarray, weights, occupancy: np
                       stacklevel=2)
     t0 = time.perf_counter()
     pd_ = damped_iteration(eg.chain, damped_start(occupancy, g.n_cells))
-    seconds = {"chain": eg.seconds["chain_and_derivative"], "stationary": eg.seconds["stationary"],
-               "adjoint": eg.seconds["adjoint"], "damped": time.perf_counter() - t0}
+    seconds = {"chain": eg.seconds["chain"], "stationary": eg.seconds["stationary"],
+               "adjoint": eg.seconds["adjoint"], "derivative": eg.seconds["derivative"], "damped": time.perf_counter() - t0}
     ev = Evaluation(eg.value, float(np.asarray(reward, dtype=float).ravel() @ pd_), eg.pi,
                     pd_.reshape(g.shape), eg.residual, seconds)
     sim = None

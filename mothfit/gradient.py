@@ -5,24 +5,23 @@ Differentiating ``pi (I - T) = 0`` and ``pi 1 = 1`` (``docs/refine.md``, after t
 
     (I - T) h = R - J 1,
 
-    dJ / dtheta_j = sum_c pi_c sum_d (dT[c, n(c, d)] / dtheta_j) h[n(c, d)].
+    dJ / dtheta_j = sum_c pi_c D[c, j],    D[c, j] = sum_d (dT[c, n(c, d)] / dtheta_j) h[n(c, d)].
 
 The derivative of a row of the reduced chain (Eq. 11) is the score-function form
 
     dT[c, d] / dtheta_j = 1/8 sum_w sum_u' f(u') sum_u mu(u | c, w, u') psi_j(c, w, u', u) P(d | w, u)
 
 with psi = phi - E_mu[phi] (paper Eq. 8) on the standardized scale (the raw feature over its
-scale; the shift cancels). :func:`chain_and_derivative` builds T and dT in one compiled pass
-over the cells: for each (cell, heading, previous action) it forms mu, the policy means
-``m_j(u') = sum_u mu(u) phi_j(u)`` and the move probabilities ``q_d(u') = sum_u mu(u) P(d|w,u)``,
-so that ``sum_u mu (phi_j - m_j) P = sum_u mu phi_j P - m_j q_d`` costs p + 4 numbers per
-previous action instead of 4 p per action. The previous action enters mu only through the
-History factor exp(c |u - u'|) = r^|u - u'|, so those sums over u for all 19 u' at once are
-products with the matrix r^|u - u'|, formed by two short recursions per column
-(``mothfit.gradient_kernels``) rather than a 19 x 19 product; where the History span
-|c| 18 exceeds ``mothfit.kms.KMS_SPAN`` nats every sum is formed directly. The Poisson equation is solved with the LU of the
-stationary solve (``mothfit.stationary.StationarySolve.poisson``): one transposed pair of
-triangular solves.
+scale; the shift cancels). The gradient needs dT only along h, so :func:`derivative_along`
+forms D in one compiled pass over the cells (``mothfit.gradient_kernels``) after the
+evaluation's pass and solve: the sums over actions carry the single value
+``k(u) = sum_d P(d | w, u) h[n(c, d)]`` instead of the 4 move probabilities, and the
+previous action, which enters mu only through the History factor exp(c |u - u'|) = r^|u - u'|,
+is summed by products with the matrix r^|u - u'| (``mothfit.kms``; where the History span
+|c| 18 exceeds ``mothfit.kms.KMS_SPAN`` nats every sum is formed directly). The Poisson
+equation is solved with the LU of the stationary solve
+(``mothfit.stationary.StationarySolve.poisson``): one transposed pair of triangular solves.
+The same D gives the derivative of the conditioning (:func:`log_condition_gradient`).
 """
 
 from __future__ import annotations
@@ -34,52 +33,76 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._io import InputError
-from .chain import _neighbours, eval_headings
-from .gradient_kernels import _chain_and_derivative, _chain_and_derivative_kms
-from .grid import N_ACTIONS
-from .kernel import transition_kernel
+from .chain import _neighbours, _pass_inputs, chain_matrix, move_probabilities
+from .gradient_kernels import _derivative_along, _derivative_along_kms
 from .kms import KMS_SPAN, history_ratio
-from .policy_features import PolicyFeatures, _history_terms
+from .policy_features import PolicyFeatures, _history_terms, _score_terms
 from .stationary import stationary_solve
 
-__all__ = ["KMS_SPAN", "ExactGradient", "chain_and_derivative", "average_reward_gradient", "log_condition_gradient"]
+__all__ = ["KMS_SPAN", "ExactGradient", "derivative_along", "chain_and_derivative", "average_reward_gradient",
+           "log_condition_gradient"]
+
+
+def derivative_along(pf: PolicyFeatures, theta, weights, values, kernel: np.ndarray | None = None,
+                     headings: np.ndarray | None = None) -> np.ndarray:
+    """The derivative of the reduced chain's rows (Eq. 11) along a value per move, in one pass.
+
+    Parameters
+    ----------
+    pf, theta, weights, kernel, headings
+        As for :func:`mothfit.chain.reduced_chain`.
+    values : ndarray of shape (n_cells, 4)
+        ``values[c, d]``: a value of the move d = E, N, W, S from cell c (for the gradient,
+        h at the cell it goes to).
+
+    Returns
+    -------
+    ndarray of shape (n_cells, p)
+        ``D[c, j] = sum_d dP(d | c) / dtheta_j values[c, d]``, standardized-feature weights.
+        A constant added to a row of ``values`` leaves it unchanged (the rows of T sum to one).
+    """
+    hs, w, K = _pass_inputs(pf, weights, kernel, headings)
+    n = pf.grid.n_cells
+    v = np.ascontiguousarray(values, dtype=float)
+    if v.shape != (n, 4):
+        raise InputError(f"values must have shape ({n}, 4), one per cell and move; got {v.shape}")
+    coef = pf.coef(theta)
+    scale = np.asarray(pf.scale, dtype=float)
+    out = np.empty((n, pf.p))
+    r = history_ratio(pf.kinds, coef)  # H[u', u] = c_hist |u - u'|, r = exp(c_hist)
+    if r is not None:
+        lin, step_thr, step_coef, energy_score, term = _score_terms(pf, coef)
+        _derivative_along_kms(pf.osd, pf.of, pf.heading_index, hs, lin, step_thr, step_coef, energy_score,
+                              np.asarray(pf.energy, dtype=float), term, scale, w, r, K, v, out)
+    else:
+        H, G = _history_terms(pf, coef)
+        _derivative_along(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds, coef, scale,
+                          pf.energy, w, H, G, K, v, out)
+    return out
+
 
 def chain_and_derivative(pf: PolicyFeatures, theta, weights, kernel: np.ndarray | None = None,
                          headings: np.ndarray | None = None) -> tuple[sp.csr_matrix, np.ndarray]:
-    """The reduced chain T of Eq. (11) and dT/dtheta, in one compiled pass.
+    """The reduced chain T of Eq. (11) and its whole derivative dT/dtheta.
+
+    For inspecting the chain's sensitivity: one :func:`derivative_along` per move (the
+    gradient itself needs only one, along h).
 
     Returns
     -------
     T : scipy.sparse.csr_matrix of shape (n_cells, n_cells)
-        Equal to :func:`mothfit.chain.reduced_chain` to rounding (the sums run in another order).
+        :func:`mothfit.chain.reduced_chain`.
     dT : ndarray of shape (n_cells, 4, p)
         ``dT[c, d, j] = d T[c, n(c, d)] / d theta_j`` for the moves d = E, N, W, S; every
         ``dT[c, :, j]`` sums to zero.
     """
-    P = transition_kernel() if kernel is None else kernel
-    hs = eval_headings() if headings is None else np.asarray(headings, dtype=np.int64)
-    if (pf.heading_index[hs] < 0).any():
-        raise InputError(f"feature table lacks some of the heading bins {hs.tolist()}")
-    w = np.asarray(weights, dtype=float).ravel()
-    if w.size != N_ACTIONS or (w < 0).any() or not np.isclose(w.sum(), 1.0):
-        raise InputError("weights must be 19 non-negative numbers summing to one")
-    K = np.ascontiguousarray(P[hs].sum(axis=3))
-    g = pf.grid
-    coef = pf.coef(theta)
-    out = np.empty((g.n_cells, 4))
-    dout = np.empty((g.n_cells, 4, pf.p))
-    scale = np.asarray(pf.scale, dtype=float)
-    r = history_ratio(pf.kinds, coef)  # H[u', u] = c_hist |u - u'|, r = exp(c_hist)
-    if r is not None:
-        _chain_and_derivative_kms(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds, coef, scale,
-                                  pf.energy, w, r, K, out, dout)
-    else:
-        H, G = _history_terms(pf, coef)
-        _chain_and_derivative(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds, coef, scale,
-                              pf.energy, w, H, G, K, out, dout)
-    n = g.n_cells
-    T = sp.csr_matrix((out.ravel(), _neighbours(g).ravel(), np.arange(0, 4 * n + 1, 4)), shape=(n, n))
-    return T, dout
+    moves = move_probabilities(pf, theta, weights, kernel, headings)
+    dT = np.empty(moves.shape + (pf.p,))
+    for d in range(4):
+        e = np.zeros_like(moves)
+        e[:, d] = 1.0
+        dT[:, d] = derivative_along(pf, theta, weights, e, kernel, headings)
+    return chain_matrix(pf.grid, moves), dT
 
 
 @dataclass(frozen=True)
@@ -98,9 +121,12 @@ class ExactGradient:
     residual : float
         ``||pi T - pi||_1``.
     seconds : dict
-        The compiled pass, the stationary solve and the adjoint step.
+        ``chain`` (the evaluation's pass, ``mothfit.chain.move_probabilities``), ``stationary``
+        (the LU solve), ``adjoint`` (the Poisson solve), ``derivative`` (the pass of
+        :func:`derivative_along` and its contraction with pi), ``condition``.
     chain : scipy.sparse.csr_matrix
-        The reduced chain T of the pass (for the damped iteration of an evaluation).
+        The reduced chain T (``mothfit.chain.reduced_chain``; for the damped iteration of an
+        evaluation).
     condition : float
         ``(max h - min h) / max |R - J|``: how many steps, in the reward's units, the chain
         takes to forget where it started (the size of its group inverse on R). About 10^4 for
@@ -157,33 +183,35 @@ def average_reward_gradient(pf: PolicyFeatures, theta, reward: np.ndarray, weigh
     if R.shape != g.shape:
         raise InputError(f"reward map shape {R.shape} differs from the grid {g.shape}")
     t0 = time.perf_counter()
-    T, dT = chain_and_derivative(pf, theta, weights, kernel)
+    T = chain_matrix(g, move_probabilities(pf, theta, weights, kernel))
     t1 = time.perf_counter()
     sol = stationary_solve(T, g.shape, pin, lu)
     t2 = time.perf_counter()
     r = R.ravel()
     J = float(r @ sol.pi)
     h = sol.poisson(r - J)
-    hn = h[_neighbours(g)]  # (n_cells, 4): h of the cell each move goes to
-    grad = np.einsum("c,cd,cdj->j", sol.pi, hn, dT)
     t3 = time.perf_counter()
-    condition, dlogc = log_condition_gradient(sol, r, J, grad, h, hn, dT)
+    D = derivative_along(pf, theta, weights, h[_neighbours(g)], kernel)
+    grad = np.einsum("c,cj->j", sol.pi, D)  # not BLAS: its sums' order follows its threads
     t4 = time.perf_counter()
+    condition, dlogc = log_condition_gradient(sol, r, J, grad, h, D)
+    t5 = time.perf_counter()
     return ExactGradient(J, grad, sol.pi.reshape(g.shape), h.reshape(g.shape), sol.residual,
-                         {"chain_and_derivative": t1 - t0, "stationary": t2 - t1, "adjoint": t3 - t2,
-                          "condition": t4 - t3}, T, condition, dlogc, bool(sol.trusted))
+                         {"chain": t1 - t0, "stationary": t2 - t1, "adjoint": t3 - t2, "derivative": t4 - t3,
+                          "condition": t5 - t4}, T, condition, dlogc, bool(sol.trusted))
 
 
-def log_condition_gradient(sol, r, J, grad, h, hn, dT) -> tuple[float, np.ndarray]:
+def log_condition_gradient(sol, r, J, grad, h, D) -> tuple[float, np.ndarray]:
     """The conditioning ``kappa = (h_a - h_b) / |r_k - J|`` and d log(kappa) / dtheta.
 
     a, b are the cells of the largest and smallest h, k the cell of the largest |r - J|
     (kappa is smooth wherever they are unique). Differentiating the Poisson equation,
     ``(I - T) dh = dT h - dJ 1``; with w the solution of ``w (I - T) = e_a - e_b`` (one more
     pair of triangular solves with the stationary solve's LU,
-    :meth:`mothfit.stationary.StationarySolve.left_poisson`),
+    :meth:`mothfit.stationary.StationarySolve.left_poisson`) and D = dT h (the gradient's
+    :func:`derivative_along`),
 
-        d(h_a - h_b) = w . (dT h) - dJ (w . 1),    d|r_k - J| = -sign(r_k - J) dJ.
+        d(h_a - h_b) = w . D - dJ (w . 1),    d|r_k - J| = -sign(r_k - J) dJ.
 
     Parameters
     ----------
@@ -194,9 +222,8 @@ def log_condition_gradient(sol, r, J, grad, h, hn, dT) -> tuple[float, np.ndarra
         The average reward and its gradient.
     h : ndarray of shape (n,)
         The Poisson solution.
-    hn : ndarray of shape (n, 4)
-        h of the cell each move goes to.
-    dT : ndarray of shape (n, 4, p)
+    D : ndarray of shape (n, p)
+        ``dT h``: :func:`derivative_along` with h at the cell each move goes to.
 
     Returns
     -------
@@ -217,6 +244,6 @@ def log_condition_gradient(sol, r, J, grad, h, hn, dT) -> tuple[float, np.ndarra
     v = np.zeros(r.size)
     v[a], v[b] = 1.0, -1.0
     w = sol.left_poisson(v)
-    dspan = np.einsum("c,cd,cdj->j", w, hn, dT) - grad * w.sum()
+    dspan = np.einsum("c,cj->j", w, D) - grad * w.sum()
     dspread = -np.sign(dev[k]) * grad
     return float(kappa), dspan / span - dspread / spread

@@ -1,13 +1,25 @@
-"""The compiled pass of the exact gradient: the reduced chain T of Eq. (11) and dT/dtheta.
+"""The compiled pass of the exact gradient: the derivative of the reduced chain of Eq. (11)
+along a value per move.
 
-One pass over the cells (``numba.prange``) forms, for each cell, heading bin and previous
-action u', the policy mu(u | cell, heading, u'), its means of the features and of the move
-probabilities, and from them the row of T and its derivative in the score-function form
-(``mothfit.gradient``, whose :func:`mothfit.gradient.chain_and_derivative` calls these
-kernels). Two forms: :func:`_chain_and_derivative` forms every sum over u directly (any
-History weight); :func:`_chain_and_derivative_kms` uses that History makes mu(. | u')
-proportional to E(u) r^|u - u'|, so all sums for all u' are products with the matrix
-r^|u - u'|, formed by recursions (``mothfit.kms``).
+For values v[c, d] on the moves of each cell c (the Poisson solution at the cell each move
+goes to, for the gradient), one pass over the cells (``numba.prange``) forms
+
+    out[c, j] = sum_d (d P(d | c) / d theta_j) v[c, d],
+
+the derivative of the chain's rows in the score-function form (``mothfit.gradient``, whose
+:func:`mothfit.gradient.derivative_along` calls these kernels) contracted with v in the pass,
+so the pass never forms the 4 p numbers of dT per cell. With k(u) = sum_d P(d | w, u) v[c, d]
+(v centred on its mean over the 4 moves: the rows of T sum to one, so a constant drops out)
+and psi = phi - E_mu[phi] (paper Eq. 8),
+
+    out[c, j] = 1/8 sum_w sum_u' f(u') sum_u mu(u | c, w, u') psi_j(u, u') k(u).
+
+Two forms: :func:`_derivative_along` forms every sum over u directly (any History weight);
+:func:`_derivative_along_kms` uses that History makes mu(. | u') proportional to
+E(u) r^|u - u'|, so every sum for all u' at once is a product with the symmetric matrix
+Q[u', u] = r^|u - u'| (``mothfit.kms``), and the features' double sums are turned around
+(``sum_u' a(u') (Q b)(u') = sum_u b(u) (Q a)(u)``) so that only 2 columns per heading go
+through each of two products, whatever the number of features.
 """
 
 from __future__ import annotations
@@ -17,20 +29,9 @@ import numpy as np
 
 from .chain import _policy_row
 from .kms import _kms, _kms_moments
-from .policy_features import _raw_feature
+from .policy_features import _linear_base, _raw_feature
 
 __all__: list[str] = []
-
-
-@numba.njit(cache=True, inline="always")
-def _finish_row(acc, dacc, scale, c, out, dout):
-    """Row c of T and dT from the sums over headings and previous actions: divided by their
-    total (the 8 headings' weight) and, for dT, by each feature's scale."""
-    tot = acc[0] + acc[1] + acc[2] + acc[3]
-    for d in range(4):
-        out[c, d] = acc[d] / tot
-        for f in range(dacc.shape[1]):
-            dout[c, d, f] = dacc[d, f] / (tot * scale[f])
 
 
 @numba.njit(cache=True, inline="always")
@@ -55,162 +56,146 @@ def _heading_scores(osd, of, cx, cy, h, kinds, thr, coef, energy, phi, base, E):
         E[u] = np.exp(base[u] - mx)
 
 
+@numba.njit(cache=True, inline="always")
+def _move_values(K, i, vals, c, vm, kk):
+    """kk[u] = sum_d P(d | heading i, u) (v[c, d] - vm): the value of action u's move."""
+    for u in range(K.shape[1]):
+        t = 0.0
+        for d in range(4):
+            t += K[i, u, d] * (vals[c, d] - vm)
+        kk[u] = t
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _chain_and_derivative(osd, of, hidx, headings, kinds, thr, coef, scale, energy, weights, H, G, K,
-                          out, dout):
-    """out[c, d] = T[c, n(c, d)] and dout[c, d, j] = its derivative in theta_j (Eq. 11)."""
+def _derivative_along(osd, of, hidx, headings, kinds, thr, coef, scale, energy, weights, H, G, K,
+                      vals, out):
+    """out[c, j] = sum_d dP(d | c)/dtheta_j vals[c, d] (Eq. 11), every sum over u direct."""
     n_x, n_y = osd.shape[0], osd.shape[1]
     n_a = osd.shape[3]
     p = kinds.shape[0]
     nh = headings.shape[0]
+    tot = 0.0  # the weight of all headings (a plain loop: .sum() would be a parallel reduction)
+    for up in range(n_a):
+        tot += weights[up]
+    tot *= nh
     for c in numba.prange(n_x * n_y):
         cx = c // n_y
         cy = c - cx * n_y
         base = np.empty(n_a)
         E = np.empty(n_a)
         s = np.empty(n_a)
-        mbar = np.empty(n_a)
+        kk = np.empty(n_a)
         phi = np.empty((n_a, p))
         m = np.empty(p)
-        q = np.empty(4)
-        acc = np.zeros(4)
-        dacc = np.zeros((4, p))
+        a = np.empty(p)
+        dcell = np.zeros(p)
+        vm = 0.25 * (vals[c, 0] + vals[c, 1] + vals[c, 2] + vals[c, 3])
         for i in range(nh):
             _heading_scores(osd, of, cx, cy, hidx[headings[i]], kinds, thr, coef, energy, phi, base, E)
-            for u in range(n_a):
-                mbar[u] = 0.0
+            _move_values(K, i, vals, c, vm, kk)
             for up in range(n_a):
                 w = weights[up]
                 if w == 0.0:
                     continue
                 z = _policy_row(E, base, G, H, up, s)
+                qk = 0.0
                 for f in range(p):
                     m[f] = 0.0
-                for d in range(4):
-                    q[d] = 0.0
+                    a[f] = 0.0
                 for u in range(n_a):
                     mu = s[u] / z
-                    mbar[u] += w * mu
+                    qk += mu * kk[u]
                     for f in range(p):
-                        if kinds[f] == 3:
-                            m[f] += mu * abs(u - up)
-                        else:
-                            m[f] += mu * phi[u, f]
-                    for d in range(4):
-                        q[d] += mu * K[i, u, d]
-                for d in range(4):
-                    acc[d] += w * q[d]
-                    for f in range(p):
-                        dacc[d, f] -= w * m[f] * q[d]
-                for f in range(p):  # History: phi depends on u' too
-                    if kinds[f] == 3:
-                        for u in range(n_a):
-                            t = w * (s[u] / z) * abs(u - up)
-                            for d in range(4):
-                                dacc[d, f] += t * K[i, u, d]
-            for u in range(n_a):
+                        ph = abs(u - up) if kinds[f] == 3 else phi[u, f]
+                        m[f] += mu * ph
+                        a[f] += mu * ph * kk[u]
                 for f in range(p):
-                    if kinds[f] != 3:
-                        t = mbar[u] * phi[u, f]
-                        for d in range(4):
-                            dacc[d, f] += t * K[i, u, d]
-        _finish_row(acc, dacc, scale, c, out, dout)
+                    dcell[f] += w * (a[f] - m[f] * qk)
+        for f in range(p):
+            out[c, f] = dcell[f] / (tot * scale[f])
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _chain_and_derivative_kms(osd, of, hidx, headings, kinds, thr, coef, scale, energy, weights, r, K,
-                              out, dout):
-    """:func:`_chain_and_derivative` for G[u', u] proportional to r^|u - u'| (History's form).
+def _derivative_along_kms(osd, of, hidx, headings, lin, step_thr, step_coef, energy_score, energy, term, scale,
+                          weights, r, K, vals, out):
+    """:func:`_derivative_along` for G[u', u] proportional to r^|u - u'| (History's form).
 
-    The previous action enters mu only through the History factor r^|u - u'| (up to a factor
-    per u' that cancels in mu), so every sum over u of mu(u | u') times a function of u is a
-    product with the Kac-Murdock-Szego matrix Q[u', u] = r^|u - u'| (``mothfit.kms``), and the
-    History feature's own sums a product with |u - u'| Q: O(19) per
-    column instead of O(19^2). The columns of all headings of a cell go through one product:
-    for heading i, ``E`` (column i), ``E P(d | u)`` (``nh + 4 i + d``) and ``E phi_f`` for the
-    features but History (``5 nh + nf i + k``); History's moments are needed for the first
-    5 nh columns only.
+    For heading i, with Z = Q E, A = Q (E k) and q = A / Z (the expected move value after u'):
+
+    - a feature f but History: ``sum_u' f(u') [(Q (E phi k))(u') - (Q (E phi))(u') q(u')] / Z(u')
+      = sum_u E(u) phi(u) [k(u) (Q V)(u) - (Q V q)(u)]`` with V = f / Z: the products of Q
+      with V and V q (2 columns) serve every feature;
+    - History (phi = |u - u'|): ``sum_u' f(u') [(D (E k))(u') - (D E)(u') q(u')] / Z(u')`` with
+      D[u', u] = |u - u'| r^|u - u'| (:func:`mothfit.kms._kms_moments` of the same 2 columns).
+
+    The scores come grouped by kind (``mothfit.policy_features._score_terms``), and so do the
+    sums: S[0] of OSD, S[1] of OF, S[2] of Energy, S[3] History's, S[4 + k] of the k-th OSD
+    threshold; feature f reads ``S[term[f]]``.
     """
     n_x, n_y = osd.shape[0], osd.shape[1]
     n_a = osd.shape[3]
-    p = kinds.shape[0]
+    p = term.shape[0]
     nh = headings.shape[0]
+    n_steps = step_thr.shape[0]
     has_hist = False
-    fcol = np.full(p, -1)  # column offset of each feature but History
-    nf = 0
     for f in range(p):
-        if kinds[f] == 3:
+        if term[f] == 3:
             has_hist = True
-        else:
-            fcol[f] = nf
-            nf += 1
-    n5 = 5 * nh
-    ncol = n5 + nf * nh
+    tot = 0.0  # the weight of all headings (a plain loop: .sum() would be a parallel reduction)
+    for up in range(n_a):
+        tot += weights[up]
+    tot *= nh
     for c in numba.prange(n_x * n_y):
         cx = c // n_y
         cy = c - cx * n_y
         base = np.empty(n_a)
         E = np.empty((nh, n_a))
-        phi = np.empty((nh, n_a, p))
-        X = np.empty((n_a, ncol))
-        Y = np.empty((n_a, ncol))
-        F = np.empty((n_a, ncol))
-        Bk = np.empty((n_a, ncol))
-        YD = np.zeros((n_a, n5))
-        FD = np.empty((n_a, n5))
-        BD = np.empty((n_a, n5))
-        V = np.empty((n_a, nh))
-        QV = np.empty((n_a, nh))
-        m = np.empty(p)
-        q = np.empty(4)
-        acc = np.zeros(4)
-        dacc = np.zeros((4, p))
-        dh = np.zeros((nh, 4, p))  # each heading's terms, which nearly cancel, summed apart
+        kk = np.empty((nh, n_a))
+        X = np.empty((n_a, 2 * nh))  # E (column i) and E k (nh + i) of each heading
+        Y = np.empty((n_a, 2 * nh))
+        F = np.empty((n_a, 2 * nh))
+        Bk = np.empty((n_a, 2 * nh))
+        YD = np.empty((n_a, 2 * nh))
+        FD = np.empty((n_a, 2 * nh))
+        BD = np.empty((n_a, 2 * nh))
+        V = np.empty((n_a, 2 * nh))  # f / Z (column i) and f q / Z (nh + i)
+        QV = np.empty((n_a, 2 * nh))
+        S = np.zeros(4 + n_steps)
+        vm = 0.25 * (vals[c, 0] + vals[c, 1] + vals[c, 2] + vals[c, 3])
         for i in range(nh):
-            _heading_scores(osd, of, cx, cy, hidx[headings[i]], kinds, thr, coef, energy, phi[i], base, E[i])
+            _linear_base(osd, of, cx, cy, hidx[headings[i]], lin, step_thr, step_coef, energy_score, base, E[i])
+            _move_values(K, i, vals, c, vm, kk[i])
             for u in range(n_a):
-                e = E[i, u]
-                X[u, i] = e
-                for d in range(4):
-                    X[u, nh + 4 * i + d] = e * K[i, u, d]
-                for f in range(p):
-                    if kinds[f] != 3:
-                        X[u, n5 + nf * i + fcol[f]] = e * phi[i, u, f]
+                X[u, i] = E[i, u]
+                X[u, nh + i] = E[i, u] * kk[i, u]
         _kms(X, r, Y, F, Bk)
         if has_hist:
             _kms_moments(F, Bk, r, YD, FD, BD)
         for up in range(n_a):
             w = weights[up]
             for i in range(nh):
-                V[up, i] = 0.0
-            if w == 0.0:
-                continue
-            for i in range(nh):
+                if w == 0.0:
+                    V[up, i] = 0.0
+                    V[up, nh + i] = 0.0
+                    continue
                 inv = 1.0 / Y[up, i]
+                q = Y[up, nh + i] * inv
                 V[up, i] = w * inv
-                for d in range(4):
-                    q[d] = Y[up, nh + 4 * i + d] * inv
-                    acc[d] += w * q[d]
-                for f in range(p):
-                    m[f] = (YD[up, i] if kinds[f] == 3 else Y[up, n5 + nf * i + fcol[f]]) * inv
-                for d in range(4):
-                    for f in range(p):
-                        dh[i, d, f] -= w * m[f] * q[d]
+                V[up, nh + i] = w * inv * q
                 if has_hist:
-                    for f in range(p):
-                        if kinds[f] == 3:
-                            for d in range(4):
-                                dh[i, d, f] += w * YD[up, nh + 4 * i + d] * inv
-        _kms(V, r, QV, F, Bk)  # mbar[u] = E[u] (Q v)[u], each heading a column
+                    S[3] += w * inv * (YD[up, nh + i] - YD[up, i] * q)
+        _kms(V, r, QV, F, Bk)
+        s_osd = s_of = s_energy = 0.0
         for i in range(nh):
+            h = hidx[headings[i]]
             for u in range(n_a):
-                mb = E[i, u] * QV[u, i]
-                for f in range(p):
-                    if kinds[f] != 3:
-                        t = mb * phi[i, u, f]
-                        for d in range(4):
-                            dh[i, d, f] += t * K[i, u, d]
-            for d in range(4):
-                for f in range(p):
-                    dacc[d, f] += dh[i, d, f]
-        _finish_row(acc, dacc, scale, c, out, dout)
+                t = E[i, u] * (kk[i, u] * QV[u, i] - QV[u, nh + i])
+                o = osd[cx, cy, h, u]
+                s_osd += t * o
+                s_of += t * of[cx, cy, h, u]
+                s_energy += t * energy[u]
+                for k in range(n_steps):
+                    S[4 + k] += t * (o > step_thr[k])
+        S[0], S[1], S[2] = s_osd, s_of, s_energy
+        for f in range(p):
+            out[c, f] = S[term[f]] / (tot * scale[f])

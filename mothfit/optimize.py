@@ -28,7 +28,8 @@ policies, so the fence is where the optimum lies (``docs/evaluate.md``). Two way
 When L-BFGS-B slows (an iteration gains less than ``restart_tol``, by default) or its line
 search fails, it starts again from that point with an empty memory; or, with ``newton_switch``
 set, projected trust-region Newton steps with Hessians by differences of the exact gradient
-take over (:func:`mothfit.newton.newton_stage`), for that stage and the later ones.
+take over (:func:`mothfit.newton.newton_stage`), for that stage and the later ones; they also
+finish a last stage where a fresh L-BFGS-B cannot move (its unit first step is too long there).
 """
 
 from __future__ import annotations
@@ -123,7 +124,8 @@ class OptimizeConfig:
         this (relative, scipy's ``ftol``) or its line search fails, before the stage's
         tolerance, L-BFGS-B starts again from that point with an empty memory (default
         :data:`RESTART_TOL`). When a fresh start cannot move either, the stage ends there (the
-        last stage goes on without the gain test). None: one L-BFGS-B run per stage.
+        last stage goes on without the gain test). None: one L-BFGS-B run per stage. Either way a
+        last stage left short of ``pgtol`` within budget is finished by projected Newton steps.
     """
 
     max_iter: int = 300
@@ -363,8 +365,8 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
             theta, message = np.asarray(res.x, dtype=float), str(res.message)
             # slowed down (ftol) or stuck (line search), not at the stage's tolerance nor out of budget
             stalled = res.status != 1 and certificate(theta, obj(theta)) > gtol
-            state["newton"] = config.newton_switch is not None and stalled
-            if state["newton"] or not (ftol and stalled) or (res.nit <= 1 and not last):
+            if config.newton_switch is not None or not (ftol and stalled) or (res.nit <= 1 and not last):
+                state["newton"] = stalled and (config.newton_switch is not None or last)  # Newton finishes
                 break  # handed over, done, or (a fresh start that could not move) on to the next stage
             n_restarts[0] += 1  # again with an empty memory; in the last stage, stuck: without ftol
             ftol = ftol if res.nit > 1 else 0.0
@@ -391,9 +393,7 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
 
 def describe_rejections(n_rejected: int, n_untrusted: int) -> str:
     """'k rejected' and, when some were, why: beyond the fence or an untrusted solve."""
-    if not n_rejected:
-        return "0 rejected"
-    return f"{n_rejected} rejected: {n_rejected - n_untrusted} fence, {n_untrusted} solve"
+    return f"{n_rejected} rejected: {n_rejected - n_untrusted} fence, {n_untrusted} solve" if n_rejected else "0 rejected"
 
 
 def barrier_schedule(config: OptimizeConfig) -> list[float]:

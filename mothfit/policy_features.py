@@ -240,3 +240,40 @@ def _history_terms(pf: "PolicyFeatures", coef: np.ndarray) -> tuple[np.ndarray, 
     H = dist * coef[pf.kinds == KIND_HISTORY].sum()
     G = np.exp(H - H.max(axis=1, keepdims=True))
     return H, G
+
+
+def _score_terms(pf: "PolicyFeatures", coef: np.ndarray) -> tuple:
+    """The score of Eq. (2) without History, grouped by kind for a compiled loop over actions:
+    ``score[u] = energy_score[u] + lin[0] osd + lin[1] of + sum_k step_coef[k] [osd > step_thr[k]]``
+    (:func:`_linear_base`), and ``term[f]``, the sum of :func:`_linear_base`'s caller that
+    feature f's derivative reads (0 OSD, 1 OF, 2 Energy, 3 History, 4 + k the k-th threshold).
+    """
+    kinds, coef = np.asarray(pf.kinds), np.asarray(coef, dtype=float)
+    lin = np.array([coef[kinds == KIND_OSD].sum(), coef[kinds == KIND_OF].sum()])
+    energy_score = coef[kinds == KIND_ENERGY].sum() * np.asarray(pf.energy, dtype=float)
+    steps = np.flatnonzero(kinds == KIND_OSD_THRESHOLD)
+    term = np.select([kinds == KIND_OSD, kinds == KIND_OF, kinds == KIND_ENERGY, kinds == KIND_HISTORY],
+                     [0, 1, 2, 3], 0).astype(np.int64)
+    term[steps] = 4 + np.arange(steps.size)
+    return (lin, np.ascontiguousarray(pf.thresholds[steps], dtype=float), np.ascontiguousarray(coef[steps]),
+            energy_score, term)
+
+
+@numba.njit(cache=True, inline="always")
+def _linear_base(osd, of, cx, cy, h, lin, step_thr, step_coef, energy_score, base, E):
+    """For cell (cx, cy) and heading bin h: the score base[u] of every feature but History from
+    the grouped terms of :func:`_score_terms` (no branch on the feature kinds), and
+    E[u] = exp(base[u] - max_u base)."""
+    m = -np.inf
+    for u in range(base.shape[0]):
+        o = osd[cx, cy, h, u]
+        b = energy_score[u] + lin[0] * o + lin[1] * of[cx, cy, h, u]
+        for k in range(step_thr.shape[0]):
+            if o > step_thr[k]:
+                b += step_coef[k]
+        base[u] = b
+        if b > m:
+            m = b
+    for u in range(base.shape[0]):
+        E[u] = np.exp(base[u] - m)
+

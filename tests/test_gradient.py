@@ -69,11 +69,39 @@ def test_gradient_equals_finite_differences_small_forest(small, theta):
     _assert_gradient(pf, theta, R, w)
 
 
-def test_chain_of_the_gradient_pass_is_the_reduced_chain(small):
+def test_chain_of_the_gradient_is_the_reduced_chain(small):
     pf, R, w = small
     T, dT = chain_and_derivative(pf, MOTH, w)
-    assert abs(T - reduced_chain(pf, MOTH, w)).max() < 1e-15
+    assert abs(T - reduced_chain(pf, MOTH, w)).max() == 0.0
     np.testing.assert_allclose(dT.sum(axis=1), 0.0, atol=1e-15)  # rows of T sum to one for every theta
+    eg = average_reward_gradient(pf, MOTH, R, w)
+    assert eg.value == evaluate_policy(pf, MOTH, R, w, damped=False).exact  # the same chain, the same J
+
+
+@pytest.mark.parametrize("history", [0.5, 40.0], ids=["recursions", "direct sums"])
+def test_derivative_along_values_equals_finite_differences(small, history):
+    """sum_d dP(d | c)/dtheta_j v[c, d] against central differences of the chain's rows, for
+    random values v, in both forms of the pass (History's span 18 x 40 nats is beyond
+    ``KMS_SPAN``); a constant added to a cell's values changes nothing."""
+    from mothfit.chain import move_probabilities
+    from mothfit.gradient import KMS_SPAN, derivative_along
+    from mothfit.policy_features import KIND_HISTORY
+
+    pf, R, w = small
+    theta = np.array([1.5, -2.0, 0.7, -1.2, 0.4, 2.5])
+    theta[np.flatnonzero(pf.kinds == KIND_HISTORY)] = history
+    assert (history * 18 > KMS_SPAN) == (history == 40.0)
+    v = np.random.default_rng(5).standard_normal((pf.grid.n_cells, 4))
+    D = derivative_along(pf, theta, w, v)
+    fd = np.empty_like(D)
+    for j in range(theta.size):
+        e = np.zeros(theta.size)
+        e[j] = FD_STEP
+        fd[:, j] = ((move_probabilities(pf, theta + e, w) - move_probabilities(pf, theta - e, w)) * v).sum(axis=1)
+    fd /= 2 * FD_STEP
+    assert np.max(np.abs(D - fd)) < FD_RTOL * np.max(np.abs(fd))
+    shifted = derivative_along(pf, theta, w, v + np.arange(pf.grid.n_cells)[:, None])
+    np.testing.assert_allclose(shifted, D, rtol=0, atol=1e-12 * np.max(np.abs(D)))
 
 
 @pytest.mark.parametrize("history", [-3.0, -0.4, 0.0, 0.5, 2.0])
@@ -243,3 +271,24 @@ def test_optimizer_rejects_ill_conditioned_points(small, monkeypatch):
     c0 = real(pf, MOTH, R, w).condition
     with pytest.raises(InputError, match="ill-conditioned"):
         optimize_exact(pf, [MOTH], R, w, OptimizeConfig(max_condition=0.5 * c0))
+
+
+def test_gradient_is_the_same_to_the_bit_on_one_and_two_threads(small):
+    """The passes write each cell from one thread and sum nothing across cells, so J, its
+    gradient and the fence's gradient do not depend on the thread count (the sweeps compare
+    dask and loky results exactly)."""
+    import numba
+
+    pf, R, w = small
+    n = numba.get_num_threads()
+    try:
+        out = []
+        for k in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(k)
+            eg = average_reward_gradient(pf, 3 * MOTH, R, w)
+            out.append((eg.value, eg.gradient, eg.log_condition_gradient))
+    finally:
+        numba.set_num_threads(n)
+    assert out[0][0] == out[1][0]
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+    np.testing.assert_array_equal(out[0][2], out[1][2])
