@@ -77,8 +77,8 @@ BARRIER_MU0: float = 1e-2
 #: experimental forest L-BFGS-B alone finished the barrier stages sooner (docs/benchmarks.md).
 NEWTON_SWITCH: float = 1e-5
 #: A relative gain per iteration below which L-BFGS-B starts again with an empty memory
-#: (``OptimizeConfig.restart_tol``, the default): on the experimental forest a run without it
-#: spent 100 evaluations of the barrier's first stage in failing line searches (docs/benchmarks.md).
+#: (``OptimizeConfig.restart_tol``, the default): a run without it once spent 100 evaluations of the
+#: first stage in failing line searches; in a later pair of runs the two were even (docs/evaluate.md).
 RESTART_TOL: float = 1e-6
 #: Last weight mu of the log barrier: the complementarity gap of the end point, about the
 #: resolution of J at :data:`MAX_CONDITION` (1e10 x 1e-16).
