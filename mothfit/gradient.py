@@ -69,15 +69,14 @@ def derivative_along(pf: PolicyFeatures, theta, weights, values, kernel: np.ndar
     coef = pf.coef(theta)
     scale = np.asarray(pf.scale, dtype=float)
     out = np.empty((n, pf.p))
+    lin, step_thr, step_coef, energy_score, term = _score_terms(pf, coef)
+    args = (pf.osd, pf.of, pf.heading_index, hs, lin, step_thr, step_coef, energy_score,
+            np.asarray(pf.energy, dtype=float), term, scale, w)
     r = history_ratio(pf.kinds, coef)  # H[u', u] = c_hist |u - u'|, r = exp(c_hist)
     if r is not None:
-        lin, step_thr, step_coef, energy_score, term = _score_terms(pf, coef)
-        _derivative_along_kms(pf.osd, pf.of, pf.heading_index, hs, lin, step_thr, step_coef, energy_score,
-                              np.asarray(pf.energy, dtype=float), term, scale, w, r, K, v, out)
+        _derivative_along_kms(*args, r, K, v, out)
     else:
-        H, G = _history_terms(pf, coef)
-        _derivative_along(pf.osd, pf.of, pf.heading_index, hs, pf.kinds, pf.thresholds, coef, scale,
-                          pf.energy, w, H, G, K, v, out)
+        _derivative_along(*args, *_history_terms(pf, coef), K, v, out)
     return out
 
 

@@ -29,31 +29,9 @@ import numpy as np
 
 from .chain import _policy_row
 from .kms import _kms, _kms_moments
-from .policy_features import _linear_base, _raw_feature
+from .policy_features import _linear_base
 
 __all__: list[str] = []
-
-
-@numba.njit(cache=True, inline="always")
-def _heading_scores(osd, of, cx, cy, h, kinds, thr, coef, energy, phi, base, E):
-    """For cell (cx, cy) and heading bin h: phi[u, f] (History's column 0), the score base[u]
-    of every feature but History, and E[u] = exp(base[u] - max_u base)."""
-    n_a, p = phi.shape[0], phi.shape[1]
-    mx = -np.inf
-    for u in range(n_a):
-        b = 0.0
-        for f in range(p):
-            if kinds[f] != 3:
-                v = _raw_feature(kinds[f], thr[f], osd[cx, cy, h, u], of[cx, cy, h, u], u, 0, energy)
-                phi[u, f] = v
-                b += coef[f] * v
-            else:
-                phi[u, f] = 0.0
-        base[u] = b
-        if b > mx:
-            mx = b
-    for u in range(n_a):
-        E[u] = np.exp(base[u] - mx)
 
 
 @numba.njit(cache=True, inline="always")
@@ -67,13 +45,17 @@ def _move_values(K, i, vals, c, vm, kk):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _derivative_along(osd, of, hidx, headings, kinds, thr, coef, scale, energy, weights, H, G, K,
-                      vals, out):
-    """out[c, j] = sum_d dP(d | c)/dtheta_j vals[c, d] (Eq. 11), every sum over u direct."""
+def _derivative_along(osd, of, hidx, headings, lin, step_thr, step_coef, energy_score, energy, term, scale,
+                      weights, H, G, K, vals, out):
+    """out[c, j] = sum_d dP(d | c)/dtheta_j vals[c, d] (Eq. 11), every sum over u direct.
+
+    The features' sums are grouped by kind as in :func:`_derivative_along_kms` (S[term[f]]).
+    """
     n_x, n_y = osd.shape[0], osd.shape[1]
     n_a = osd.shape[3]
-    p = kinds.shape[0]
+    p = term.shape[0]
     nh = headings.shape[0]
+    n_t = 4 + step_thr.shape[0]
     tot = 0.0  # the weight of all headings (a plain loop: .sum() would be a parallel reduction)
     for up in range(n_a):
         tot += weights[up]
@@ -85,13 +67,14 @@ def _derivative_along(osd, of, hidx, headings, kinds, thr, coef, scale, energy, 
         E = np.empty(n_a)
         s = np.empty(n_a)
         kk = np.empty(n_a)
-        phi = np.empty((n_a, p))
-        m = np.empty(p)
-        a = np.empty(p)
-        dcell = np.zeros(p)
+        ph = np.empty(n_t)
+        m = np.empty(n_t)
+        a = np.empty(n_t)
+        S = np.zeros(n_t)
         vm = 0.25 * (vals[c, 0] + vals[c, 1] + vals[c, 2] + vals[c, 3])
         for i in range(nh):
-            _heading_scores(osd, of, cx, cy, hidx[headings[i]], kinds, thr, coef, energy, phi, base, E)
+            h = hidx[headings[i]]
+            _linear_base(osd, of, cx, cy, h, lin, step_thr, step_coef, energy_score, base, E)
             _move_values(K, i, vals, c, vm, kk)
             for up in range(n_a):
                 w = weights[up]
@@ -99,20 +82,22 @@ def _derivative_along(osd, of, hidx, headings, kinds, thr, coef, scale, energy, 
                     continue
                 z = _policy_row(E, base, G, H, up, s)
                 qk = 0.0
-                for f in range(p):
-                    m[f] = 0.0
-                    a[f] = 0.0
+                m[:] = 0.0
+                a[:] = 0.0
                 for u in range(n_a):
                     mu = s[u] / z
                     qk += mu * kk[u]
-                    for f in range(p):
-                        ph = abs(u - up) if kinds[f] == 3 else phi[u, f]
-                        m[f] += mu * ph
-                        a[f] += mu * ph * kk[u]
-                for f in range(p):
-                    dcell[f] += w * (a[f] - m[f] * qk)
+                    o = osd[cx, cy, h, u]
+                    ph[0], ph[1], ph[2], ph[3] = o, of[cx, cy, h, u], energy[u], abs(u - up)
+                    for k in range(4, n_t):
+                        ph[k] = 1.0 if o > step_thr[k - 4] else 0.0
+                    for t in range(n_t):
+                        m[t] += mu * ph[t]
+                        a[t] += mu * ph[t] * kk[u]
+                for t in range(n_t):
+                    S[t] += w * (a[t] - m[t] * qk)
         for f in range(p):
-            out[c, f] = dcell[f] / (tot * scale[f])
+            out[c, f] = S[term[f]] / (tot * scale[f])
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
