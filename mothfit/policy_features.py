@@ -245,8 +245,9 @@ def _history_terms(pf: "PolicyFeatures", coef: np.ndarray) -> tuple[np.ndarray, 
 def _score_terms(pf: "PolicyFeatures", coef: np.ndarray) -> tuple:
     """The score of Eq. (2) without History, grouped by kind for a compiled loop over actions:
     ``score[u] = energy_score[u] + lin[0] osd + lin[1] of + sum_k step_coef[k] [osd > step_thr[k]]``
-    (:func:`_linear_base`), and ``term[f]``, the sum of :func:`_linear_base`'s caller that
-    feature f's derivative reads (0 OSD, 1 OF, 2 Energy, 3 History, 4 + k the k-th threshold).
+    (:func:`_linear_base`), and ``term[f]``: which of the per-kind sums of a derivative pass
+    (``mothfit.gradient_kernels``) is feature f's (0 OSD, 1 OF, 2 Energy, 3 History, 4 + k the
+    k-th threshold).
     """
     kinds, coef = np.asarray(pf.kinds), np.asarray(coef, dtype=float)
     lin = np.array([coef[kinds == KIND_OSD].sum(), coef[kinds == KIND_OF].sum()])

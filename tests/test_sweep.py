@@ -179,8 +179,7 @@ def test_a_sweep_killed_at_any_point_resumes_to_the_same_table(tmp_path):
     """)
     proc = subprocess.Popen([sys.executable, "-c", script])
     try:
-        deadline = time.time() + 60
-        while time.time() < deadline:
+        for _ in range(6000):  # poll every 10 ms for the 4th row; a guard against a hang, not a speed check
             store = out / RESULTS
             if store.exists() and store.read_bytes().count(b"\n") >= 4:
                 break
