@@ -1,7 +1,7 @@
 """Benchmark: full-MDP simulation, the exact gradient and the exact optimizer (experimental forest).
 
 Usage: ``python analysis/bench_evaluate.py [--data DIR] [--theta theta.json] [--no-optimize] [--max-eval N]
-[--runs barrier:1e-2,barrier:1e-2:restart,reject] [--pgtol G]``.
+[--runs hold,barrier:1e-2:restart,reject] [--pgtol G]``.
 Times, in one run on this machine:
 
 * the Monte Carlo of the full MDP (``mothfit.simulate``): agent-steps per second of the
@@ -11,10 +11,11 @@ Times, in one run on this machine:
 * one exact gradient of the Eq. (11) average reward (``mothfit.gradient``) against one exact
   evaluation (``evaluate_policy``, no damped iteration) (goal: under 2x), and its derivative
   pass along h against forming the whole dT (one pass per move) and contracting it;
-* the exact optimization (L-BFGS-B from the moth theta, ``mothfit.optimize``) with the log
-  barrier on the conditioning (ours, two first weights mu_0) against the rejection of the
-  points beyond it (the rival), each with the same budget of evaluations (goal: a stationary
-  point in under 10 minutes), and the seconds each took to pass the exact J of our
+* the exact optimization (L-BFGS-B from the moth theta, ``mothfit.optimize``) with the fence
+  on the conditioning held (ours, the default: the barrier's first stage, then SQP steps
+  holding it) against the log barrier's stages and the rejection of the points beyond it
+  (the rivals), each with the same budget of evaluations (goal: a stationary point, certified,
+  in under 10 minutes), and the seconds each took to pass the exact J of our
   actor-critic-refined theta (``docs/figures/study_policies.json``), the paper's refiner.
 
 Writes the section ``evaluate`` of docs/benchmarks.md. The moth theta is Table 1's on the
@@ -86,9 +87,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-optimize", action="store_true", help="skip the exact optimization")
     ap.add_argument("--max-eval", type=int, default=40,
                     help="evaluations (J and gradient) of each optimization (default 40)")
-    ap.add_argument("--runs", default="barrier:1e-2,barrier:1e-2:restart,reject",
-                    help="the fences compared, a barrier with its first weight mu_0, ':restart' for "
-                         "L-BFGS-B's restarts (default %(default)s)")
+    ap.add_argument("--runs", default="hold,barrier:1e-2:restart,reject",
+                    help="the fences compared: hold (the default), a barrier with its first weight mu_0, "
+                         "':restart' for L-BFGS-B's restarts (default %(default)s)")
     ap.add_argument("--pgtol", type=float, default=OptimizeConfig.pgtol,
                     help="the certificate at which an optimization stops (default %(default)g)")
     args = ap.parse_args(argv)
@@ -164,11 +165,14 @@ def main(argv=None) -> int:
             fence, *rest = run.split(":")
             mu0 = next((x for x in rest if x != "restart"), None)
             t0 = time.perf_counter()
+            hold = fence == "hold"  # its first stage hands over at restart_tol's gain
             cfg_opt = OptimizeConfig(max_eval=args.max_eval, fence=fence, pgtol=args.pgtol,
-                                     restart_tol=RESTART_TOL if "restart" in rest else None,
+                                     restart_tol=RESTART_TOL if "restart" in rest or hold else None,
                                      **({"barrier_mu0": float(mu0)} if mu0 else {}))
-            tag = f"barrier, mu_0 {cfg_opt.barrier_mu0:.0e}" if fence == "barrier" else fence
-            tag += f", restarts at gains below {RESTART_TOL:.0e}" if cfg_opt.restart_tol else ""
+            tag = (f"hold: barrier mu_0 {cfg_opt.barrier_mu0:.0e} until gains below {RESTART_TOL:.0e}, then SQP "
+                   f"steps holding it {cfg_opt.hold_margin:g} inside" if hold else
+                   f"barrier, mu_0 {cfg_opt.barrier_mu0:.0e}" if fence == "barrier" else fence)
+            tag += f", restarts at gains below {RESTART_TOL:.0e}" if cfg_opt.restart_tol and not hold else ""
             print(f"exact optimization, fence {tag}, at most {cfg_opt.max_eval} evaluations", flush=True)
             opt = optimize_exact(pfe, [theta], R, w, cfg_opt, log=print, progress=print)
             t_opt = time.perf_counter() - t0
@@ -181,7 +185,7 @@ def main(argv=None) -> int:
             opt_rows.append(
                 f"| exact optimization from the moth theta (L-BFGS-B, bound {cfg_opt.bound:g}, fence {tag} at "
                 f"condition {cfg_opt.max_condition:.0e}, at most {cfg_opt.max_eval} evaluations) | {t_opt:.0f} s | "
-                f"{b.n_iter} iterations ({b.n_restarts} restart{'' if b.n_restarts == 1 else 's'}), {b.n_eval} gradients ({describe_rejections(b.n_rejected, b.n_untrusted)}); J "
+                f"{b.n_iter} iterations ({b.n_newton} held-fence or Newton steps, {b.n_restarts} restart{'' if b.n_restarts == 1 else 's'}), {b.n_eval} gradients ({describe_rejections(b.n_rejected, b.n_untrusted)}); J "
                 f"{b.value0:.4f} -> {b.value:.4f} (end condition {b.condition:.1e}), certificate {b.pg_norm:.1e} "
                 f"({b.message}){to_ac}{at_600} | goal: a stationary point in < 600 s; "
                 f"{'reached' if b.converged else 'not reached (no convergence)'} (certificate goal {cfg_opt.pgtol:g}) |")

@@ -31,8 +31,8 @@ Usage::
         --refined out/real/refine/theta.json [--n 2:20] [--study-n 2:20] [--optimize-n 2:20|none]
         [--seeds 3] [--runs 400] [--steps 5000] [--top 10] [--variant natural|published]
         [--protocol paper|code] [--simulate 256:40000|none]
-        [--burn-in 20000] [--pgtol 1e-6] [--max-iter 300] [--fence barrier|reject|none]
-        [--max-condition K] [--barrier-mu0 MU] [--newton-switch F|none] [--restart-tol F|none] [--layout paper|code] [--figs 8,9]
+        [--burn-in 20000] [--pgtol 1e-6] [--max-iter 300] [--fence barrier|hold|reject|none]
+        [--max-condition K] [--barrier-mu0 MU] [--newton-switch F|none] [--restart-tol F|none] [--hold-margin M] [--layout paper|code] [--figs 8,9]
         [--seed 0] [--data DIR] [--work DIR] [--resume] [--backend loky|threads|dask]
         [--scheduler ADDRESS|local:N] [--n-jobs J]
 
@@ -141,7 +141,7 @@ def main(argv=None) -> int:
     args.study = ns if args.study_n is None else [n for n in _range(args.study_n) if n in ns]
     args.opt = args.study if args.optimize_n is None else [n for n in _range(args.optimize_n) if n in args.study]
     args.sim = None if args.simulate == "none" else parse_budget(args.simulate, burn_in=args.burn_in, start="uniform")
-    args.optimizer = OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol, **fence_config(args.fence, args.max_condition, args.barrier_mu0, args.newton_switch, args.restart_tol))
+    args.optimizer = OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol, **fence_config(args.fence, args.max_condition, args.barrier_mu0, args.newton_switch, args.restart_tol, args.hold_margin))
     moth, refined = load_theta(args.moth), load_theta(args.refined)
     args.refined_by = refined_by(refined)
     if tuple(moth.features) != tuple(refined.features):

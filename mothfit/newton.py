@@ -31,13 +31,14 @@ trust-region Newton step (Nocedal & Wright, ch. 4):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
 
 __all__ = ["FD_STEP", "ETA", "RADIUS0", "MAX_REFUSALS", "KEEP_RATIO", "TRUSTED", "VALUE_RESOLUTION", "FLOOR_STEP",
-           "FLOOR_REPEATS", "Curvature", "NewtonResult", "barrier_value", "trust_region_step", "projected_gradient_norm",
+           "FLOOR_REPEATS", "Curvature", "NewtonResult", "barrier_value", "trust_region_step", "box_trial",
+           "value_resolution", "radius_after", "projected_gradient_norm",
            "kkt_residual", "certificate_floor", "newton_stage"]
 
 #: Relative forward-difference step of the Hessian: h_j = FD_STEP * max(1, |theta_j|). The
@@ -78,14 +79,18 @@ _OUT_OF_EVALUATIONS = "Newton: STOP: TOTAL NO. OF F,G EVALUATIONS EXCEEDS LIMIT"
 
 @dataclass(frozen=True)
 class Curvature:
-    """Forward-difference Hessians of J and log kappa at ``theta`` (free weights only), and
-    the trust radius the last step left."""
+    """Forward-difference Hessians of J and log kappa at ``theta`` (free weights only), the
+    trust radius the last step left, and the error of each Hessian entry, measured:
+    ``|H_ij - H_ji| / 2`` of the differences (the true Hessians are symmetric), zero outside
+    the free block."""
 
     theta: np.ndarray
     free: np.ndarray
     hess_value: np.ndarray
     hess_log_condition: np.ndarray
     radius: float = RADIUS0
+    error_value: np.ndarray | None = None
+    error_log_condition: np.ndarray | None = None
 
     def hessian(self, eg, mu: float, log_limit: float) -> np.ndarray:
         """Hess phi on the free block at eg's point, for barrier weight ``mu``."""
@@ -119,7 +124,8 @@ def barrier_value(eg, mu: float, log_limit: float) -> tuple[float, np.ndarray]:
     return float(eg.value), np.asarray(eg.gradient, dtype=float)
 
 
-def trust_region_step(g: np.ndarray, H: np.ndarray, radius: float) -> np.ndarray:
+def trust_region_step(g: np.ndarray, H: np.ndarray, radius: float, error: np.ndarray | None = None,
+                      basis: np.ndarray | None = None) -> np.ndarray:
     """The maximizer of ``g . d + 1/2 d' H d`` subject to ``|d| <= radius``.
 
     With H = V diag(w) V' and gamma = V' g, d(lam) = V gamma / (lam - w) for lam >= max(w, 0)
@@ -127,8 +133,19 @@ def trust_region_step(g: np.ndarray, H: np.ndarray, radius: float) -> np.ndarray
     the Newton step -H^-1 g if H is negative definite and it lies inside, else the root of
     |d(lam)| = radius (bisection on lam). In the hard case (g orthogonal to the top
     eigenvector) that eigenvector fills the step up to the radius.
+
+    With ``error`` (the entries' errors of a differenced H, :class:`Curvature`; in the
+    coordinates ``basis @ d`` when H = basis' H_0 basis) each eigenvalue w_k is resolved only
+    to e_k = |v_k|' error |v_k|, v_k its eigenvector in those coordinates; one within +-e_k
+    counts as -e_k. A direction whose curvature the differences cannot resolve then gets the
+    step gamma_k / e_k, instead of the radius that a noise eigenvalue of either sign gives it,
+    while a small curvature they do resolve keeps its long Newton step.
     """
     w, V = np.linalg.eigh(H)
+    if error is not None:
+        W = np.abs(V if basis is None else basis @ V)
+        e = np.einsum("ik,ij,jk->k", W, error, W)
+        w = np.where(np.abs(w) < e, -e, w)
     gam = V.T @ g
     top = float(w[-1])
     if top < 0:
@@ -153,6 +170,28 @@ def trust_region_step(g: np.ndarray, H: np.ndarray, radius: float) -> np.ndarray
         if hi - lo <= 1e-12 * hi:
             break
     return V @ (gam / (hi - w))
+
+
+def box_trial(theta: np.ndarray, d: np.ndarray, bound: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """The trial point theta + d projected on the box |theta_j| <= bound, and the step taken."""
+    trial = theta + d if bound is None else np.clip(theta + d, -bound, bound)
+    return trial, trial - theta
+
+
+def value_resolution(value: float, condition: float) -> float:
+    """The rounding of an objective of size ``value`` at a chain of conditioning ``condition``:
+    :data:`VALUE_RESOLUTION` x max(1, |value|) plus condition x 1e-16 (the rounding of J)."""
+    return VALUE_RESOLUTION * max(1.0, abs(float(value))) + 1e-16 * max(float(condition), 1.0)
+
+
+def radius_after(radius: float, step_norm: float, rho: float) -> tuple[float, bool]:
+    """The trust radius after a taken step of length ``step_norm`` whose gain was ``rho`` of
+    the prediction: doubled after a good step (rho > 0.75) that reached it, cut to a quarter
+    of the step after a poor one (rho < 0.25); and whether the step reached it."""
+    reached = step_norm >= 0.99 * radius
+    if rho > 0.75 and reached:
+        return 2.0 * radius, reached
+    return (0.25 * step_norm if rho < 0.25 else radius), reached
 
 
 def projected_gradient_norm(theta: np.ndarray, grad: np.ndarray, bound: float | None) -> float:
@@ -220,7 +259,9 @@ def _curvature(obj, theta, eg, free, bound, radius) -> Curvature:
                 break
         else:
             free[j] = False
-    return Curvature(theta.copy(), free, 0.5 * (HJ + HJ.T), 0.5 * (HL + HL.T), radius)
+    out = np.outer(~free, np.ones(p, dtype=bool)) | np.outer(np.ones(p, dtype=bool), ~free)
+    err = [np.where(out, 0.0, 0.5 * np.abs(M - M.T)) for M in (HJ, HL)]
+    return Curvature(theta.copy(), free, 0.5 * (HJ + HJ.T), 0.5 * (HL + HL.T), radius, *err)
 
 
 def newton_stage(obj, theta, mu: float, log_limit: float, bound: float | None, gtol: float, max_steps: int,
@@ -260,8 +301,7 @@ def newton_stage(obj, theta, mu: float, log_limit: float, bound: float | None, g
     steps = refused = 0
 
     def done(message, converged=False):
-        c = None if curvature is None else Curvature(curvature.theta, curvature.free, curvature.hess_value,
-                                                     curvature.hess_log_condition, radius)
+        c = None if curvature is None else replace(curvature, radius=radius)
         return NewtonResult(theta, eg, message, steps, c, converged)
 
     while True:
@@ -287,8 +327,7 @@ def newton_stage(obj, theta, mu: float, log_limit: float, bound: float | None, g
         d[active] = np.sign(g[active]) * 2 * band[active]  # to the bound (clipped below)
         if not d.any():
             return done("Newton: no free weight to move")
-        trial = theta + d if bound is None else np.clip(theta + d, -bound, bound)
-        step = trial - theta
+        trial, step = box_trial(theta, d, bound)
         sf = step[free]
         predicted = float(g @ step) + 0.5 * float(sf @ H @ sf)
         eg_t = obj(trial)
@@ -296,28 +335,22 @@ def newton_stage(obj, theta, mu: float, log_limit: float, bound: float | None, g
         if ok:
             f_t, g_t = barrier_value(eg_t, mu, log_limit)
             rho = (f_t - f) / predicted
-            resolution = VALUE_RESOLUTION * max(1.0, abs(f)) + 1e-16 * max(float(eg.condition), 1.0)
-            if predicted < resolution:  # below phi's rounding: judged by the gradient
+            if predicted < value_resolution(f, eg.condition):  # below phi's rounding: judged by the gradient
                 rho = 1.0 if projected_gradient_norm(trial, g_t, bound) < pg else 0.0
             ok = rho >= ETA
         if not ok:  # beyond the fence, or the model over-promised: a smaller radius
-            radius = 0.25 * float(np.linalg.norm(sf)) if sf.size else 0.25 * radius
+            radius = 0.25 * (float(np.linalg.norm(sf)) if sf.size else radius)
             refused += 1
             keep = np.array_equal(curvature.theta, theta)  # a Hessian from an earlier point: again
             if refused >= MAX_REFUSALS or radius <= 1e-12 * (1.0 + float(np.linalg.norm(theta))):
                 return done("Newton: no ascent within the trust region")
             continue
         refused = 0
-        reached = float(np.linalg.norm(sf)) >= 0.99 * radius
+        radius, reached = radius_after(radius, float(np.linalg.norm(sf)), rho)
         pg_t = projected_gradient_norm(trial, g_t, bound)
         keep = (rho >= KEEP_RATIO and pg_t <= KEEP_RATIO * pg) or (reached and abs(rho - 1.0) <= 1.0 - TRUSTED)
-        if rho > 0.75 and reached:
-            radius *= 2.0
-        elif rho < 0.25:
-            radius = 0.25 * float(np.linalg.norm(sf))
         theta, eg, f, g = trial, eg_t, f_t, g_t
         steps += 1
-        curvature = Curvature(theta.copy() if keep else curvature.theta, curvature.free, curvature.hess_value,
-                              curvature.hess_log_condition, radius)
+        curvature = replace(curvature, theta=theta.copy() if keep else curvature.theta, radius=radius)
         if callback is not None:
             callback(theta)

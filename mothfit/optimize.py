@@ -12,23 +12,26 @@ best end point kept.
 kappa is the chain's conditioning (``ExactGradient.condition``, steps to forget the start):
 where a policy nearly closes a set of cells on itself kappa grows without bound and J is no
 longer determined by the arithmetic. On the experimental forest J climbs towards such
-policies, so the fence is where the optimum lies (``docs/evaluate.md``). Two ways to keep it:
+policies, so the fence is where the optimum lies (``docs/evaluate.md``). Three ways to keep it:
 
-* ``fence="barrier"`` (default): a log barrier, L-BFGS-B on
+* ``fence="barrier"``: a log barrier, L-BFGS-B on
   ``J + mu log(log kappa_max - log kappa)`` for mu = 1e-2, 1e-3, ..., 1e-6, each stage from
   the last one's end (``d log kappa / dtheta`` by a second adjoint solve,
   :func:`mothfit.gradient.log_condition_gradient`). Every iterate lies inside the fence; the
   end point is certified by the KKT residual (:func:`kkt_residual`) with the multiplier
   ``lambda = mu / (log kappa_max - log kappa)``, whose complementarity gap ``lambda s`` is
   the last mu (1e-6, the resolution of J at kappa_max).
+* ``fence="hold"`` (default): the barrier's first stage (mu_0) by L-BFGS-B until it slows, then the
+  fence held ``hold_margin`` inside log kappa_max as a constraint of its own, by trust-region
+  SQP steps (:func:`mothfit.held_fence.held_fence_stage`) to a KKT point of
+  ``log kappa <= log kappa_max - hold_margin``, certified with the least-squares multiplier.
 * ``fence="reject"``: points beyond the fence get the value :data:`REJECTED_VALUE` and a zero
   gradient, so that L-BFGS-B's line search steps back. It does not see the fence coming: on
   the experimental forest it spent 16 of 43 evaluations on rejected points (docs/benchmarks.md).
 
-When L-BFGS-B slows (an iteration gains less than ``restart_tol``, by default) or its line
-search fails, it starts again from that point with an empty memory; or, with ``newton_switch``
-set, projected trust-region Newton steps with Hessians by differences of the exact gradient
-take over (:func:`mothfit.newton.newton_stage`), for that stage and the later ones; they also
+When L-BFGS-B slows (gains below ``restart_tol``) or its line search fails, it starts again
+with an empty memory; or, with ``newton_switch`` set, projected trust-region Newton steps
+(:func:`mothfit.newton.newton_stage`) take over for that stage and the later ones; they also
 finish a last stage where a fresh L-BFGS-B cannot move (its unit first step is too long there).
 """
 
@@ -43,10 +46,12 @@ from scipy.optimize import minimize
 
 from ._io import InputError
 from .gradient import average_reward_gradient
-from .newton import barrier_value, kkt_residual, newton_stage, projected_gradient_norm
+from .held_fence import HOLD_MARGIN, fence_certificate, held_fence_stage
+from .newton import RADIUS0, barrier_value, kkt_residual, newton_stage, projected_gradient_norm
+from .objective import Objective
 from .policy_features import PolicyFeatures
 
-__all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "FENCES", "BARRIER_MU0", "BARRIER_MU_MIN",
+__all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "FENCES", "DEFAULT_FENCE", "BARRIER_MU0", "BARRIER_MU_MIN",
            "NEWTON_SWITCH", "RESTART_TOL",
            "OptimizeConfig", "StartResult", "ExactOptimum", "projected_gradient_norm", "kkt_residual",
            "barrier_schedule", "perturbed_starts", "describe_rejections", "optimize_exact"]
@@ -63,8 +68,12 @@ MAX_CONDITION: float = 1e10
 #: The value L-BFGS-B is given at a rejected point: below every reward (R >= -0.1), with a
 #: zero gradient, so that its line search steps back.
 REJECTED_VALUE: float = -1.0
-#: How the conditioning fence is kept: a log barrier, or rejection of the points beyond it.
-FENCES: tuple = ("barrier", "reject")
+#: How the conditioning fence is kept: a log barrier; the barrier's first stage, then the
+#: fence held as a constraint; or rejection of the points beyond it.
+FENCES: tuple = ("barrier", "hold", "reject")
+#: The default of ``OptimizeConfig.fence``: the only one that certified an optimum of the
+#: experimental forest, where the fence binds (docs/evaluate.md).
+DEFAULT_FENCE: str = "hold"
 #: First weight mu of the log barrier: its pull (mu / s) d log kappa against J's gradient
 #: (about 1e-2 near the experimental forest's optima). With 1e-2 a climb there keeps away
 #: from the fence and goes higher on the same budget; with 1e-4 it reaches the fence and
@@ -109,8 +118,11 @@ class OptimizeConfig:
     max_condition : float or None
         kappa_max: the fence on the chain's ``condition`` (default :data:`MAX_CONDITION`);
         None trusts every J (plain L-BFGS-B).
-    fence : {"barrier", "reject"}
-        How the fence is kept (module docstring; default "barrier").
+    fence : {"barrier", "hold", "reject"}
+        How the fence is kept (module docstring; default :data:`DEFAULT_FENCE`, "hold").
+    hold_margin : float
+        With ``fence="hold"``: the fence is held at log kappa_max - hold_margin
+        (:data:`mothfit.held_fence.HOLD_MARGIN`).
     barrier_mu0, barrier_mu_min : float
         First and last barrier weight (:data:`BARRIER_MU0`, :data:`BARRIER_MU_MIN`), a factor
         10 between stages; ``max_iter`` counts the iterations of all stages.
@@ -134,11 +146,12 @@ class OptimizeConfig:
     bound: float | None = DEFAULT_BOUND
     memory: int = 10
     max_condition: float | None = MAX_CONDITION
-    fence: str = "barrier"
+    fence: str = DEFAULT_FENCE
     barrier_mu0: float = BARRIER_MU0
     barrier_mu_min: float = BARRIER_MU_MIN
     newton_switch: float | None = None
     restart_tol: float | None = RESTART_TOL
+    hold_margin: float = HOLD_MARGIN
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:
@@ -156,6 +169,8 @@ class OptimizeConfig:
         if not (0 < self.barrier_mu_min <= self.barrier_mu0):
             raise InputError(f"The barrier weights must satisfy 0 < barrier_mu_min <= barrier_mu0. Got "
                              f"{self.barrier_mu_min!r} and {self.barrier_mu0!r} instead.")
+        if not (np.isfinite(self.hold_margin) and self.hold_margin > 0):
+            raise InputError(f"The 'hold_margin' parameter must be a float > 0. Got {self.hold_margin!r} instead.")
         for name in ("newton_switch", "restart_tol"):  # relative gains per iteration
             if getattr(self, name) is not None and not (0 < getattr(self, name) < 1):
                 raise InputError(f"The {name!r} parameter must be a float in (0, 1) or None. Got "
@@ -163,12 +178,13 @@ class OptimizeConfig:
 
     def to_dict(self) -> dict:
         """The settings, with ``method`` naming the algorithm (not a field)."""
-        method = "L-BFGS-B (scipy)" + ("" if self.newton_switch is None else ", then projected Newton")
+        method = "L-BFGS-B (scipy)" + (", then SQP steps holding the fence" if self.fence == "hold" else
+                                       "" if self.newton_switch is None else ", then projected Newton")
         return {"method": method, "max_iter": int(self.max_iter),
                 "max_eval": None if self.max_eval is None else int(self.max_eval), "pgtol": self.pgtol,
                 "bound": self.bound, "memory": int(self.memory), "max_condition": self.max_condition,
                 "fence": self.fence, "barrier_mu0": self.barrier_mu0, "barrier_mu_min": self.barrier_mu_min,
-                "newton_switch": self.newton_switch, "restart_tol": self.restart_tol}
+                "newton_switch": self.newton_switch, "restart_tol": self.restart_tol, "hold_margin": self.hold_margin}
 
 
 @dataclass(frozen=True)
@@ -199,7 +215,7 @@ class StartResult:
     n_untrusted : int
         Those of them rejected for an untrusted solve (``mothfit.stationary.stationary_solve``).
     n_newton : int
-        Of the iterations, projected Newton steps.
+        Of the iterations, projected Newton steps (or the held fence's SQP steps).
     n_restarts : int
         Times L-BFGS-B was started again with a fresh memory (``OptimizeConfig.restart_tol``).
     condition : float
@@ -207,7 +223,8 @@ class StartResult:
     multiplier : float
         lambda, the fence's multiplier at the end point (0 without the barrier).
     mu : float
-        The last barrier weight: lambda x (log kappa_max - log kappa), the complementarity gap.
+        The complementarity gap: with the barrier its last weight, lambda x (log kappa_max -
+        log kappa); with the fence held, lambda x (the slack to the held fence), or 0.
     pin : int
         The cell of the end point's largest pi: the cell a later stationary solve of its chain
         should fix (``mothfit.stationary.stationary_solve``).
@@ -260,43 +277,13 @@ def perturbed_starts(theta0, k: int, seed: int = 0, scale: float = 0.5) -> list[
             for _ in range(int(k))]
 
 
-class _Objective:
-    """J, its gradient and the conditioning, counted; the last :data:`_KEEP` points are kept
-    (a Newton step comes back to its point after the Hessian's differences)."""
-
-    _KEEP = 4
-
-    def __init__(self, pf, reward, weights, kernel, limit: float):
-        self.args, self.limit = (pf, reward, weights, kernel), limit
-        self.cache, self.eg, self.n_eval, self.n_rejected, self.n_untrusted = {}, None, 0, 0, 0
-
-    def determined(self, eg) -> bool:
-        """J is determined at eg's point: a trusted solve, inside the fence, finite."""
-        return bool(eg.trusted and eg.condition <= self.limit and np.isfinite(eg.value))
-
-    def __call__(self, theta: np.ndarray):
-        key = np.asarray(theta, dtype=float).tobytes()
-        if key not in self.cache:
-            pf, reward, weights, kernel = self.args
-            pin = 0 if self.eg is None else int(np.argmax(self.eg.pi))  # pi moves little between points
-            self.eg = average_reward_gradient(pf, theta, reward, weights, kernel, pin=pin)
-            self.cache[key] = self.eg
-            if len(self.cache) > self._KEEP:
-                del self.cache[next(iter(self.cache))]
-            self.n_eval += 1
-            counted = self.n_eval > 1  # the start is refused instead
-            self.n_rejected += counted and not self.determined(self.eg)
-            self.n_untrusted += counted and not self.eg.trusted
-        return self.cache[key]
-
-
 def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None) -> StartResult:
     """One start: L-BFGS-B on J (``fence="reject"`` or no fence), or on the barrier stages."""
     theta0 = np.asarray(theta0, dtype=float).copy()
     if config.bound is not None:
         theta0 = np.clip(theta0, -config.bound, config.bound)
     limit = np.inf if config.max_condition is None else float(config.max_condition)
-    obj = _Objective(pf, reward, weights, kernel, limit)
+    obj = Objective(average_reward_gradient, pf, reward, weights, kernel, limit)
     eg0 = obj(theta0)
     if not eg0.trusted:
         raise InputError(f"start {start}: the stationary solve of this theta's reduced chain failed "
@@ -304,18 +291,21 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
     if not eg0.condition <= limit:
         raise InputError(f"start {start}: the reduced chain of this theta is ill-conditioned (condition "
                          f"{eg0.condition:.1e} > max_condition {limit:.0e}): its J is not determined")
-    barrier = config.max_condition is not None and config.fence == "barrier"
+    barrier = config.max_condition is not None and config.fence in ("barrier", "hold")
+    hold = barrier and config.fence == "hold"  # the barrier's first stage, then the fence held
     log_limit = float(np.log(limit)) if barrier else np.inf
-    state = {"mu": 0.0}
+    state = {"mu": 0.0, "held": False}
 
     def margin(eg):  # s = log kappa_max - log kappa, > 0 inside the fence (kappa 0: R constant)
         return log_limit - np.log(max(eg.condition, 1.0))
 
-    def multiplier(eg) -> float:
+    def multiplier(eg, theta=None) -> float:
+        if state["held"]:  # the least-squares multiplier of the held fence
+            return fence_certificate(theta, eg, log_limit - config.hold_margin, config.bound)[1]
         return state["mu"] / margin(eg) if barrier and state["mu"] > 0 else 0.0
 
     def certificate(theta, eg) -> float:
-        return kkt_residual(theta, eg.gradient, multiplier(eg), eg.log_condition_gradient, config.bound)
+        return kkt_residual(theta, eg.gradient, multiplier(eg, theta), eg.log_condition_gradient, config.bound)
 
     def fun(theta):
         eg = obj(theta)
@@ -336,14 +326,14 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
         trace_pg.append(certificate(xk, eg))
         trace_t.append(time.perf_counter() - t0)
         if progress is not None:
-            tag = f"stage {stage[0] + 1}, mu {state['mu']:.0e}, " if barrier else ""
-            tag += "Newton step" if state.get("newton") else "iteration"
+            tag = f"stage {stage[0] + 1}, mu {state['mu']:.0e}, " if barrier and not state["held"] else ""
+            tag += "held-fence step" if state["held"] else "Newton step" if state.get("newton") else "iteration"
             progress(f"{tag} {n_iter[0]}: J {eg.value:.6f}, {'KKT residual' if barrier else 'projected gradient'} "
                      f"{trace_pg[-1]:.2e}, condition {eg.condition:.1e}, {obj.n_eval} evaluations "
                      f"({describe_rejections(obj.n_rejected, obj.n_untrusted)}), {trace_t[-1]:.0f} s")
 
     bounds = None if config.bound is None else [(-config.bound, config.bound)] * theta0.size
-    mus = barrier_schedule(config) if barrier else [0.0]
+    mus = [config.barrier_mu0] if hold else barrier_schedule(config) if barrier else [0.0]
     theta, message, curvature = theta0, "", [None]
 
     def budget():  # iterations and evaluations left
@@ -355,7 +345,7 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
         if left < 1 or evals < 1:
             break
         state["mu"] = float(mu)
-        last = stage[0] == len(mus) - 1  # earlier stages only need to be near their own optimum
+        last = stage[0] == len(mus) - 1 and not hold  # earlier stages only need to be near their own optimum
         gtol = float(config.pgtol) if last else max(float(config.pgtol), 1e-2 * mu)
         ftol = config.newton_switch or config.restart_tol or 0.0
         while not state.get("newton") and left >= 1 and evals >= 1:
@@ -365,8 +355,8 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
             theta, message = np.asarray(res.x, dtype=float), str(res.message)
             # slowed down (ftol) or stuck (line search), not at the stage's tolerance nor out of budget
             stalled = res.status != 1 and certificate(theta, obj(theta)) > gtol
-            if config.newton_switch is not None or not (ftol and stalled) or (res.nit <= 1 and not last):
-                state["newton"] = stalled and (config.newton_switch is not None or last)  # Newton finishes
+            if config.newton_switch is not None or hold or not (ftol and stalled) or (res.nit <= 1 and not last):
+                state["newton"] = stalled and (config.newton_switch is not None or last) and not hold  # Newton finishes
                 break  # handed over, done, or (a fresh start that could not move) on to the next stage
             n_restarts[0] += 1  # again with an empty memory; in the last stage, stuck: without ftol
             ftol = ftol if res.nit > 1 else 0.0
@@ -376,17 +366,27 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
             nr = newton_stage(obj, theta, state["mu"], log_limit, config.bound, gtol, left, evals, curvature[0],
                               callback=callback)
             theta, message, curvature[0] = nr.theta, nr.message, nr.curvature
+    left, evals, held = *budget(), None
+    if hold and left >= 1 and evals >= 1:  # the fence held: SQP steps to a KKT point
+        state["held"], state["newton"] = True, True
+        held = held_fence_stage(obj, theta, log_limit, config.bound, float(config.pgtol), left, evals,
+                                config.hold_margin, RADIUS0 if curvature[0] is None else curvature[0].radius,
+                                callback=callback)
+        theta, message = held.theta, held.message
     seconds = time.perf_counter() - t0
     eg = obj(theta)
     pg = certificate(theta, eg)
-    finished = state["mu"] == mus[-1]  # the barrier's last stage reached
+    if held is not None:  # certified with the slack too; the gap lambda c
+        converged, gap = held.converged, held.multiplier * max(held.slack, 0.0)
+    else:  # the barrier's last stage reached (with fence="hold": its first stage, not held)
+        converged, gap = state["mu"] == mus[-1] and not hold and pg <= config.pgtol, float(state["mu"])
     if trace_pg[-1] != pg or trace_v[-1] != eg.value:
         trace_v.append(eg.value)
         trace_pg.append(pg)
         trace_t.append(seconds)
     return StartResult(int(start), theta0, theta, float(eg0.value), float(eg.value), np.array(trace_v),
-                       np.array(trace_pg), int(n_iter[0]), int(obj.n_eval), seconds, bool(finished and pg <= config.pgtol), message,
-                       int(obj.n_rejected), float(eg.condition), float(multiplier(eg)), float(state["mu"]),
+                       np.array(trace_pg), int(n_iter[0]), int(obj.n_eval), seconds, bool(converged), message,
+                       int(obj.n_rejected), float(eg.condition), float(multiplier(eg, theta)), gap,
                        int(np.argmax(eg.pi)), np.array(trace_t), int(obj.n_untrusted), int(n_newton[0]),
                        int(n_restarts[0]))
 

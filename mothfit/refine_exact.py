@@ -143,10 +143,10 @@ class ExactRefinement:
 
     def runs_frame(self) -> pd.DataFrame:
         """One row per start (runs.csv): start, origin, n_iter (of them n_newton projected
-        Newton steps), n_restarts (L-BFGS-B's fresh starts), n_eval, seconds, converged, message, J0, J, pg_norm (the certificate: KKT residual), n_rejected, n_untrusted,
+        Newton or held-fence steps), n_restarts (L-BFGS-B's fresh starts), n_eval, seconds, converged, message, J0, J, pg_norm (the certificate: KKT residual), n_rejected, n_untrusted,
         condition, multiplier and mu (evaluations rejected, those of them for an untrusted
         stationary solve rather than the fence, the end point's conditioning, the fence's
-        multiplier and the last barrier weight: ``mothfit.optimize``), certificate_floor (the
+        multiplier and the complementarity gap: ``mothfit.optimize``), certificate_floor (the
         rounding of pg_norm at the end point, :func:`mothfit.newton.certificate_floor`),
         theta0_<name> (the start), theta_<name> (the end point),
         best, trace_J, trace_pg and trace_seconds (J, the certificate and the seconds

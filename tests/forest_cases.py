@@ -35,3 +35,18 @@ def periodic_forest(nx, ny, tree=(0.4, 0.3, 0.08), reach=8.6, side=0.23):
 def varied_forest(nx, ny):
     """A tile of nx x ny cells of 1 m with one tree (:data:`VARIED_TREE`): reward 0 to 1."""
     return periodic_forest(nx, ny, VARIED_TREE, side=1.0)
+
+
+def small_case():
+    """The exact optimizer's test problem: the 7 x 5 periodic forest with a 3 cm tree (reward 0
+    to 0.93), its policy features over the evaluation headings, its reward map and a symmetric
+    set of action frequencies (seeded): ``(pf, reward, weights)``."""
+    from mothfit.chain import eval_headings
+    from mothfit.features import state_space_table
+    from mothfit.policy_features import PolicyFeatures
+    from mothfit.reward import RewardConfig, reward_map
+
+    grid, trees, _ = periodic_forest(7, 5, (0.4, 0.3, 0.03))
+    table = state_space_table(trees, grid, fog=6.6, headings=eval_headings())
+    w = np.random.default_rng(0).dirichlet(np.ones(19))
+    return PolicyFeatures.compile(table, DEFAULT_FEATURES, STD), reward_map(trees, grid, RewardConfig()), (w + w[::-1]) / 2

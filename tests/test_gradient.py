@@ -9,7 +9,6 @@ whose projected gradient is below 1e-6, with J above its start.
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from mothfit.chain import eval_headings, reduced_chain
@@ -23,7 +22,7 @@ from mothfit.optimize import (OptimizeConfig, kkt_residual, optimize_exact, pert
 from mothfit.policy_features import PolicyFeatures
 from mothfit.reward import RewardConfig, reward_map
 
-from forest_cases import MOTH, STD, periodic_forest
+from forest_cases import MOTH, STD, small_case
 
 #: Step of the central differences, and the agreement asked of the gradient.
 FD_STEP, FD_RTOL = 1e-5, 1e-5
@@ -36,10 +35,7 @@ def _weights(seed=0):
 
 @pytest.fixture(scope="module")
 def small():
-    grid, trees, base = periodic_forest(7, 5, (0.4, 0.3, 0.03))  # reward spans 0 to 0.93
-    table = state_space_table(trees, grid, fog=6.6, headings=eval_headings())
-    pf = PolicyFeatures.compile(table, DEFAULT_FEATURES, STD)
-    return pf, reward_map(trees, grid, RewardConfig()), _weights()
+    return small_case()  # the 7 x 5 forest, reward 0 to 0.93
 
 
 def _fd_gradient(pf, theta, R, w):
@@ -164,7 +160,7 @@ def test_optimizer_climbs_to_a_stationary_point(small):
     assert opt.best.value == max(s.value for s in opt.starts)
 
 
-@pytest.mark.parametrize("fence", ["barrier", "reject"])
+@pytest.mark.parametrize("fence", ["barrier", "hold", "reject"])
 def test_evaluation_budget_stops_the_optimizer(small, fence):
     pf, R, w = small
     full = optimize_exact(pf, [MOTH], R, w, OptimizeConfig(bound=20.0, fence=fence)).starts[0]
@@ -228,7 +224,7 @@ def test_barrier_ends_at_a_kkt_point_of_the_fence(small, monkeypatch):
         return replace(eg, condition=float(np.exp(d @ d)), log_condition_gradient=2 * d)
 
     monkeypatch.setattr(om, "average_reward_gradient", ball)
-    cfg = OptimizeConfig(bound=20.0, max_condition=float(np.exp(0.25)))
+    cfg = OptimizeConfig(bound=20.0, max_condition=float(np.exp(0.25)), fence="barrier")
     s = optimize_exact(pf, [MOTH], R, w, cfg).starts[0]
     d = s.theta - MOTH
     assert s.pg_norm < 1e-6 and s.multiplier > 0

@@ -15,15 +15,11 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from mothfit.chain import eval_headings
-from mothfit.features import DEFAULT_FEATURES, state_space_table
 from mothfit.gradient import average_reward_gradient
-from mothfit.newton import Curvature, barrier_value, certificate_floor, newton_stage
+from mothfit.newton import Curvature, barrier_value, certificate_floor, newton_stage, trust_region_step
 from mothfit.optimize import OptimizeConfig, optimize_exact, perturbed_starts
-from mothfit.policy_features import PolicyFeatures
-from mothfit.reward import RewardConfig, reward_map
 
-from forest_cases import MOTH, STD, periodic_forest
+from forest_cases import MOTH, small_case
 
 
 class _Function:
@@ -100,10 +96,7 @@ def test_newton_keeps_inside_the_fence_and_its_budget():
 
 @pytest.fixture(scope="module")
 def small():
-    grid, trees, _ = periodic_forest(7, 5, (0.4, 0.3, 0.03))
-    table = state_space_table(trees, grid, fog=6.6, headings=eval_headings())
-    w = np.random.default_rng(0).dirichlet(np.ones(19))
-    return PolicyFeatures.compile(table, DEFAULT_FEATURES, STD), reward_map(trees, grid, RewardConfig()), (w + w[::-1]) / 2
+    return small_case()  # the 7 x 5 forest, reward 0 to 0.93
 
 
 def test_barrier_hessian_equals_differences_of_the_barrier_gradient(small):
@@ -145,12 +138,26 @@ def test_hand_over_ends_where_lbfgsb_alone_ends(small, fence):
         assert np.all(np.abs(both.theta) <= 20.0)
 
 
+def test_trust_region_step_floors_only_the_curvature_the_differences_cannot_resolve():
+    """An eigenvalue below its measured error counts as minus that error (a short step along
+    a direction of noise), one above it keeps its Newton step however small; in a rotated basis
+    the error is read along each eigenvector's image."""
+    H = np.diag([-1.0, -1e-6, 1e-9])  # the last eigenvalue is noise: its error is 1e-7
+    err = np.diag([1e-4, 1e-8, 1e-7])
+    g = np.array([1e-3, 1e-7, 1e-9])
+    np.testing.assert_allclose(trust_region_step(g, H, 10.0, err), [1e-3, 0.1, 1e-2], rtol=1e-12)
+    assert np.linalg.norm(trust_region_step(g, H, 10.0)) == pytest.approx(10.0)  # noise fills the radius
+    Q = np.linalg.qr(np.random.default_rng(0).standard_normal((3, 3)))[0]
+    d = trust_region_step(Q.T @ g, Q.T @ H @ Q, 10.0, err, Q)  # H in the coordinates u, d = Q u
+    np.testing.assert_allclose(Q @ d, [1e-3, 0.1, 1e-2], rtol=1e-9)
+
+
 def test_newton_switch_is_checked():
     from mothfit._io import InputError
 
     with pytest.raises(InputError, match="newton_switch"):
         OptimizeConfig(newton_switch=0.0)
-    assert OptimizeConfig(newton_switch=None).to_dict()["method"] == "L-BFGS-B (scipy)"
+    assert OptimizeConfig(fence="barrier", newton_switch=None).to_dict()["method"] == "L-BFGS-B (scipy)"
 
 
 @pytest.mark.parametrize("fence", ["barrier", "reject"])

@@ -20,6 +20,7 @@ import pytest
 from mothfit._io import InputError, run_cli
 from mothfit.cli.refine import main
 from mothfit.data import load_dataset
+from mothfit.held_fence import HOLD_TOL
 from mothfit.synthetic import DEFAULT_DATA_DIR
 from mothfit.theta import load_theta
 
@@ -128,8 +129,9 @@ def test_exact_writes_the_outputs(theta_file, exact_out):
     assert ev["moth"]["exact"] == pytest.approx(moth_row["J0"], abs=1e-12)
     assert [s["origin"] for s in ev["starts"]] == ["moth", "perturbed 1"]
     assert ev["optimizer"]["bound"] == 2.0 and ev["forest"]["fingerprint"] == tf.data["fingerprint"]
-    assert ev["optimizer"]["fence"] == "barrier" and ev["optimizer"]["max_condition"] == 1e10
-    assert (runs["condition"] < 1e10).all() and (runs["multiplier"] >= 0).all() and (runs["mu"] == 1e-6).all()
+    assert ev["optimizer"]["fence"] == "hold" and ev["optimizer"]["max_condition"] == 1e10  # the default
+    assert (runs["condition"] < 1e10).all() and (runs["multiplier"] >= 0).all()
+    assert ((runs["mu"] >= 0) & (runs["mu"] <= runs["multiplier"] * HOLD_TOL)).all()  # complementarity gap
     # well-conditioned end points: the arithmetic resolves the certificate far below pgtol
     assert ((runs["certificate_floor"] >= 0) & (runs["certificate_floor"] < 1e-9)).all()
     assert ev["refined"]["certificate_floor"] == best["certificate_floor"] and ev["seconds"]["certificate_floor"] > 0
@@ -282,7 +284,8 @@ def test_fence_options_give_the_optimizer_config():
     from mothfit.cli._options import fence_config
     from mothfit.optimize import MAX_CONDITION, OptimizeConfig
 
-    assert fence_config(None, None) == {"fence": "barrier", "max_condition": MAX_CONDITION}
+    assert fence_config(None, None) == {"fence": "hold", "max_condition": MAX_CONDITION}  # the default
+    assert fence_config("barrier", None) == {"fence": "barrier", "max_condition": MAX_CONDITION}
     assert fence_config("reject", "1e8") == {"fence": "reject", "max_condition": 1e8}
     assert fence_config("none", None) == {"max_condition": None}
     assert OptimizeConfig(**fence_config("reject", "1e8")).fence == "reject"
@@ -294,9 +297,12 @@ def test_fence_options_give_the_optimizer_config():
     assert OptimizeConfig(**fence_config(None, None, None, None, "none")).restart_tol is None
     assert OptimizeConfig(**fence_config(None, None)).restart_tol == 1e-6  # restarts by default
     for args, field in (((None, None, "x"), "--barrier-mu0"), ((None, None, "1e-9"), "--barrier-mu0"),
-                        (("reject", None, "1e-3"), "--barrier-mu0"), ((None, "0.5"), "--max-condition")):
+                        (("reject", None, "1e-3"), "--barrier-mu0"), ((None, "0.5"), "--max-condition"),
+                        (("barrier", None, None, None, None, "0.1"), "--hold-margin"),
+                        ((None, None, None, None, None, "-1"), "--hold-margin")):
         with pytest.raises(InputError, match=field):
             fence_config(*args)
+    assert OptimizeConfig(**fence_config(None, None, None, None, None, "0.05")).hold_margin == 0.05
 
 
 def test_bound_none_leaves_theta_free():

@@ -29,7 +29,7 @@ STAGES: tuple[tuple[str, ...], ...] = (
     ("theta",),                                      # -> theta.json
     ("synthetic", "testing"),                        # data made from a known theta
     ("reward",), ("policy_features",), ("kms",), ("chain", "stationary", "full_chain"), ("gradient_kernels",), ("gradient",),
-    ("actor_critic_kernels",), ("actor_critic",), ("protocols",), ("simulate",), ("evaluate",), ("newton",), ("optimize",),  # -> evaluate / refine
+    ("actor_critic_kernels",), ("actor_critic",), ("protocols",), ("simulate",), ("evaluate",), ("objective",), ("newton",), ("held_fence",), ("optimize",),  # -> evaluate / refine
     ("refine",), ("refine_exact",), ("forests",), ("forest_study",), ("forest_units",), ("forest_sweep",), ("world",), ("env",),  # -> forests; the world of an evaluation
     ("cli",),                                        # the command lines, on top
 )

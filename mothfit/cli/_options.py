@@ -65,14 +65,17 @@ def count(name: str, text) -> int:
 
 
 def fence_options(p, prefix: str = "") -> None:
-    """``--fence barrier|reject|none``, ``--max-condition K``, ``--barrier-mu0 MU``,
-    ``--newton-switch F|none`` and ``--restart-tol F|none`` of the exact optimizer."""
+    """``--fence barrier|hold|reject|none``, ``--max-condition K``, ``--barrier-mu0 MU``,
+    ``--newton-switch F|none``, ``--restart-tol F|none`` and ``--hold-margin M`` of the exact
+    optimizer."""
+    from ..held_fence import HOLD_MARGIN
     from ..optimize import BARRIER_MU0, BARRIER_MU_MIN, FENCES, MAX_CONDITION, NEWTON_SWITCH, RESTART_TOL
 
     p.add_argument("--fence", choices=(*FENCES, "none"), default=None,
                    help=f"{prefix}how the exact optimizer keeps the chain's conditioning below "
-                        f"--max-condition: barrier (default; a log barrier, KKT certificate), reject "
-                        f"(points beyond it rejected) or none (every J trusted)")
+                        f"--max-condition: hold (default; the barrier's first stage, then SQP steps "
+                        f"holding it --hold-margin inside, KKT certificate), barrier (a log barrier, KKT "
+                        f"certificate), reject (points beyond it rejected) or none (every J trusted)")
     p.add_argument("--max-condition", default=None, metavar="K",
                    help=f"{prefix}the fence on the reduced chain's conditioning (default {MAX_CONDITION:.0e})")
     p.add_argument("--barrier-mu0", default=None, metavar="MU",
@@ -85,14 +88,29 @@ def fence_options(p, prefix: str = "") -> None:
                    help=f"{prefix}L-BFGS-B starts again with an empty memory when an iteration gains less than "
                         f"F (relative; default {RESTART_TOL:.0e}) or its line search fails; none: "
                         f"one run per barrier stage")
+    p.add_argument("--hold-margin", default=None, metavar="M",
+                   help=f"{prefix}with --fence hold: the fence is held at log(--max-condition) - M "
+                        f"(default {HOLD_MARGIN:g})")
 
 
-def fence_config(fence: str | None, max_condition, barrier_mu0=None, newton_switch=None, restart_tol=None) -> dict:
+def fence_config(fence: str | None, max_condition, barrier_mu0=None, newton_switch=None, restart_tol=None,
+                 hold_margin=None) -> dict:
     """``OptimizeConfig`` fields from ``--fence`` / ``--max-condition`` / ``--barrier-mu0`` /
-    ``--newton-switch`` / ``--restart-tol`` (one-line errors)."""
+    ``--newton-switch`` / ``--restart-tol`` / ``--hold-margin`` (one-line errors)."""
     gains = {name: _number_or_none(text, name.replace("_", "-"), lambda v: 0 < v < 1, "a number in (0, 1)")
              for name, text in (("newton_switch", newton_switch), ("restart_tol", restart_tol)) if text is not None}
-    return {**_fence_fields(fence, max_condition, barrier_mu0), **gains}
+    extra = {}
+    if hold_margin is not None:
+        if fence not in (None, "hold"):
+            raise InputError(f"--hold-margin has no effect with --fence {fence}")
+        try:
+            m = float(hold_margin)
+        except ValueError:
+            m = float("nan")
+        if not (np.isfinite(m) and m > 0):
+            raise InputError(f"--hold-margin must be a number > 0. Got {hold_margin!r} instead.")
+        extra["hold_margin"] = m
+    return {**_fence_fields(fence, max_condition, barrier_mu0), **gains, **extra}
 
 
 def _number_or_none(text: str, option: str, valid, expected: str) -> float | None:
@@ -109,10 +127,10 @@ def _number_or_none(text: str, option: str, valid, expected: str) -> float | Non
 
 
 def _fence_fields(fence: str | None, max_condition, barrier_mu0) -> dict:
-    from ..optimize import BARRIER_MU_MIN, MAX_CONDITION
+    from ..optimize import BARRIER_MU_MIN, DEFAULT_FENCE, MAX_CONDITION
 
-    fence = "barrier" if fence is None else fence
-    if fence != "barrier" and barrier_mu0 is not None:
+    fence = DEFAULT_FENCE if fence is None else fence
+    if fence not in ("barrier", "hold") and barrier_mu0 is not None:
         raise InputError(f"--barrier-mu0 has no effect with --fence {fence}")
     if fence == "none":
         if max_condition is not None:

@@ -6,8 +6,8 @@ Usage::
         [--layout paper|code] [--n 2:20] [--study-n LO:HI|none] [--optimize-n LO:HI|none]
         [--best exact ac | --best exact | --best ac | --best none] [--runs R] [--steps T]
         [--top K] [--seeds J] [--variant natural|published] [--protocol paper|code]
-        [--pgtol P] [--max-iter N] [--fence barrier|reject|none] [--max-condition K] [--barrier-mu0 MU]
-        [--newton-switch F|none] [--restart-tol F|none]
+        [--pgtol P] [--max-iter N] [--fence barrier|hold|reject|none] [--max-condition K] [--barrier-mu0 MU]
+        [--newton-switch F|none] [--restart-tol F|none] [--hold-margin M]
         [--simulate AGENTS:STEPS|none] [--burn-in B]
         [--alpha A [A ...]] [--beta B [B ...]] [--seed S] [--data DIR] [--no-cache]
         [--resume] [--backend loky|threads|dask] [--scheduler ADDRESS|local:N] [--n-jobs J]
@@ -167,7 +167,8 @@ def _plan(args) -> dict:
                 rewards=rewards, best=best, search=(runs, args.steps, top), seeds=args.seeds, variant=args.variant,
                 protocol=args.protocol, optimizer=OptimizeConfig(max_iter=args.max_iter, pgtol=args.pgtol,
                                                                   **fence_config(args.fence, args.max_condition, args.barrier_mu0,
-                                                                                args.newton_switch, args.restart_tol)),
+                                                                                args.newton_switch, args.restart_tol,
+                                                                                args.hold_margin)),
                 simulation=sim)
 
 

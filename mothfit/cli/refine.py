@@ -10,7 +10,7 @@ Usage::
                              [--resume] [--backend threads|loky|dask] [--scheduler ADDRESS|local:N]
     python -m mothfit.refine --method exact --theta theta.json --out DIR [--starts K]
                              [--ac-runs RUNS_CSV] [--bound B|none] [--max-iter N] [--max-eval N]
-                             [--fence barrier|reject|none] [--max-condition K] [--barrier-mu0 MU] [...]
+                             [--fence barrier|hold|reject|none] [--max-condition K] [--barrier-mu0 MU] [...]
 
 ``--method ac`` (the default, the paper's) is described below: ``--variant natural`` (default,
 climbs) or ``published`` (the step-4 script's timing), ``--a0`` the estimate's start (default
@@ -350,7 +350,7 @@ def _main_exact(args) -> int:
         raise InputError("--max-eval must be an int >= 2 (the start is one evaluation). Got '1' instead.")
     cfg = OptimizeConfig(max_iter=_count("max-iter", args.max_iter), bound=_bound(args.bound), max_eval=max_eval,
                          **fence_config(args.fence, args.max_condition, args.barrier_mu0, args.newton_switch,
-                                       args.restart_tol))
+                                       args.restart_tol, args.hold_margin))
     if args.ac_runs is not None and k < 2:
         raise InputError(f"--ac-runs gives the starts after the first: it needs --starts K >= 2. Got {k}.")
     runs_csv = read_table(args.ac_runs) if args.ac_runs is not None else None

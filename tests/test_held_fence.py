@@ -1,0 +1,179 @@
+"""The held-fence stage of the exact optimizer (``mothfit.held_fence``).
+
+On problems whose KKT point is known the SQP steps must reach it: a concave quadratic below a
+linear fence (the closed form x = c - lambda Q^-1 a), with the fence binding or not, with a
+start beyond the held fence, and with the box binding too; on the small periodic forest, with
+the conditioning replaced by a ball around the start, the optimizer with ``fence="hold"`` must
+end on the held sphere, certified, where SLSQP ends on the same problem.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from mothfit.held_fence import HOLD_MARGIN, HOLD_TOL, fence_certificate, fence_multiplier, held_fence_stage
+from mothfit.optimize import OptimizeConfig, optimize_exact
+
+from forest_cases import MOTH, small_case
+
+
+@pytest.fixture(scope="module")
+def small():
+    return small_case()
+
+
+class _Fenced:
+    """J = -1/2 (x - c) Q (x - c) with log kappa = ell(x) given with its gradient; the interface
+    of the optimizer's objective, counted, J trusted where ell <= log_limit."""
+
+    def __init__(self, Q, c, ell, ell_grad, log_limit):
+        self.Q, self.c, self.ell, self.ell_grad, self.log_limit, self.n_eval = Q, c, ell, ell_grad, log_limit, 0
+
+    def determined(self, eg) -> bool:
+        return bool(np.log(eg.condition) <= self.log_limit)
+
+    def __call__(self, x):
+        x = np.asarray(x, dtype=float)
+        self.n_eval += 1
+        r = x - self.c
+        return SimpleNamespace(value=float(-0.5 * r @ self.Q @ r), gradient=-self.Q @ r, trusted=True,
+                               condition=float(np.exp(self.ell(x))), log_condition_gradient=self.ell_grad(x))
+
+
+def _linear_case(seed, p=5, shift=1.0):
+    """A concave quadratic and a linear fence: log kappa = 10 + shift + a . (x - c), held at
+    L = 10 (binding when shift > 0), and a start 2 below it."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((p, p))
+    Q = A @ A.T + 0.5 * np.eye(p)
+    c = rng.standard_normal(p)
+    a = rng.standard_normal(p)
+    hold = 10.0
+    obj = _Fenced(Q, c, lambda x: hold + shift + float(a @ (x - c)), lambda x: a.copy(), hold + HOLD_MARGIN)
+    start = c - (shift + 2.0) * a / (a @ a)
+    return Q, c, a, hold, start, obj
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_held_fence_reaches_the_kkt_point_of_a_linear_fence(seed):
+    Q, c, a, hold, start, obj = _linear_case(seed)
+    Qi_a = np.linalg.solve(Q, a)
+    lam = 1.0 / float(a @ Qi_a)  # closed form (shift 1), lambda > 0
+    x_star = c - lam * Qi_a
+    res = held_fence_stage(obj, start, obj.log_limit, None, 1e-10, 50, np.inf)
+    assert res.converged and res.message == "Held fence: KKT residual <= gtol"
+    assert np.max(np.abs(res.theta - x_star)) < 1e-8
+    assert res.multiplier == pytest.approx(lam, rel=1e-7) and abs(res.slack) <= HOLD_TOL
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_held_fence_released_when_it_does_not_bind(seed):
+    """The unconstrained maximizer c lies inside the held fence: the stage ends there, lambda 0."""
+    Q, c, a, hold, start, obj = _linear_case(seed, shift=-0.5)
+    res = held_fence_stage(obj, start, obj.log_limit, None, 1e-10, 50, np.inf)
+    assert res.converged and res.multiplier == 0.0 and res.slack > HOLD_TOL
+    assert np.max(np.abs(res.theta - c)) < 1e-9
+
+
+def test_held_fence_comes_back_from_beyond_it():
+    """A start between the held fence and kappa_max is infeasible for the held problem: the
+    stage must end at the same KKT point as from inside."""
+    Q, c, a, hold, start, obj = _linear_case(3)
+    x_in = held_fence_stage(obj, start, obj.log_limit, None, 1e-10, 50, np.inf).theta
+    beyond = x_in + 0.05 * a / (a @ a)  # log kappa 0.05 beyond the held fence, inside kappa_max
+    assert hold < obj.ell(beyond) < obj.log_limit
+    res = held_fence_stage(obj, beyond, obj.log_limit, None, 1e-10, 50, np.inf)
+    assert res.converged and np.max(np.abs(res.theta - x_in)) < 1e-8
+
+
+def test_held_fence_with_the_box_matches_slsqp():
+    """Fence and box both binding: the end point is the KKT point SLSQP finds on the same
+    problem, with every step's trial point inside kappa_max or refused."""
+    Q, c, a, hold, start, obj = _linear_case(4, shift=0.5)
+    bound = 0.5 * float(np.max(np.abs(c)))  # the unconstrained maximizer beyond the box
+    start = np.clip(start, -bound, bound)
+    assert obj.ell(start) < hold
+    res = held_fence_stage(obj, start, obj.log_limit, bound, 1e-10, 100, np.inf)
+    ref = minimize(lambda x: 0.5 * (x - c) @ Q @ (x - c), start, jac=lambda x: Q @ (x - c),
+                   method="SLSQP", bounds=[(-bound, bound)] * c.size,
+                   constraints=[{"type": "ineq", "fun": lambda x: hold - obj.ell(x), "jac": lambda x: -a}],
+                   options={"ftol": 1e-15, "maxiter": 500})
+    assert ref.success
+    assert res.converged and np.max(np.abs(res.theta - ref.x)) < 1e-6
+    assert np.any(np.abs(res.theta) == bound)  # the box binds
+    assert abs(obj.ell(ref.x) - hold) < 1e-8  # and the fence
+
+
+def test_fence_multiplier_is_the_least_squares_fit():
+    g, a = np.array([2.0, 1.0, -3.0]), np.array([1.0, 0.5, 0.0])
+    assert fence_multiplier(np.zeros(3), g, a, None) == pytest.approx((g @ a) / (a @ a))
+    assert fence_multiplier(np.zeros(3), -g, a, None) == 0.0  # never negative
+    eg = SimpleNamespace(gradient=g, log_condition_gradient=a, condition=np.exp(5.0))
+    c, lam, kkt = fence_certificate(np.zeros(3), eg, 5.0 + 1.0, None)  # 1 inside: inactive
+    assert c == pytest.approx(1.0) and lam == 0.0 and kkt == 3.0
+
+
+def test_hold_ends_at_a_kkt_point_of_the_held_ball(small, monkeypatch):
+    """``fence="hold"`` against a fence that binds (the conditioning replaced by
+    kappa = exp(|theta - theta_0|^2), as in test_gradient's barrier test): the end point must lie
+    on the held sphere |d|^2 = 0.25 - hold_margin, be certified (KKT residual below pgtol, the
+    multiplier positive, grad J = lambda grad log kappa) and match SLSQP on that ball."""
+    from dataclasses import replace
+
+    import mothfit.optimize as om
+
+    pf, R, w = small
+    real = om.average_reward_gradient
+
+    def ball(pf_, theta, *args, **kw):
+        eg = real(pf_, theta, *args, **kw)
+        d = np.asarray(theta) - MOTH
+        return replace(eg, condition=float(np.exp(d @ d)), log_condition_gradient=2 * d)
+
+    monkeypatch.setattr(om, "average_reward_gradient", ball)
+    cfg = OptimizeConfig(bound=20.0, max_condition=float(np.exp(0.25)), fence="hold")
+    s = optimize_exact(pf, [MOTH], R, w, cfg).starts[0]
+    d = s.theta - MOTH
+    r2 = 0.25 - cfg.hold_margin
+    assert s.converged and s.pg_norm <= cfg.pgtol and s.multiplier > 0 and s.n_newton >= 1
+    assert abs(d @ d - r2) <= HOLD_TOL and 0 <= s.mu <= s.multiplier * HOLD_TOL
+    eg = real(pf, s.theta, R, w)
+    assert np.max(np.abs(eg.gradient - s.multiplier * 2 * d)) < 1e-8
+    ref = minimize(lambda t: -real(pf, t, R, w).value, MOTH, jac=lambda t: -real(pf, t, R, w).gradient,
+                   method="SLSQP", constraints=[{"type": "ineq", "fun": lambda t: r2 - (t - MOTH) @ (t - MOTH),
+                                                 "jac": lambda t: -2 * (t - MOTH)}],
+                   options={"ftol": 1e-14, "maxiter": 200})
+    assert s.value == pytest.approx(-ref.fun, abs=1e-7)
+    assert np.max(np.abs(s.theta - ref.x)) < 1e-4
+
+
+def test_hold_margin_is_checked():
+    from mothfit._io import InputError
+
+    with pytest.raises(InputError, match="hold_margin"):
+        OptimizeConfig(fence="hold", hold_margin=0.0)
+    cfg = OptimizeConfig()
+    assert cfg.fence == "hold" and cfg.to_dict()["hold_margin"] == HOLD_MARGIN  # the default
+    assert cfg.to_dict()["method"] == "L-BFGS-B (scipy), then SQP steps holding the fence"
+
+
+def test_hold_ends_at_the_free_optimum_when_the_fence_is_far(small):
+    """On the small forest the fence does not bind (the optimum's conditioning is far below
+    kappa_max): ``fence="hold"`` must release it (multiplier 0) and end certified at the
+    stationary point L-BFGS-B without a fence reaches, from the moth theta and a perturbed start
+    (the same J; off the OSD(0)/OSD(0.5) ridge the same theta to 1e-4, as in tests/test_newton.py)."""
+    from mothfit.optimize import perturbed_starts
+
+    pf, R, w = small
+    for theta0 in [MOTH] + perturbed_starts(MOTH, 1, seed=0):
+        free = optimize_exact(pf, [theta0], R, w, OptimizeConfig(bound=20.0, max_condition=None)).starts[0]
+        held = optimize_exact(pf, [theta0], R, w, OptimizeConfig(bound=20.0, fence="hold")).starts[0]
+        assert held.converged and held.pg_norm <= 1e-8 and held.multiplier == 0.0 and held.mu == 0.0
+        assert held.message.startswith("Held fence") and held.n_newton >= 0
+        assert free.converged and held.value == pytest.approx(free.value, abs=1e-7)  # the ridge: < 1e-8
+        ridge = np.isin(pf.names, ["OSD(0)", "OSD(0.5)"])  # J's ridge (tests/test_newton.py)
+        np.testing.assert_allclose(held.theta[~ridge], free.theta[~ridge], atol=1e-4)
