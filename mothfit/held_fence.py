@@ -17,7 +17,8 @@ weights, with g = grad J, a = grad ell, c = L - ell (the slack) and Delta the tr
    (:func:`mothfit.newton._curvature`), kept while the model predicts well;
 3. the step: the trust-region Newton step of J alone when it keeps to the linearized fence
    (a . d <= c); otherwise the fence is held as an equality, a normal step
-   d_n = c a / |a|^2 onto the linearized surface (at most :data:`NORMAL_SHARE` Delta long) plus
+   d_n = c a / |a|^2 onto the linearized surface (at most :data:`NORMAL_SHARE` Delta long; a
+   step whose normal part the radius cut counts as reaching the radius, which may grow) plus
    a tangential step Z w in the null space of a maximizing the model of the Lagrangian
    J - lambda ell within the rest of the radius;
 4. a step is taken when the l1 merit J - nu max(0, ell - L) rises by at least
@@ -102,16 +103,18 @@ def _violation(c: float) -> float:
 
 def _held_step(g, a, H, c, radius, error):
     """Normal step onto the linearized surface a . d = c, then the tangential step in the null
-    space of a maximizing the model (g + H d_n) . Z w + 1/2 w' Z' H Z w within the radius left."""
+    space of a maximizing the model (g + H d_n) . Z w + 1/2 w' Z' H Z w within the radius left;
+    and whether the radius cut the normal step (the step then counts as reaching it)."""
     dn = c * a / float(a @ a)
     n = float(np.linalg.norm(dn))
-    if n > NORMAL_SHARE * radius:
+    capped = n > NORMAL_SHARE * radius
+    if capped:
         dn *= NORMAL_SHARE * radius / n
     Z = null_space(a[None, :])
     if Z.shape[1] == 0:
-        return dn
+        return dn, capped
     rest = np.sqrt(max(radius ** 2 - float(dn @ dn), 0.0))
-    return dn + Z @ trust_region_step(Z.T @ (g + H @ dn), Z.T @ H @ Z, rest, error, Z)
+    return dn + Z @ trust_region_step(Z.T @ (g + H @ dn), Z.T @ H @ Z, rest, error, Z), capped
 
 
 def held_fence_stage(obj, theta, log_limit: float, bound: float | None, gtol: float, max_steps: int,
@@ -178,14 +181,14 @@ def held_fence_stage(obj, theta, log_limit: float, bound: float | None, gtol: fl
             d = np.clip(theta + d, -bound, bound) - theta
         c_free = c - float(a @ d)  # the slack the free weights have left
         HJ = curvature.hess_value[np.ix_(f, f)]
-        H = HJ
+        H, capped = HJ, False
         if f.any():
             blk = np.ix_(f, f)
             d_free = trust_region_step(g[f], HJ, radius, curvature.error_value[blk])
             if float(a[f] @ d_free) > c_free and float(a[f] @ a[f]) > 0:  # crosses: hold the fence
                 H = HJ - lam_step * curvature.hess_log_condition[blk]
                 error = curvature.error_value[blk] + lam_step * curvature.error_log_condition[blk]
-                d_free = _held_step(g[f], a[f], H, c_free, radius, error)
+                d_free, capped = _held_step(g[f], a[f], H, c_free, radius, error)
             d[f] = d_free
         if not d.any():
             return done("Held fence: no free weight to move")
@@ -211,7 +214,7 @@ def held_fence_stage(obj, theta, log_limit: float, bound: float | None, gtol: fl
                 return done("Held fence: no ascent within the trust region")
             continue
         refused = 0
-        radius, reached = radius_after(radius, float(np.linalg.norm(sf)), rho)
+        radius, reached = radius_after(radius, radius if capped else float(np.linalg.norm(sf)), rho)
         keep = (rho >= KEEP_RATIO and kkt_t <= KEEP_RATIO * kkt) or (reached and abs(rho - 1.0) <= 1.0 - TRUSTED)
         theta, eg, c, lam, kkt = trial, eg_t, c_t, lam_t, kkt_t
         steps += 1

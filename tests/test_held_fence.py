@@ -90,6 +90,21 @@ def test_held_fence_comes_back_from_beyond_it():
     assert res.converged and np.max(np.abs(res.theta - x_in)) < 1e-8
 
 
+def test_held_fence_radius_grows_while_the_normal_step_is_cut():
+    """From beyond the held fence along its normal (J = -|x - c|^2 / 2, so the tangential
+    step is zero) with a tiny first radius, only the normal step moves, cut to 0.8 of the
+    radius: such steps count as reaching it, so the radius doubles and the stage ends at the
+    KKT point in a few steps (a radius that never grew would need over 30)."""
+    rng = np.random.default_rng(5)
+    c, a = rng.standard_normal(4), rng.standard_normal(4)
+    obj = _Fenced(np.eye(4), c, lambda x: 11.0 + float(a @ (x - c)), lambda x: a.copy(), 10.0 + HOLD_MARGIN)
+    x_star = c - a / (a @ a)  # lambda = 1 / |a|^2
+    beyond = x_star + 0.05 * a / (a @ a)
+    assert 0.05 / (0.8e-3 * np.linalg.norm(a)) > 30
+    res = held_fence_stage(obj, beyond, obj.log_limit, None, 1e-10, 100, np.inf, radius=1e-3)
+    assert res.converged and np.max(np.abs(res.theta - x_star)) < 1e-8 and res.n_steps <= 20
+
+
 def test_held_fence_with_the_box_matches_slsqp():
     """Fence and box both binding: the end point is the KKT point SLSQP finds on the same
     problem, with every step's trial point inside kappa_max or refused."""
