@@ -196,7 +196,7 @@ def held_fence_stage(obj, theta, log_limit: float, bound: float | None, gtol: fl
         sf = step[f]
         model = float(g @ step) + 0.5 * float(sf @ H @ sf)
         relief = _violation(c) - _violation(c - float(a @ step))  # predicted fall of the violation
-        nu = max(nu, 2 * lam_step + NU_FLOOR, -2 * model / relief if relief > 0 and model < 0 else 0.0)
+        nu = max(nu, 2 * lam_step + NU_FLOOR)  # only the multiplier raises it (not a step's model)
         predicted = model + nu * relief
         eg_t = obj(trial)
         ok = obj.determined(eg_t) and predicted > 0
