@@ -14,7 +14,9 @@ weights, with g = grad J, a = grad ell, c = L - ell (the slack) and Delta the tr
 1. the box's active set, as in :func:`mothfit.newton.newton_stage`, from the gradient of the
    Lagrangian g - lambda a, lambda >= 0 the least-squares multiplier (:func:`fence_multiplier`);
 2. the Hessians of J and ell by differences of the exact gradients
-   (:func:`mothfit.newton._curvature`), kept while the model predicts well;
+   (:func:`mothfit.newton._curvature`), kept while the model predicts well, with their
+   entries' measured errors: an eigenvalue within its own error counts as minus that error
+   (:func:`mothfit.newton.trust_region_step`), so a saturated direction gets no long step;
 3. the step: the trust-region Newton step of J alone when it keeps to the linearized fence
    (a . d <= c); otherwise the fence is held as an equality, a normal step
    d_n = c a / |a|^2 onto the linearized surface (at most :data:`NORMAL_SHARE` Delta long; a
