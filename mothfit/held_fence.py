@@ -42,8 +42,8 @@ from typing import Callable
 import numpy as np
 from scipy.linalg import null_space
 
-from .newton import (ETA, FD_STEP, KEEP_RATIO, MAX_REFUSALS, RADIUS0, TRUSTED, NewtonResult, _curvature, box_trial,
-                     kkt_residual, radius_after, trust_region_step, value_resolution)
+from .newton import (ETA, KEEP_RATIO, MAX_REFUSALS, RADIUS0, TRUSTED, NewtonResult, _curvature, box_trial,
+                     kkt_residual, radius_after, to_the_bounds, trust_region_step, value_resolution)
 
 __all__ = ["HOLD_MARGIN", "HOLD_TOL", "NU_FLOOR", "NORMAL_SHARE", "HeldFenceResult", "fence_multiplier",
            "fence_certificate", "held_fence_stage"]
@@ -170,17 +170,11 @@ def held_fence_stage(obj, theta, log_limit: float, bound: float | None, gtol: fl
             return done("Held fence: STOP: TOTAL NO. OF F,G EVALUATIONS EXCEEDS LIMIT")
         g, a = np.asarray(eg.gradient, dtype=float), np.asarray(eg.log_condition_gradient, dtype=float)
         lam_step = fence_multiplier(theta, g, a, bound)  # for the held step, whatever the slack
-        gl = g - lam_step * a
-        band = FD_STEP * np.maximum(1.0, np.abs(theta))
-        active = (np.zeros(theta.size, dtype=bool) if bound is None else
-                  ((theta >= bound - band) & (gl > 0)) | ((theta <= -bound + band) & (gl < 0)))
+        active, d = to_the_bounds(theta, g - lam_step * a, bound)
         if not keep or not np.array_equal(curvature.free, ~active):
             curvature = _curvature(obj, theta, eg, ~active, bound, radius)
         f = curvature.free
-        d = np.zeros(theta.size)
-        d[active] = np.sign(gl[active]) * 2 * band[active]  # to the bound (clipped below)
-        if bound is not None:
-            d = np.clip(theta + d, -bound, bound) - theta
+        d = box_trial(theta, d, bound)[1]  # the bound moves, clipped
         c_free = c - float(a @ d)  # the slack the free weights have left
         HJ = curvature.hess_value[np.ix_(f, f)]
         H, capped = HJ, False

@@ -37,7 +37,7 @@ from typing import Callable
 import numpy as np
 
 __all__ = ["FD_STEP", "ETA", "RADIUS0", "MAX_REFUSALS", "KEEP_RATIO", "TRUSTED", "VALUE_RESOLUTION", "FLOOR_STEP",
-           "FLOOR_REPEATS", "Curvature", "NewtonResult", "barrier_value", "trust_region_step", "box_trial",
+           "FLOOR_REPEATS", "Curvature", "NewtonResult", "barrier_value", "trust_region_step", "to_the_bounds", "box_trial",
            "value_resolution", "radius_after", "projected_gradient_norm",
            "kkt_residual", "certificate_floor", "newton_stage"]
 
@@ -170,6 +170,19 @@ def trust_region_step(g: np.ndarray, H: np.ndarray, radius: float, error: np.nda
         if hi - lo <= 1e-12 * hi:
             break
     return V @ (gam / (hi - w))
+
+
+def to_the_bounds(theta: np.ndarray, grad: np.ndarray, bound: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """The active set of Bertsekas' projected Newton method, the weights within their
+    difference step of a bound whose gradient ``grad`` pushes out, and the step that takes
+    them to it (twice the difference step, for :func:`box_trial` to clip); zero elsewhere."""
+    d = np.zeros(theta.size)
+    if bound is None:
+        return np.zeros(theta.size, dtype=bool), d
+    band = FD_STEP * np.maximum(1.0, np.abs(theta))
+    active = ((theta >= bound - band) & (grad > 0)) | ((theta <= -bound + band) & (grad < 0))
+    d[active] = np.sign(grad[active]) * 2 * band[active]
+    return active, d
 
 
 def box_trial(theta: np.ndarray, d: np.ndarray, bound: float | None) -> tuple[np.ndarray, np.ndarray]:
@@ -312,19 +325,13 @@ def newton_stage(obj, theta, mu: float, log_limit: float, bound: float | None, g
             return done("Newton: STOP: TOTAL NO. OF ITERATIONS REACHED LIMIT")
         if obj.n_eval - n0 >= max_eval or (not keep and obj.n_eval - n0 + theta.size + 1 > max_eval):
             return done(_OUT_OF_EVALUATIONS)  # no room for a Hessian and one trial
-        band = FD_STEP * np.maximum(1.0, np.abs(theta))
-        if bound is None:
-            active = np.zeros(theta.size, dtype=bool)
-        else:
-            active = ((theta >= bound - band) & (g > 0)) | ((theta <= -bound + band) & (g < 0))
+        active, d = to_the_bounds(theta, g, bound)
         if not keep or not np.array_equal(curvature.free, ~active):
             curvature = _curvature(obj, theta, eg, ~active, bound, radius)
         free = curvature.free
         H = curvature.hessian(eg, mu, log_limit)
-        d = np.zeros(theta.size)
         if free.any():
             d[free] = trust_region_step(g[free], H, radius)
-        d[active] = np.sign(g[active]) * 2 * band[active]  # to the bound (clipped below)
         if not d.any():
             return done("Newton: no free weight to move")
         trial, step = box_trial(theta, d, bound)

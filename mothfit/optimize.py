@@ -47,7 +47,7 @@ from scipy.optimize import minimize
 from ._io import InputError
 from .gradient import average_reward_gradient
 from .held_fence import HOLD_MARGIN, fence_certificate, held_fence_stage
-from .newton import RADIUS0, barrier_value, kkt_residual, newton_stage, projected_gradient_norm
+from .newton import barrier_value, kkt_residual, newton_stage, projected_gradient_norm
 from .objective import Objective
 from .policy_features import PolicyFeatures
 
@@ -370,8 +370,7 @@ def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None
     if hold and left >= 1 and evals >= 1:  # the fence held: SQP steps to a KKT point
         state["held"], state["newton"] = True, True
         held = held_fence_stage(obj, theta, log_limit, config.bound, float(config.pgtol), left, evals,
-                                config.hold_margin, RADIUS0 if curvature[0] is None else curvature[0].radius,
-                                callback=callback)
+                                config.hold_margin, callback=callback)
         theta, message = held.theta, held.message
     seconds = time.perf_counter() - t0
     eg = obj(theta)
