@@ -10,7 +10,7 @@ section from it). Three measurements (issue 11):
 
 (a) the critic's direction: the actor frozen (c = eta_1 = 0) at the moth theta, the cosine
     between the actor's step direction after k steps (r for ``variant="natural"``, -r for
-    ``"published"``) and the exact gradient of the Eq. (11) reward (``mothfit.gradient``),
+    ``"published"``) and the exact gradient of the Eq. (11) reward (``mothfit.evaluate.gradient``),
     for log-spaced k up to ``--kmax``, over ``--seeds`` runs of each variant; in the
     experimental forest (the real data) and in two small periodic forests of
     ``tests/forest_cases.py``, where it is also compared with the gradient of the full chain
@@ -41,8 +41,8 @@ sys.path.insert(0, str(ROOT / "tests"))  # forest_cases: the small periodic fore
 
 import _benchdoc  # noqa: E402
 import _reprodoc  # noqa: E402
-from mothfit.actor_critic import ActorCriticConfig, RunResult, run_actor_critic, run_many  # noqa: E402
-from mothfit.protocols import select_runs  # noqa: E402
+from mothfit.refine.actor_critic import ActorCriticConfig, RunResult, run_actor_critic, run_many
+from mothfit.refine.protocols import select_runs
 
 DOC = ROOT / "docs" / "refine.md"
 SECTION = "ac-variants"
@@ -83,12 +83,12 @@ def frozen_directions(pf, theta, R, seeds: int, K: np.ndarray, n_jobs: int) -> d
 # ------------------------------------------------------------------------ small forests
 def small_forests(args, K) -> dict:
     from forest_cases import MOTH, STD, periodic_forest, varied_forest
-    from mothfit.chain import action_frequencies
+    from mothfit.world.builder import action_frequencies
     from mothfit.features import DEFAULT_FEATURES, state_space_table
-    from mothfit.full_chain import full_chain_average_reward
-    from mothfit.gradient import average_reward_gradient
-    from mothfit.policy_features import PolicyFeatures
-    from mothfit.reward import RewardConfig, reward_map
+    from mothfit.evaluate.mdp_chain import full_chain_average_reward
+    from mothfit.evaluate.gradient import average_reward_gradient
+    from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.world.reward import RewardConfig, reward_map
 
     res = {}
     for name, (grid, forest, base) in (("varied_forest(5, 3)", varied_forest(5, 3)),
@@ -124,7 +124,7 @@ class Evaluator:
         self.seconds = []
 
     def __call__(self, key: str, theta) -> float:
-        from mothfit.evaluate import evaluate_policy
+        from mothfit.evaluate.evaluation import evaluate_policy
 
         if key not in self.cache:
             t0 = time.perf_counter()
@@ -191,15 +191,16 @@ def _published_runs(pf, theta, R, args, path: Path) -> list:
 
 
 def experimental(args, K, out: Path) -> dict:
-    from mothfit.data import load_dataset
-    from mothfit.evaluate import FOG_EVAL, evaluate_policy
+    from mothfit.data.dataset import load_dataset
+    from mothfit.world.builder import FOG_EVAL
+    from mothfit.evaluate.evaluation import evaluate_policy
     from mothfit.features import Standardization, state_space_table
-    from mothfit.gradient import average_reward_gradient
-    from mothfit.policy_features import PolicyFeatures
-    from mothfit.refine import data_inputs
-    from mothfit.reward import RewardConfig, reward_map
-    from mothfit.simulate import SimulationConfig, simulate
-    from mothfit.theta import load_theta
+    from mothfit.evaluate.gradient import average_reward_gradient
+    from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.refine.ac_refine import data_inputs
+    from mothfit.world.reward import RewardConfig, reward_map
+    from mothfit.evaluate.simulation import SimulationConfig, simulate
+    from mothfit.fit.theta import load_theta
 
     res: dict = {"seconds": {}}
     tf = load_theta(args.theta)
@@ -393,7 +394,7 @@ def render(res: dict) -> str:
 
 
 def main(argv=None) -> int:
-    from mothfit.data import real_data_dir
+    from mothfit.data.dataset import real_data_dir
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(real_data_dir()))

@@ -30,7 +30,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
-from mothfit.data import convert, real_data_dir  # noqa: E402
+from mothfit.data.dataset import convert, real_data_dir
 
 _CODE = """import json, time
 t0 = time.perf_counter()

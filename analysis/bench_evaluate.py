@@ -4,14 +4,14 @@ Usage: ``python analysis/bench_evaluate.py [--data DIR] [--theta theta.json] [--
 [--runs hold,barrier:1e-2:restart,reject] [--pgtol G]``.
 Times, in one run on this machine:
 
-* the Monte Carlo of the full MDP (``mothfit.simulate``): agent-steps per second of the
+* the Monte Carlo of the full MDP (``mothfit.evaluate.simulation``): agent-steps per second of the
   compiled, parallel simulation against plain numpy stepping the same agents (vectorized
   over agents, a Python loop over steps), and the default budget's interval for the moth
   policy (goal: narrower than 1 % of the mean);
-* one exact gradient of the Eq. (11) average reward (``mothfit.gradient``) against one exact
+* one exact gradient of the Eq. (11) average reward (``mothfit.evaluate.gradient``) against one exact
   evaluation (``evaluate_policy``, no damped iteration) (goal: under 2x), and its derivative
   pass along h against forming the whole dT (one pass per move) and contracting it;
-* the exact optimization (L-BFGS-B from the moth theta, ``mothfit.optimize``) with the fence
+* the exact optimization (L-BFGS-B from the moth theta, ``mothfit.refine.optimize``) with the fence
   on the conditioning held (ours, the default: the barrier's first stage, then SQP steps
   holding it) against the log barrier's stages and the rejection of the points beyond it
   (the rivals), each with the same budget of evaluations (goal: a stationary point, certified,
@@ -36,21 +36,21 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
-import mothfit.kms as kms  # noqa: E402
-from mothfit.actor_critic import _move_cdf  # noqa: E402
-from mothfit.chain import _neighbours, reduced_chain  # noqa: E402
-from mothfit.design import load_design  # noqa: E402
-from mothfit.evaluate import evaluate_policy  # noqa: E402
-from mothfit.features import DEFAULT_FEATURES, Standardization  # noqa: E402
-from mothfit.data import real_data_dir  # noqa: E402
-from mothfit.gradient import average_reward_gradient, chain_and_derivative, derivative_along  # noqa: E402
-from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel  # noqa: E402
-from mothfit.optimize import RESTART_TOL, OptimizeConfig, describe_rejections, optimize_exact  # noqa: E402
-from mothfit.policy_features import PolicyFeatures, _history_terms  # noqa: E402
-from mothfit.simulate import SimulationConfig, _state_scores, simulate  # noqa: E402
-from mothfit.stationary import lu_backend, stationary_solve  # noqa: E402
-from mothfit.theta import load_theta  # noqa: E402
-from mothfit.world import experimental_world  # noqa: E402
+import mothfit.policy.kms as kms
+from mothfit.refine.actor_critic import _move_cdf
+from mothfit.evaluate.chain import _neighbours, reduced_chain
+from mothfit.fit.design import load_design
+from mothfit.evaluate.evaluation import evaluate_policy
+from mothfit.features import DEFAULT_FEATURES, Standardization
+from mothfit.data.dataset import real_data_dir
+from mothfit.evaluate.gradient import average_reward_gradient, chain_and_derivative, derivative_along
+from mothfit.mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
+from mothfit.refine.optimize import RESTART_TOL, OptimizeConfig, describe_rejections, optimize_exact
+from mothfit.policy.compiled import PolicyFeatures, history_terms
+from mothfit.evaluate.simulation import SimulationConfig, _state_scores, simulate
+from mothfit.evaluate.stationary import lu_backend, stationary_solve
+from mothfit.fit.theta import load_theta
+from mothfit.world.builder import experimental_world
 
 TABLE1_MOTH = np.array([0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546])
 
@@ -60,7 +60,7 @@ def numpy_reference(pf, theta, R, w, occ, n_agents, steps, seed=0):
     rng = np.random.default_rng(seed)
     g = pf.grid
     coef = pf.coef(theta)
-    H, G = _history_terms(pf, coef)
+    H, G = history_terms(pf, coef)
     E = np.empty((g.n_x, g.n_y, 72, 19), dtype=np.float32)
     _state_scores(pf.osd, pf.of, pf.heading_index, pf.kinds, pf.thresholds, coef, pf.energy, True, E)
     cdf = _move_cdf(transition_kernel())
@@ -193,7 +193,7 @@ def main(argv=None) -> int:
 
     body = f"""## evaluate: full-MDP simulation, exact gradient, exact optimizer (`analysis/bench_evaluate.py`)
 
-Machine: {machine()}; numba threads {threads}; stationary solves by {lu_backend(pfe.grid.n_cells)} (`mothfit.stationary.lu_backend`); load average {load0:.1f} at the start,
+Machine: {machine()}; numba threads {threads}; stationary solves by {lu_backend(pfe.grid.n_cells)} (`mothfit.evaluate.stationary.lu_backend`); load average {load0:.1f} at the start,
 {os.getloadavg()[0]:.1f} at the end (other jobs share the cores: times are upper bounds). Experimental forest ({world.grid.n_x} x {world.grid.n_y}
 cells), moth policy ({'--theta' if args.theta else 'Table 1 weights on our standardization'}).
 
@@ -202,9 +202,9 @@ cells), moth policy ({'--theta' if args.theta else 'Table 1 weights on our stand
 | simulation, agent-steps per second ({cfg.agents} agents x {cfg.steps:,} steps) | {rate:.3g} | {rate_np:.3g} (plain numpy, {n_ref} agents x {steps_ref} steps) | {rate / rate_np:.0f}x; 10^9 agent-steps in {1e9 / rate:.0f} s (goal < 180 s) |
 | default budget ({default.config.agents} agents x {default.config.steps:,} steps + {default.config.burn_in:,} burn-in) | {default.seconds:.1f} s | | {default.mean:.5f} +- {default.ci95:.5f}: interval {100 * default.ci95 / default.mean:.2f}% of the mean (goal < 1%) |
 | one exact evaluation (reduced chain + sparse LU) | {t_ev:.1f} s | | |
-| its reduced chain (Eq. 11): History's sums by the r^\\|u - u'\\| recursions (`mothfit.kms`) | {t_kms:.2f} s | {t_direct:.2f} s (the same compiled pass forming every 19 x 19 sum) | {t_direct / t_kms:.1f}x; max difference in T {d_T:.1e} |
+| its reduced chain (Eq. 11): History's sums by the r^\\|u - u'\\| recursions (`mothfit.policy.kms`) | {t_kms:.2f} s | {t_direct:.2f} s (the same compiled pass forming every 19 x 19 sum) | {t_direct / t_kms:.1f}x; max difference in T {d_T:.1e} |
 | one exact gradient (the evaluation's pass + LU, Poisson solve, derivative pass along h, conditioning's adjoint) | {t_gr:.1f} s | | {t_gr / t_ev:.2f}x an evaluation (goal < 2x); chain {eg.seconds['chain']:.2f} s, LU {eg.seconds['stationary']:.2f} s, Poisson {eg.seconds['adjoint']:.2f} s, derivative {eg.seconds['derivative']:.2f} s, conditioning {eg.seconds['condition']:.2f} s |
-| its derivative: dT contracted with h in the pass (`mothfit.gradient.derivative_along`) | {t_along:.2f} s | {t_dt:.2f} s (the whole dT, one pass per move, then contracted) | {t_dt / t_along:.1f}x; gradients differ by {d_grad:.1e} relative |
+| its derivative: dT contracted with h in the pass (`mothfit.evaluate.gradient.derivative_along`) | {t_along:.2f} s | {t_dt:.2f} s (the whole dT, one pass per move, then contracted) | {t_dt / t_along:.1f}x; gradients differ by {d_grad:.1e} relative |
 | stationary solve (SuperLU): LU with the torus's nested dissection, no pivoting | {t_torus:.1f} s | {t_mmd:.1f} s (SuperLU, minimum degree on A + A') | {t_mmd / t_torus:.1f}x; max difference in pi {d_pi:.1e} |
 {opt_row}
 """

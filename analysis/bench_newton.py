@@ -6,7 +6,7 @@ Both runs start from the exact optimizer's end point of the study (``docs/figure
 study_policies.json``, policy ``exact``: 200 evaluations of L-BFGS-B, not certified) and run
 the barrier stages from mu_0 (default 1e-3, the stage the study ended in) down to 1e-6 with the
 same budget of evaluations of J and its gradient: with the hand-over to projected
-trust-region Newton steps (``mothfit.newton``, ``newton_switch=NEWTON_SWITCH``) and with
+trust-region Newton steps (``mothfit.refine.newton``, ``newton_switch=NEWTON_SWITCH``) and with
 L-BFGS-B alone (the default ``OptimizeConfig``, the rival). Reports for each the J and
 certificate (KKT residual) reached, evaluations, seconds, and the seconds and evaluations at
 which each barrier stage reached its tolerance (from the progress lines), with their ratio.
@@ -30,11 +30,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
-from mothfit.data import real_data_dir  # noqa: E402
-from mothfit.design import load_design  # noqa: E402
-from mothfit.optimize import NEWTON_SWITCH, OptimizeConfig, describe_rejections, optimize_exact  # noqa: E402
-from mothfit.policy_features import PolicyFeatures  # noqa: E402
-from mothfit.world import experimental_world  # noqa: E402
+from mothfit.data.dataset import real_data_dir
+from mothfit.fit.design import load_design
+from mothfit.refine.optimize import NEWTON_SWITCH, OptimizeConfig, describe_rejections, optimize_exact
+from mothfit.policy.compiled import PolicyFeatures
+from mothfit.world.builder import experimental_world
 
 STUDY = Path(__file__).resolve().parents[1] / "docs" / "figures" / "study_policies.json"
 _LINE = re.compile(r"^stage (\d+), mu (\S+), .*KKT residual (\S+), .* (\d+) evaluations .*, (\d+) s$")
@@ -42,7 +42,7 @@ _LINE = re.compile(r"^stage (\d+), mu (\S+), .*KKT residual (\S+), .* (\d+) eval
 
 def _stage_ends(lines: list[str], cfg: OptimizeConfig) -> dict[int, tuple[float, int, float]]:
     """For each barrier stage whose certificate reached its tolerance (max(pgtol, 1e-2 mu),
-    ``mothfit.optimize``): (seconds, evaluations, certificate) at its first line below it."""
+    ``mothfit.refine.optimize``): (seconds, evaluations, certificate) at its first line below it."""
     out = {}
     for line in lines:
         m = _LINE.match(line)

@@ -29,15 +29,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
-from mothfit import pardiso  # noqa: E402
-from mothfit.chain import reduced_chain  # noqa: E402
-from mothfit.data import real_data_dir  # noqa: E402
-from mothfit.design import load_design  # noqa: E402
-from mothfit.features import DEFAULT_FEATURES  # noqa: E402
-from mothfit.gradient import average_reward_gradient  # noqa: E402
-from mothfit.policy_features import PolicyFeatures  # noqa: E402
-from mothfit.stationary import stationary_solve  # noqa: E402
-from mothfit.world import experimental_world  # noqa: E402
+from mothfit.evaluate import pardiso
+from mothfit.evaluate.chain import reduced_chain
+from mothfit.data.dataset import real_data_dir
+from mothfit.fit.design import load_design
+from mothfit.features import DEFAULT_FEATURES
+from mothfit.evaluate.gradient import average_reward_gradient
+from mothfit.policy.compiled import PolicyFeatures
+from mothfit.evaluate.stationary import stationary_solve
+from mothfit.world.builder import experimental_world
 
 TABLE1_MOTH = np.array([0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546])
 STUDY = Path(__file__).resolve().parents[1] / "docs" / "figures" / "study_policies.json"

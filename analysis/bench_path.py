@@ -25,13 +25,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
-from mothfit.data import real_data_dir  # noqa: E402
-from mothfit.cv import cross_validate  # noqa: E402
-from mothfit.datafit import ConditionalLogit  # noqa: E402
-from mothfit.design import load_design  # noqa: E402
-from mothfit.path import PAPER_GRID, fit_path  # noqa: E402
-from mothfit.penalty import L1  # noqa: E402
-from mothfit.solvers import ConvergenceWarning, make_solver  # noqa: E402
+from mothfit.data.dataset import real_data_dir
+from mothfit.fit.cv import cross_validate
+from mothfit.fit.datafit import ConditionalLogit
+from mothfit.fit.design import load_design
+from mothfit.fit.path import PAPER_GRID, fit_path
+from mothfit.fit.penalty import L1
+from mothfit.fit.solvers import ConvergenceWarning, make_solver
 
 REPEATS = 3
 SUBSAMPLE = 3000

@@ -38,8 +38,8 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section, write_section  # noqa: E402
 
-from mothfit._io import format_size  # noqa: E402
-from mothfit.sweep import run_sweep, unit_nbytes, worker_cache  # noqa: E402
+from mothfit.core.memory import format_size
+from mothfit.sweep import run_sweep, unit_nbytes, worker_cache
 
 CLUSTER_DOC = Path(__file__).resolve().parent.parent / "docs" / "cluster.md"
 TABLE1_MOTH = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
@@ -173,7 +173,7 @@ def main(argv=None) -> int:
 
     # -- bytes of one unit -----------------------------------------------------------------
     from mothfit.features.table import table_nbytes
-    from mothfit.forests import artificial_forest
+    from mothfit.world.layouts import artificial_forest
 
     funit = mod.ForestUnit("paper", 8, TABLE1_MOTH)
     nb_unit = unit_nbytes(funit)

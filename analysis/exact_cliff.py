@@ -7,9 +7,9 @@ From the end point theta* of an exact optimization on the experimental forest (t
 ``analysis/study_policies.py`` when its solves still fixed cell 0, kept in
 ``docs/figures/exact_cliff_theta.json``), evaluates
 the exact Eq. (11) reward J and the reduced chain's conditioning kappa
-(``mothfit.gradient.ExactGradient.condition``) at ``theta* + t g / |g|``, g the gradient of J
+(``mothfit.evaluate.gradient.ExactGradient.condition``) at ``theta* + t g / |g|``, g the gradient of J
 there, for each step t (and t = 0), twice: with the stationary solve fixing cell 0 (as every
-solve did before ``mothfit.stationary`` chose the fixed cell), and fixing the cell of the
+solve did before ``mothfit.evaluate.stationary`` chose the fixed cell), and fixing the cell of the
 largest pi at theta*. The first shows a cliff (J falls to about 0.01, the residual
 ``||pi T - pi||_1`` rises to 1e-8) that the second does not: the cliff was the solve's, not the
 chain's (``docs/evaluate.md``). Writes ``docs/figures/exact_cliff.json`` and prints the
@@ -26,24 +26,24 @@ import numpy as np
 import scipy.sparse as sp
 
 import _reprodoc
-from mothfit._io import write_json
-from mothfit.data import real_data_dir
+from mothfit.core.files import write_json
+from mothfit.data.dataset import real_data_dir
 
 ROOT = _reprodoc.ROOT
 OUT = ROOT / "docs" / "figures" / "exact_cliff.json"
 
 
 def main(argv=None) -> int:
-    from mothfit.chain import eval_headings
-    from mothfit.data import load_dataset
-    from mothfit.evaluate import FOG_EVAL
+    from mothfit.world.builder import eval_headings
+    from mothfit.data.dataset import load_dataset
+    from mothfit.world.builder import FOG_EVAL
     from mothfit.features import Standardization, state_space_table
-    from mothfit.gradient import average_reward_gradient
-    from mothfit.optimize import MAX_CONDITION
-    from mothfit.policy_features import PolicyFeatures
-    from mothfit.refine import data_inputs
-    from mothfit.reward import RewardConfig, reward_map
-    from mothfit.theta import load_theta
+    from mothfit.evaluate.gradient import average_reward_gradient
+    from mothfit.refine.optimize import MAX_CONDITION
+    from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.refine.ac_refine import data_inputs
+    from mothfit.world.reward import RewardConfig, reward_map
+    from mothfit.fit.theta import load_theta
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=None, help="the experimental data (default the published data)")
@@ -63,8 +63,8 @@ def main(argv=None) -> int:
     theta = tf.theta_array
     eg = average_reward_gradient(pf, theta, R, weights)
     direction = eg.gradient / np.linalg.norm(eg.gradient)
-    import mothfit.gradient as gradient
-    import mothfit.stationary as stationary
+    import mothfit.evaluate.gradient as gradient
+    import mothfit.evaluate.stationary as stationary
 
     heavy = int(np.argmax(eg.pi))
     rows = []

@@ -4,14 +4,14 @@ Usage: ``python analysis/exact_resolution.py [--data DIR] [--theta out/real/thet
 out/real/exact/theta.json] [--eps 1e-9] [--repeats 4] [--seed 0] [--bound 100]``.
 
 For each theta file, evaluates the exact Eq. (11) reward J, its gradient and the gradient of
-log kappa (``mothfit.gradient.average_reward_gradient``) at theta and at ``--repeats`` points
-``theta + eps N(0, I)`` (seeded), the points of ``mothfit.newton.certificate_floor``, which
+log kappa (``mothfit.evaluate.gradient.average_reward_gradient``) at theta and at ``--repeats`` points
+``theta + eps N(0, I)`` (seeded), the points of ``mothfit.refine.newton.certificate_floor``, which
 ``mothfit.refine --method exact`` reports at its end points. A step of 1e-9 moves J and the gradients by far less than
 their rounding, so the spread over the points (the standard deviation, the largest over the
 weights) measures the rounding of each quantity at that policy. Beside it: the chain's
 conditioning kappa and the margin s = log kappa_max - log kappa to the fence, J's projected
 gradient, the KKT residual of the exact optimizer's certificate
-(``mothfit.optimize.kkt_residual``) with the least-squares multiplier lambda >= 0 of the
+(``mothfit.refine.optimize.kkt_residual``) with the least-squares multiplier lambda >= 0 of the
 fence (the smallest residual any multiplier gives; a KKT point of the fence needs lambda s
 near 0 too), and that residual's own rounding (the spread of ``g - lambda a``). A certificate below that rounding cannot be reached in
 double precision. Writes ``docs/figures/exact_resolution.json`` and prints a table; progress
@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 
 import _reprodoc
-from mothfit._io import write_json
-from mothfit.data import real_data_dir
+from mothfit.core.files import write_json
+from mothfit.data.dataset import real_data_dir
 
 ROOT = _reprodoc.ROOT
 OUT = ROOT / "docs" / "figures" / "exact_resolution.json"
@@ -46,11 +46,11 @@ def least_squares_multiplier(theta, g, a, bound) -> float:
 
 def resolution(pf, theta, R, weights, eps: float, repeats: int, seed: int, bound) -> dict:
     """J, kappa and the certificate at theta; the spread of each over the points of
-    :func:`mothfit.newton.certificate_floor` (``repeats`` within ``eps`` of theta), whose
+    :func:`mothfit.refine.newton.certificate_floor` (``repeats`` within ``eps`` of theta), whose
     floor is the spread of the Lagrangian's gradient."""
-    from mothfit.gradient import average_reward_gradient
-    from mothfit.newton import certificate_floor
-    from mothfit.optimize import MAX_CONDITION, kkt_residual
+    from mothfit.evaluate.gradient import average_reward_gradient
+    from mothfit.refine.newton import certificate_floor
+    from mothfit.refine.optimize import MAX_CONDITION, kkt_residual
 
     e0 = average_reward_gradient(pf, theta, R, weights)
     lam = least_squares_multiplier(theta, e0.gradient, e0.log_condition_gradient, bound)
@@ -74,15 +74,15 @@ def resolution(pf, theta, R, weights, eps: float, repeats: int, seed: int, bound
 
 
 def main(argv=None) -> int:
-    from mothfit.chain import eval_headings
-    from mothfit.data import load_dataset
-    from mothfit.evaluate import FOG_EVAL
+    from mothfit.world.builder import eval_headings
+    from mothfit.data.dataset import load_dataset
+    from mothfit.world.builder import FOG_EVAL
     from mothfit.features import Standardization, state_space_table
-    from mothfit.optimize import DEFAULT_BOUND, OptimizeConfig
-    from mothfit.policy_features import PolicyFeatures
-    from mothfit.refine import data_inputs
-    from mothfit.reward import RewardConfig, reward_map
-    from mothfit.theta import load_theta
+    from mothfit.refine.optimize import DEFAULT_BOUND, OptimizeConfig
+    from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.refine.ac_refine import data_inputs
+    from mothfit.world.reward import RewardConfig, reward_map
+    from mothfit.fit.theta import load_theta
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=None, help="the experimental data (default the published data)")

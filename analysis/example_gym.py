@@ -36,11 +36,11 @@ import numpy as np
 
 import gymnasium as gym
 
-import mothfit.env  # noqa: F401  (registers mothfit/Forest-v0)
-from mothfit.data import DEFAULT_DATA_DIR, load_dataset
-from mothfit.design import load_design
-from mothfit.simulate import Z_95
-from mothfit.theta import ThetaFile, load_theta, save_theta
+import mothfit.env
+from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset
+from mothfit.fit.design import load_design
+from mothfit.evaluate.simulation import Z_95
+from mothfit.fit.theta import ThetaFile, load_theta, save_theta
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -2,13 +2,13 @@
 
 Fig 8(a): R_moth / R_AC in forests of 4n x 3n m blocks (one tree each), n = 2..20, with
 R_AC the policy refined in the experimental forest; exact (Eq. 11) and simulated in the full
-MDP (``mothfit.simulate``, agents starting uniformly, 95 % intervals).  Fig 8(b): R_moth /
-R_best, R_best the forest's best policy two ways: the exact optimizer (``mothfit.optimize``,
+MDP (``mothfit.evaluate.simulation``, agents starting uniformly, 95 % intervals).  Fig 8(b): R_moth /
+R_best, R_best the forest's best policy two ways: the exact optimizer (``mothfit.refine.optimize``,
 L-BFGS-B on the exact J from the moth theta and from the refined theta, the better end point)
 and the actor-critic search (400 runs of 5000 steps from the moth policy, the published
 artificial-forest script's numbers, the top 10 by final estimate evaluated exactly) repeated
 over ``--seeds`` root seeds (mean and min/max). The search's algorithm is ``--variant``
-(``natural``, the default, or ``published``; ``mothfit.actor_critic``) and its choice
+(``natural``, the default, or ``published``; ``mothfit.refine.actor_critic``) and its choice
 ``--protocol`` (``paper``, the default: the top runs evaluated exactly, the start policy a
 candidate too; ``code``: the largest final estimate kept, no evaluation in the choice, with
 ``--runs`` / ``--top`` then defaulting to the code protocol's 20 / 1).  Fig 9: the 16 x 12 m
@@ -16,7 +16,7 @@ forest (n = 4) with the reward's alpha varied (beta = 1) and beta varied (alpha 
 and simulated.
 
 The computation is the package's: the study of ``python -m mothfit.forests``
-(``mothfit.forest_sweep.study_forests``, units run by ``mothfit.sweep`` on ``--backend``,
+(``mothfit.forests.study.study_forests``, units run by ``mothfit.sweep`` on ``--backend``,
 default this machine's cores), whose stores and tables go to ``--work`` (``fig8_paper/`` or
 ``fig8_code/``, ``fig9_alpha/``, ``fig9_beta/``; ``--resume`` continues an interrupted one).
 This script only turns its tables into the figures' csv, json and png.
@@ -48,7 +48,7 @@ search's variant and protocol and the time taken. Then the sections ``fig8`` / `
 ``fig9`` of docs/reproduction.md, rendered from those files by ``analysis/_reprodoc.py``.
 ``R_mean_cells`` is the mean one-step reward over the forest's cells. ``--data`` (the samples
 giving the previous-action weights of Eq. 11) defaults to the published data beside the
-checkout (``mothfit.data.real_data_dir()``, ``$MOTHFIT_REAL_DATA`` when set) and must be the
+checkout (``mothfit.data.dataset.real_data_dir()``, ``$MOTHFIT_REAL_DATA`` when set) and must be the
 data set the moth theta was fitted on. Progress on stderr.
 """
 
@@ -63,24 +63,27 @@ import numpy as np
 import pandas as pd
 
 import _reprodoc
-from mothfit import plotting
-from mothfit._io import run_cli, write_json, write_table
-from mothfit.actor_critic import VARIANTS
-from mothfit.cli._options import backend_config, backend_options, parse_range
-from mothfit.cli.forests import SEARCH_RUNS, SEARCH_TOP, data_weights
-from mothfit.data import real_data_dir
+from mothfit.core import plotting
+from mothfit.core.errors import run_cli
+from mothfit.core.files import write_json, write_table
+from mothfit.refine.actor_critic import VARIANTS
+from mothfit.sweep import add_backend_options, sweep_config
+from mothfit.forests.units import parse_range
+from mothfit.forests.units import SEARCH_RUNS, SEARCH_TOP
+from mothfit.world.builder import data_weights
+from mothfit.data.dataset import real_data_dir
 from mothfit.features import Standardization
-from mothfit.forest_study import STUDY_SIMULATION, ratio_ci95
-from mothfit.forest_sweep import study_forests
-from mothfit.forest_units import ForestPlan
-from mothfit.forests import artificial_forest
-from mothfit.grid import FOG_SIM
-from mothfit.cli._options import fence_config, fence_options
-from mothfit.optimize import OptimizeConfig
-from mothfit.protocols import PROTOCOLS
-from mothfit.reward import RewardConfig
-from mothfit.simulate import parse_budget
-from mothfit.theta import load_theta
+from mothfit.forests.measure import STUDY_SIMULATION, ratio_ci95
+from mothfit.forests.study import study_forests
+from mothfit.forests.units import ForestPlan
+from mothfit.world.layouts import artificial_forest
+from mothfit.mdp.grid import FOG_SIM
+from mothfit.refine.options import fence_config, fence_options
+from mothfit.refine.optimize import OptimizeConfig
+from mothfit.refine.protocols import PROTOCOLS
+from mothfit.world.reward import RewardConfig
+from mothfit.evaluate.simulation import parse_budget
+from mothfit.fit.theta import load_theta
 
 ROOT = Path(__file__).resolve().parent.parent
 ALPHAS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
@@ -112,7 +115,7 @@ def main(argv=None) -> int:
     ap.add_argument("--top", type=int, default=None,
                     help="final estimates a search chooses from (default 10; 1 with --protocol code)")
     ap.add_argument("--variant", choices=VARIANTS, default="natural",
-                    help="the searches' actor-critic: natural (default) or published (mothfit.actor_critic)")
+                    help="the searches' actor-critic: natural (default) or published (mothfit.refine.actor_critic)")
     ap.add_argument("--protocol", choices=tuple(PROTOCOLS), default="paper",
                     help="the searches' choice: paper (default; the top runs evaluated exactly) or code "
                          "(the largest final estimate, no evaluation)")
@@ -131,9 +134,9 @@ def main(argv=None) -> int:
                          "the code's 3k x 4k-cell blocks (files get a _code suffix)")
     ap.add_argument("--data", default=str(real_data_dir()), help="the published data (default: beside the checkout)")
     ap.add_argument("--doc", default=str(_reprodoc.DOC), help="the document whose sections are written")
-    backend_options(ap, "loky", "this machine's cores", n_jobs=True)
+    add_backend_options(ap, n_jobs=True, default="loky", default_help="this machine's cores")
     args = ap.parse_args(argv)
-    args.sweep = backend_config(args, "loky").kwargs()
+    args.sweep = sweep_config(args, default="loky").kwargs()
     code = PROTOCOLS["code"]
     args.runs = (code.runs if args.protocol == "code" else SEARCH_RUNS) if args.runs is None else args.runs
     args.top = (code.top if args.protocol == "code" else SEARCH_TOP) if args.top is None else args.top

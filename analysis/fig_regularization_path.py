@@ -14,7 +14,7 @@
    ``analysis/_reprodoc.py``).
 
 Run: ``python analysis/fig_regularization_path.py [--data DIR] [--fit out/real]``; ``--data``
-defaults to the published data beside the checkout (``mothfit.data.real_data_dir()``,
+defaults to the published data beside the checkout (``mothfit.data.dataset.real_data_dir()``,
 ``$MOTHFIT_REAL_DATA`` when set).
 """
 
@@ -29,14 +29,14 @@ import numpy as np
 import pandas as pd
 
 import _reprodoc
-from mothfit import plotting
-from mothfit._io import write_json, write_table
-from mothfit.audit import BOOTSTRAP_PERCENTILES
-from mothfit.cv import cross_validate
-from mothfit.data import real_data_dir
-from mothfit.design import load_design
-from mothfit.path import PAPER_GRID, fit_lambda
-from mothfit.theta import load_theta
+from mothfit.core import plotting
+from mothfit.core.files import write_json, write_table
+from mothfit.fit.audit import BOOTSTRAP_PERCENTILES
+from mothfit.fit.cv import cross_validate
+from mothfit.data.dataset import real_data_dir
+from mothfit.fit.design import load_design
+from mothfit.fit.path import PAPER_GRID, fit_lambda
+from mothfit.fit.theta import load_theta
 
 ROOT = _reprodoc.ROOT
 FIG_DIR = _reprodoc.FIG_DIR

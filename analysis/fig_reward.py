@@ -5,7 +5,7 @@ Usage: ``python analysis/fig_reward.py [--data DIR] [--out docs/figures]``.  Wri
 parameters and the range of the map) and from it the section ``fig5`` of docs/reproduction.md
 (``analysis/_reprodoc.py``).  The map is centred (axes in metres from the middle of the grid)
 as in the paper; the colour is the normalized reward in [-0.1, 1].  ``--data`` defaults to the
-published data beside the checkout (``mothfit.data.real_data_dir()``, ``$MOTHFIT_REAL_DATA``
+published data beside the checkout (``mothfit.data.dataset.real_data_dir()``, ``$MOTHFIT_REAL_DATA``
 when set).
 """
 
@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 
 import _reprodoc
-from mothfit import plotting
-from mothfit._io import write_json
-from mothfit.data import load_dataset, real_data_dir
-from mothfit.reward import RewardConfig, reward_map, reward_polynomial
+from mothfit.core import plotting
+from mothfit.core.files import write_json
+from mothfit.data.dataset import load_dataset, real_data_dir
+from mothfit.world.reward import RewardConfig, reward_map, reward_polynomial
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -7,7 +7,7 @@ colour scale with the trees as black circles (axes in metres, centred on the gri
 ``fig6_stationary.png``, the summary ``fig6_stationary.json`` (how concentrated each
 distribution is, and what refined the policy: solver, actor-critic variant and protocol) and from it the section ``fig6`` of docs/reproduction.md
 (``analysis/_reprodoc.py``).  ``--data`` (the forest drawn) defaults to the published data
-beside the checkout (``mothfit.data.real_data_dir()``, ``$MOTHFIT_REAL_DATA`` when set) and
+beside the checkout (``mothfit.data.dataset.real_data_dir()``, ``$MOTHFIT_REAL_DATA`` when set) and
 must be the data set the refinement ran on.
 """
 
@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 import _reprodoc
-from mothfit import plotting
-from mothfit._io import write_json
-from mothfit.data import load_dataset, real_data_dir
+from mothfit.core import plotting
+from mothfit.core.files import write_json
+from mothfit.data.dataset import load_dataset, real_data_dir
 
 ROOT = _reprodoc.ROOT
 

@@ -17,7 +17,7 @@ defaults, natural / paper / the variant's, otherwise).
    ``docs/figures/refine_experimental.json`` of ``evaluation.json``, and from it the section
    ``refined`` of docs/reproduction.md (``analysis/_reprodoc.py``).
 
-``--data`` defaults to the published data beside the checkout (``mothfit.data.real_data_dir()``,
+``--data`` defaults to the published data beside the checkout (``mothfit.data.dataset.real_data_dir()``,
 ``$MOTHFIT_REAL_DATA`` when set).
 """
 
@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 
 import _reprodoc
-from mothfit._io import write_json
-from mothfit.data import real_data_dir
+from mothfit.core.files import write_json
+from mothfit.data.dataset import real_data_dir
 
 ROOT = _reprodoc.ROOT
 PAPER = _reprodoc.PAPER
@@ -45,10 +45,10 @@ _KNOWN = {"moth", "refined", "improvement_exact", "features", "top_runs", "stati
 
 
 def _table1_theta(data: Path, path: Path) -> Path:
-    from mothfit.data import load_dataset
-    from mothfit.design import load_design
+    from mothfit.data.dataset import load_dataset
+    from mothfit.fit.design import load_design
     from mothfit.features import DEFAULT_FEATURES
-    from mothfit.theta import ThetaFile, save_theta
+    from mothfit.fit.theta import ThetaFile, save_theta
 
     ds = load_dataset(data)
     std = load_design(data, DEFAULT_FEATURES).standardization

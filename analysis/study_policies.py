@@ -33,9 +33,9 @@ import pandas as pd
 
 import _reprodoc
 from fig_stationary import concentration
-from mothfit import plotting
-from mothfit._io import write_json
-from mothfit.data import real_data_dir
+from mothfit.core import plotting
+from mothfit.core.files import write_json
+from mothfit.data.dataset import real_data_dir
 
 ROOT = _reprodoc.ROOT
 PAPER = _reprodoc.PAPER
@@ -49,10 +49,10 @@ DRAWN = ("moth", "ac", "exact")
 
 def _paper_theta(data: Path, key: str, path: Path) -> Path:
     """Table 1's ``key`` ("moth" or "refined") weights on the standardization fitted on ``data``."""
-    from mothfit.data import load_dataset
-    from mothfit.design import load_design
+    from mothfit.data.dataset import load_dataset
+    from mothfit.fit.design import load_design
     from mothfit.features import DEFAULT_FEATURES
-    from mothfit.theta import ThetaFile, save_theta
+    from mothfit.fit.theta import ThetaFile, save_theta
 
     assert tuple(DEFAULT_FEATURES) == tuple(PAPER["features"])
     ds = load_dataset(data)
@@ -180,7 +180,7 @@ def main(argv=None) -> int:
         subprocess.run([py, "-m", "mothfit.evaluate", "--theta", *map(str, theta_files), "--data", str(data),
                         "--simulate", "--out", str(study)], check=True, cwd=ROOT)
 
-    from mothfit.data import load_dataset
+    from mothfit.data.dataset import load_dataset
 
     evaluation = json.loads((study / "evaluation.json").read_text())
     exact_ev = json.loads((exact_out / "evaluation.json").read_text())

@@ -26,9 +26,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import write_section  # noqa: E402
 
-from mothfit._io import format_size  # noqa: E402
-from mothfit.sweep import unit_nbytes  # noqa: E402
-from mothfit.sweep.backends import result_dict  # noqa: E402
+from mothfit.core.memory import format_size
+from mothfit.sweep import unit_nbytes
+from mothfit.sweep.backends import result_dict
 
 CLUSTER_DOC = Path(__file__).resolve().parent.parent / "docs" / "cluster.md"
 THETA = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
@@ -44,20 +44,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=None, help="the data folder the recipes name (default the synthetic one)")
     args = ap.parse_args(argv)
-    from mothfit.actor_critic import ACRun, ActorCriticConfig, ac_run
-    from mothfit.audit import Replicate, _boot_unit
-    from mothfit.cv import Fold, _fold_unit
-    from mothfit.data import DEFAULT_DATA_DIR, load_dataset
-    from mothfit.design import load_design
+    from mothfit.refine.actor_critic import ACRun, ActorCriticConfig, ac_run
+    from mothfit.fit.audit import Replicate, _boot_unit
+    from mothfit.fit.cv import Fold, _fold_unit
+    from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset
+    from mothfit.fit.design import load_design
     from mothfit.features import DEFAULT_FEATURES, table_nbytes
-    from mothfit.forest_units import ForestPlan, ForestUnit, OptimumUnit, forest_unit, optimum_unit
-    from mothfit.forests import artificial_forest
-    from mothfit.path import PAPER_GRID
-    from mothfit.refine import world_recipe as refine_recipe
-    from mothfit.reward import RewardConfig
-    from mothfit.simulate import SimulationConfig
+    from mothfit.forests.units import ForestPlan, ForestUnit, OptimumUnit, forest_unit, optimum_unit
+    from mothfit.world.layouts import artificial_forest
+    from mothfit.fit.path import PAPER_GRID
+    from mothfit.refine.ac_refine import world_recipe as refine_recipe
+    from mothfit.world.reward import RewardConfig
+    from mothfit.evaluate.simulation import SimulationConfig
     from mothfit.sweep.shared import digest
-    from mothfit.world import AgentChunk, experimental_world, simulate_chunk, world_recipe
+    from mothfit.evaluate.agents import AgentChunk, simulate_chunk
+    from mothfit.world.builder import experimental_world, world_recipe
 
     data = Path(args.data) if args.data else DEFAULT_DATA_DIR
     ds = load_dataset(data)

@@ -1,25 +1,25 @@
 """A Gymnasium environment of the paper's MDP in any forest: :class:`ForestEnv`.
 
-The MDP of the paper, the one :mod:`mothfit.simulate` flies by Monte Carlo, as a
+The MDP of the paper, the one :mod:`mothfit.evaluate.simulation` flies by Monte Carlo, as a
 ``gymnasium.Env`` that any reinforcement-learning code can drive:
 
 * the state is (cell x, cell y, heading bin w, previous action u'); the action one of the
   19 turn actions (``Discrete(19)``);
 * a step draws (move d, next heading w') from the transition kernel P(d, w' | w, u)
-  (:mod:`mothfit.kernel`), moves to the neighbour cell in direction d on the periodic grid and
-  pays the reward of the cell moved into (the reward map of :mod:`mothfit.reward`, Eq. 3);
+  (:mod:`mothfit.mdp.kernel`), moves to the neighbour cell in direction d on the periodic grid and
+  pays the reward of the cell moved into (the reward map of :mod:`mothfit.world.reward`, Eq. 3);
 * ``observation="state"`` returns the state (``MultiDiscrete([n_x, n_y, 72, 19])``),
   ``observation="features"`` the 19 x p feature matrix phi(x, u) of the current state (rows
   = actions; read from the state-space table at fog 6.6 and standardized when a
   standardization is given), so that a Boltzmann policy's scores are ``obs @ theta``;
-* ``reset`` draws the start as :func:`mothfit.simulate.simulate` does: the cell from the
+* ``reset`` draws the start as :func:`mothfit.evaluate.simulation.simulate` does: the cell from the
   data's empirical occupancy in the experimental forest (uniform elsewhere), the heading
   uniformly over the 72 bins, the previous action from the data's action frequencies; with
   ``seed`` it is reproducible. The task is continuing: ``terminated`` is never set; the
   registered ``mothfit/Forest-v0`` ends episodes by ``truncated`` after
   :data:`MAX_EPISODE_STEPS` steps.
 
-The forest is any the toolkit builds (:class:`mothfit.world.World`): the experimental one of
+The forest is any the toolkit builds (:class:`mothfit.world.builder.World`): the experimental one of
 a data folder (``data``, default the embedded synthetic set), an artificial one (``forest=
 "paper:N"`` or ``"code:K"``) or a user's obstacle map (``obstacles``: a frame or table of x,
 y, r). The transition model is exposed: :attr:`ForestEnv.kernel` and :attr:`ForestEnv.reward`.
@@ -30,10 +30,8 @@ gymnasium is the optional extra ``[rl]``: ``pip install -e ".[rl]"``.
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 try:
     import gymnasium as gym
@@ -41,18 +39,15 @@ try:
 except ImportError:  # the optional extra
     raise ImportError('mothfit.env needs gymnasium, the optional extra [rl]: pip install -e ".[rl]"') from None
 
-from ._io import InputError
-from .chain import action_frequencies
-from .data import DEFAULT_DATA_DIR, load_dataset
-from .evaluate import FOG_EVAL
-from .grid import N_ACTIONS, N_HEADINGS, Grid
-from .kernel import MOVE_DX, MOVE_DY, MOVES, transition_kernel
-from .reward import RewardConfig, reward_map
-from .samples import samples_from_dataset
-from .tables import read_obstacles
-from .world import World, experimental_world, forest_world
+from .core.errors import InputError
+from .data.dataset import DEFAULT_DATA_DIR
+from .mdp.grid import N_ACTIONS, N_HEADINGS
+from .mdp.kernel import MOVE_DX, MOVE_DY, MOVES, transition_kernel
+from .world.reward import RewardConfig
+from .world.builder import World, experimental_world, forest_world
+from .world.builder import obstacle_world
 
-__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "ForestEnv", "obstacle_world"]
+__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "ForestEnv"]
 
 _THRESHOLD = re.compile(r"^OSD\(([0-9.eE+-]+)\)$")
 
@@ -60,26 +55,6 @@ _THRESHOLD = re.compile(r"^OSD\(([0-9.eE+-]+)\)$")
 ENV_ID: str = "mothfit/Forest-v0"
 #: Episode length of the registered environment (``truncated`` afterwards).
 MAX_EPISODE_STEPS: int = 10_000
-
-
-def obstacle_world(obstacles, data_dir=None, reward_config: RewardConfig = RewardConfig()) -> World:
-    """A user's obstacle map (frame or csv/parquet table of x, y, r) on a grid over its trees,
-    with the action frequencies of a data folder (default the synthetic set) as weights."""
-    if isinstance(obstacles, (str, Path)):
-        trees = read_obstacles(obstacles)
-    else:
-        df = pd.DataFrame(obstacles)
-        missing = [c for c in ("x", "y", "r") if c not in df.columns]
-        if missing:
-            raise InputError(f"obstacles: missing column '{missing[0]}' (expected x, y, r)")
-        trees = df[["x", "y", "r"]].astype(float).reset_index(drop=True)
-    if len(trees) < 1 or not np.isfinite(trees.to_numpy()).all() or (trees["r"] <= 0).any():
-        raise InputError("obstacles: need at least one tree, finite x, y, r and every r > 0")
-    grid = Grid.from_points([trees["x"].to_numpy()], [trees["y"].to_numpy()])
-    ds = load_dataset(DEFAULT_DATA_DIR if data_dir is None else data_dir)
-    w = action_frequencies(samples_from_dataset(ds)["action"].to_numpy())
-    return World("obstacles", grid, trees, reward_map(trees, grid, reward_config), w, None,
-                 ds.data_dir, ds.fingerprint, reward_config)
 
 
 def _standardization(standardization, names):
@@ -103,7 +78,7 @@ class ForestEnv(gym.Env):
         An artificial forest, ``"paper:N"`` or ``"code:K"`` (:mod:`mothfit.forests`).
     obstacles : DataFrame or path, optional
         A user's obstacle map (:func:`obstacle_world`).
-    world : mothfit.world.World, optional
+    world : mothfit.world.builder.World, optional
         A world built beforehand (takes precedence).
     observation : {"state", "features"}
     features : sequence of str, optional
@@ -156,7 +131,7 @@ class ForestEnv(gym.Env):
         self._prev_cdf = np.cumsum(w) / w.sum()
         self.action_space = spaces.Discrete(N_ACTIONS)
         if theta is not None:
-            from .theta import ThetaFile, load_theta
+            from .fit.theta import ThetaFile, load_theta
 
             tf = theta if isinstance(theta, ThetaFile) else load_theta(theta)
             features, standardization = tuple(tf.features), tf.standardization

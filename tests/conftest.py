@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from mothfit.data import real_data_dir as _default_real_dir
+from mothfit.data.dataset import real_data_dir as _default_real_dir
 
 
 def _real_dir() -> Path:
@@ -53,7 +53,7 @@ def real_data_dir() -> Path:
 @pytest.fixture(scope="session")
 def real_dataset(real_data_dir):
     """The published data read once per test session."""
-    from mothfit.data import load_dataset
+    from mothfit.data.dataset import load_dataset
 
     return load_dataset(real_data_dir)
 
@@ -61,7 +61,7 @@ def real_dataset(real_data_dir):
 @pytest.fixture(scope="session")
 def real_samples(real_dataset):
     """State-action samples of the published data (reference conventions)."""
-    from mothfit.samples import samples_from_dataset
+    from mothfit.data.samples import samples_from_dataset
 
     return samples_from_dataset(real_dataset)
 
@@ -73,7 +73,7 @@ def real_design(real_data_dir):
     ``load_design`` memoizes in-process too, but its cache holds 8 entries and the tests in
     between load other designs; the arrays are read-only, so sharing them is safe.
     """
-    from mothfit.design import load_design
+    from mothfit.fit.design import load_design
 
     return load_design(real_data_dir)
 
@@ -91,9 +91,9 @@ settings.load_profile("mothfit")
 def theta_file(tmp_path_factory):
     """A theta.json of Table 1's moth weights on the embedded synthetic data's standardization,
     as the refiners' command-line tests read it: (path, ThetaFile)."""
-    from mothfit.data import DEFAULT_DATA_DIR, load_dataset
-    from mothfit.design import load_design
-    from mothfit.theta import ThetaFile, save_theta
+    from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset
+    from mothfit.fit.design import load_design
+    from mothfit.fit.theta import ThetaFile, save_theta
 
     d = load_design(DEFAULT_DATA_DIR)
     ds = load_dataset(DEFAULT_DATA_DIR)

@@ -1,7 +1,7 @@
 """A plain per-state implementation of the features, written straight from the definitions.
 
 ``reference-conventions.md`` section 5, one state at a time, in the heading's own frame,
-with Python loops and no shared code with ``mothfit.visibility`` (or its kernels) beyond the
+with Python loops and no shared code with ``mothfit.features.visibility`` (or its kernels) beyond the
 grid and the transition kernel. It is the oracle of the tests and the baseline of
 ``analysis/bench_features.py``; it is slow on purpose (clarity over speed).
 
@@ -18,8 +18,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.integrate import quad
 
-from mothfit.grid import N_ACTIONS, N_HEADINGS
-from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel
+from mothfit.mdp.grid import N_ACTIONS, N_HEADINGS
+from mothfit.mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
 
 DW = math.radians(5.0)
 FOV = (-math.pi / 2, math.pi / 2)

@@ -2,7 +2,7 @@
 
 * ``"published"`` is the published code's step-4 script step for step: a seeded run equals,
   step by step, a plain numpy transcription of ``reference-conventions.md`` section 8 written
-  here from the spec (the same uniforms, :func:`mothfit.actor_critic.run_draws`), and its
+  here from the spec (the same uniforms, :func:`mothfit.refine.actor_critic.run_draws`), and its
   actor does not move at k = 1, 2, 3;
 * ``"natural"`` is the algorithm every refinement used before the variants had names: its
   results are pinned bit for bit (digests of theta, a, the trace, r, A, b and n_singular,
@@ -10,7 +10,7 @@
 * with the actor frozen, the natural critic's r points along the exact gradient of the
   average reward (mean cosine > 0.5 over runs) and the published one's direction has no
   mean (its mean cosine is closer to 0 than to the natural one's);
-* ``mothfit.protocols.select_runs``: the paper's and the code's choice of a run.
+* ``mothfit.refine.protocols.select_runs``: the paper's and the code's choice of a run.
 
 The world is ``forest_cases.varied_forest(5, 3)`` (1 m cells, reward 0 to 1, one tree).
 """
@@ -20,17 +20,16 @@ import hashlib
 import numpy as np
 import pytest
 
-from mothfit._io import InputError
-from mothfit.actor_critic import (ActorCriticConfig, RunResult, run_actor_critic, run_draws,
-                                  run_many)
-from mothfit.chain import action_frequencies
+from mothfit.core.errors import InputError
+from mothfit.refine.actor_critic import ActorCriticConfig, RunResult, run_actor_critic, run_draws, run_many
+from mothfit.world.builder import action_frequencies
 from mothfit.features import DEFAULT_FEATURES, state_space_table
-from mothfit.full_chain import full_chain_average_reward
-from mothfit.gradient import average_reward_gradient
-from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel
-from mothfit.policy_features import PolicyFeatures
-from mothfit.protocols import PROTOCOLS, select_runs
-from mothfit.reward import RewardConfig, reward_map
+from mothfit.evaluate.mdp_chain import full_chain_average_reward
+from mothfit.evaluate.gradient import average_reward_gradient
+from mothfit.mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
+from mothfit.policy.compiled import PolicyFeatures
+from mothfit.refine.protocols import PROTOCOLS, select_runs
+from mothfit.world.reward import RewardConfig, reward_map
 
 from forest_cases import MOTH, STD, TOWARD, periodic_forest, varied_forest
 

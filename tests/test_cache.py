@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mothfit import cache
-from mothfit.data import DEFAULT_DATA_DIR, _loaded, load_dataset, load_raw
+from mothfit.data import cache
+from mothfit.data.dataset import DEFAULT_DATA_DIR, _loaded, load_dataset, load_raw
 
 
 @pytest.fixture
@@ -81,7 +81,7 @@ def test_a_changed_file_is_never_served_stale(cache_dir, folder):
 
 
 def test_tables_folders_are_cached_too(cache_dir, tmp_path):
-    from mothfit.data import convert
+    from mothfit.data.dataset import convert
 
     convert(DEFAULT_DATA_DIR, tmp_path / "t", "csv")
     _loaded.cache_clear()

@@ -5,8 +5,9 @@ import pandas as pd
 import pytest
 import scipy.io
 
-from mothfit._io import InputError
-from mothfit.data import ROW_COLUMNS, TRIAL_FIELDS, fingerprint, load_dataset, load_forest, load_moth
+from mothfit.core.errors import InputError
+from mothfit.data.dataset import ROW_COLUMNS, fingerprint, load_dataset
+from mothfit.data.mat import TRIAL_FIELDS, load_forest, load_moth
 
 FIELDS = ("seq", "moth_id", "datetime") + TRIAL_FIELDS
 

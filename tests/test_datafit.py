@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from mothfit._io import InputError
-from mothfit.datafit import ConditionalLogit
-from mothfit.penalty import L1
-from mothfit.policy import log_policy
-from mothfit.testing import make_logit_problem
+from mothfit.core.errors import InputError
+from mothfit.fit.datafit import ConditionalLogit
+from mothfit.fit.penalty import L1
+from mothfit.policy.boltzmann import log_policy
+from mothfit.fit.synthetic import make_logit_problem
 
 THETA = np.array([0.0, -0.1, 0.12, 0.76, -1.13, 0.75])
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mothfit._io import InputError
-from mothfit.design import load_design
+from mothfit.core.errors import InputError
+from mothfit.fit.design import load_design
 from mothfit.features import DEFAULT_FEATURES, Standardization
 
 

@@ -15,12 +15,12 @@ gym = pytest.importorskip("gymnasium")
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
-from mothfit._io import InputError  # noqa: E402
-from mothfit.data import DEFAULT_DATA_DIR  # noqa: E402
-from mothfit.env import ENV_ID, MAX_EPISODE_STEPS, ForestEnv  # noqa: E402
-from mothfit.features import Standardization  # noqa: E402
-from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel  # noqa: E402
-from mothfit.world import experimental_world  # noqa: E402
+from mothfit.core.errors import InputError
+from mothfit.data.dataset import DEFAULT_DATA_DIR
+from mothfit.env import ENV_ID, MAX_EPISODE_STEPS, ForestEnv
+from mothfit.features import Standardization
+from mothfit.mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
+from mothfit.world.builder import experimental_world
 
 TRUE = json.loads((DEFAULT_DATA_DIR / "theta_true.json").read_text())
 

@@ -14,16 +14,17 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mothfit._io import InputError
-from mothfit.chain import action_frequencies, eval_headings, reduced_chain
-from mothfit.evaluate import evaluate_policy
-from mothfit.full_chain import full_chain, full_chain_average_reward, full_chain_nbytes
-from mothfit.policy_features import PolicyFeatures
-from mothfit.stationary import damped_iteration, stationary_distribution
+from mothfit.core.errors import InputError
+from mothfit.world.builder import action_frequencies, eval_headings
+from mothfit.evaluate.chain import reduced_chain
+from mothfit.evaluate.evaluation import evaluate_policy
+from mothfit.evaluate.mdp_chain import full_chain, full_chain_average_reward, full_chain_nbytes
+from mothfit.policy.compiled import PolicyFeatures
+from mothfit.evaluate.stationary import damped_iteration, stationary_distribution
 from mothfit.features import DEFAULT_FEATURES, state_space_table
-from mothfit.kernel import MOVE_DX, MOVE_DY, transition_kernel
-from mothfit.policy import policy
-from mothfit.reward import RewardConfig, reward_map
+from mothfit.mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
+from mothfit.policy.boltzmann import policy
+from mothfit.world.reward import RewardConfig, reward_map
 
 from forest_cases import AWAY, MOTH, STD, TOWARD, varied_forest
 
@@ -195,17 +196,16 @@ def test_unknown_feature_and_mismatched_standardization_refused(world):
         PolicyFeatures.compile(table, DEFAULT_FEATURES, STD.select(list(DEFAULT_FEATURES[::-1])))
 
 
-def test_evaluate_reexports_the_names_of_its_modules():
-    """``from mothfit.evaluate import ...`` keeps working for every name it exported."""
-    import mothfit.evaluate as ev
-    from mothfit import chain, full_chain as fc, policy_features, stationary
+def test_the_evaluate_package_names_its_modules_objects():
+    """``from mothfit.evaluate import ...``: each name of the package is its module's object."""
+    import mothfit.evaluate as pkg
+    from mothfit.evaluate import agents, chain, evaluation, gradient, simulation, stationary
 
-    for mod in (policy_features, chain, stationary, fc):
+    for mod in (evaluation, chain, stationary, gradient, simulation, agents):
         for name in mod.__all__:
-            assert name in ev.__all__ and getattr(ev, name) is getattr(mod, name), name
-    assert {"Evaluation", "evaluate_policy", "FOG_EVAL", "KIND_OSD", "EVAL_HEADING_STEP", "DAMPING",
-            "N_DAMPED", "UNIFORM_MIX", "empirical_occupancy"} <= set(ev.__all__)
-    assert all(hasattr(ev, name) for name in ev.__all__)
+            assert name in pkg.__all__ and getattr(pkg, name) is getattr(mod, name), name
+    assert {"Evaluation", "evaluate_policy", "assess", "reduced_chain", "DAMPING", "N_DAMPED", "UNIFORM_MIX",
+            "simulate", "simulate_policies", "average_reward_gradient"} <= set(pkg.__all__)
 
 
 def test_full_chain_checks_its_memory_first(world):

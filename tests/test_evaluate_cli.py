@@ -15,14 +15,14 @@ import numpy as np
 import pytest
 
 from mothfit.cli.evaluate import main
-from mothfit.data import DEFAULT_DATA_DIR, load_dataset
-from mothfit.design import load_design
-from mothfit.evaluate import assess, evaluate_policy
+from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset
+from mothfit.fit.design import load_design
+from mothfit.evaluate.evaluation import assess, evaluate_policy
 from mothfit.features import Standardization
-from mothfit.policy_features import PolicyFeatures
-from mothfit.simulate import SimulationConfig
-from mothfit.theta import ThetaFile, save_theta
-from mothfit.world import experimental_world, forest_world
+from mothfit.policy.compiled import PolicyFeatures
+from mothfit.evaluate.simulation import SimulationConfig
+from mothfit.fit.theta import ThetaFile, save_theta
+from mothfit.world.builder import experimental_world, forest_world
 
 MOTH = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
 OTHER = (0.5, 1.0, -0.5, 2.0, -0.5, 0.3)

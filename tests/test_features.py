@@ -10,8 +10,8 @@ import pytest
 
 import feature_oracle as oracle
 from mothfit import features as fe
-from mothfit._io import InputError
-from mothfit.grid import Grid
+from mothfit.core.errors import InputError
+from mothfit.mdp.grid import Grid
 
 GEOMETRIC = ("OSD", "OSD(0)", "OSD(0.1)", "OSD(0.5)", "OF")
 CHEAP = ("OSD", "OSD(0)", "OSD(0.1)", "OSD(0.5)", "History", "Energy(linear)", "Energy(logistic)", "Energy")
@@ -273,7 +273,7 @@ def test_table_float32_keeps_thresholds(small_forest):
 
 
 def test_table_memory_checked_first(small_forest):
-    from mothfit._io import format_size
+    from mothfit.core.memory import format_size
 
     grid, forest = small_forest
     need = fe.table_nbytes(grid)
@@ -294,9 +294,9 @@ def test_table_memory_checked_first(small_forest):
 
 # --------------------------------------------------------------------------- audit CLI
 def test_cli_out_and_audit(tmp_path, capsys):
-    from mothfit._io import run_cli
+    from mothfit.core.errors import run_cli
     from mothfit.cli.features import main
-    from mothfit.design import load_design
+    from mothfit.fit.design import load_design
 
     out = tmp_path / "feats.csv"
     assert main(["--out", str(out), "--audit", str(tmp_path / "audit"), "--features", "OSD,OF,History"]) == 0
@@ -319,7 +319,7 @@ def test_cli_out_and_audit(tmp_path, capsys):
 
 
 def test_cli_checks_outputs_before_loading_data(tmp_path, capsys, monkeypatch):
-    from mothfit._io import run_cli
+    from mothfit.core.errors import run_cli
     from mothfit.cli import features as cli
 
     def no_data(*args, **kwargs):

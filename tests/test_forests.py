@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from mothfit._io import InputError
-from mothfit.forests import artificial_forest, block_density
-from mothfit.grid import FOG_SIM
+from mothfit.core.errors import InputError
+from mothfit.world.layouts import artificial_forest, block_density
+from mothfit.mdp.grid import FOG_SIM
 
 
 @pytest.mark.parametrize("n", [2, 4, 20])
@@ -60,8 +60,8 @@ def forest1():
     from forest_cases import STD
 
     from mothfit.features import DEFAULT_FEATURES, state_space_table
-    from mothfit.policy_features import PolicyFeatures
-    from mothfit.reward import reward_map
+    from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.world.reward import reward_map
 
     af = artificial_forest(1)
     pf = PolicyFeatures.compile(state_space_table(af.forest, af.grid), list(DEFAULT_FEATURES), STD)
@@ -72,11 +72,11 @@ def _compare(af, seed, monkeypatch, alter=None, **kw):
     """compare_in_forest of moth, away and toward with 8 runs of 2000 steps, top 3; returns
     it and the runs it made (``alter`` may change them on their way back; ``kw`` go to
     compare_in_forest)."""
-    import mothfit.actor_critic as ac
+    import mothfit.refine.actor_critic as ac
     from forest_cases import AWAY, MOTH, STD, TOWARD
 
     from mothfit.features import DEFAULT_FEATURES
-    from mothfit.forests import compare_in_forest
+    from mothfit.forests.compare import compare_in_forest
 
     seen, real = [], ac.run_many
 
@@ -96,7 +96,7 @@ def _independent_best(pf, R, runs, moth_exact):
     """The best-of-top-3 choice made here: the run's theta, or the moth's if it is worse."""
     from forest_cases import MOTH
 
-    from mothfit.evaluate import evaluate_policy
+    from mothfit.evaluate.evaluation import evaluate_policy
 
     finite = [r for r in runs if np.isfinite(r.estimate) and np.isfinite(r.theta).all()]
     top = sorted(finite, key=lambda r: -r.estimate)[:3]
@@ -114,7 +114,7 @@ def test_compare_in_forest_values_are_independent_evaluations(forest1, monkeypat
     0.462, away 0.388, toward 0.224), so a reward filed under the wrong name fails."""
     from forest_cases import AWAY, MOTH, TOWARD
 
-    from mothfit.evaluate import evaluate_policy
+    from mothfit.evaluate.evaluation import evaluate_policy
 
     af, pf, R = forest1
     c, runs = _compare(af, seed, monkeypatch)
@@ -136,10 +136,10 @@ def test_compare_in_forest_published_variant_code_protocol(forest1, monkeypatch)
     policy no candidate: at seed 1 that run is worse than the moth policy and still kept), and
     only that run is evaluated among the runs; the search's result says which variant and
     protocol."""
-    import mothfit.evaluate as evaluate
+    import mothfit.evaluate.evaluation as evaluate
     from forest_cases import MOTH
 
-    from mothfit.forests import search_best
+    from mothfit.forests.compare import search_best
 
     af, pf, R = forest1
     c, runs = _compare(af, 1, monkeypatch, variant="published", protocol="code")
@@ -194,12 +194,12 @@ def test_exact_best_beats_the_search_and_the_moth_policy(forest1):
     say so, and its seed j = 0 search is compare_in_forest's search with seed + n."""
     from forest_cases import MOTH, STD, TOWARD
 
-    from mothfit.evaluate import evaluate_policy
+    from mothfit.evaluate.evaluation import evaluate_policy
     from mothfit.features import DEFAULT_FEATURES
-    from mothfit.forest_study import ratio_ci95, search_seeds, study_forest
-    from mothfit.forests import compare_in_forest
-    from mothfit.optimize import OptimizeConfig
-    from mothfit.simulate import SimulationConfig
+    from mothfit.forests.measure import ratio_ci95, search_seeds, study_forest
+    from mothfit.forests.compare import compare_in_forest
+    from mothfit.refine.optimize import OptimizeConfig
+    from mothfit.evaluate.simulation import SimulationConfig
 
     af, pf, R = forest1
     sim = SimulationConfig(agents=16, steps=300, burn_in=10, start="uniform")

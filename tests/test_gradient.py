@@ -11,16 +11,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mothfit.chain import eval_headings, reduced_chain
-from mothfit.evaluate import evaluate_policy
+from mothfit.world.builder import eval_headings
+from mothfit.evaluate.chain import reduced_chain
+from mothfit.evaluate.evaluation import evaluate_policy
 from mothfit.features import DEFAULT_FEATURES, state_space_table
-from mothfit.forests import tile_trees
-from mothfit.gradient import average_reward_gradient, chain_and_derivative
-from mothfit.grid import Grid
-from mothfit.optimize import (OptimizeConfig, kkt_residual, optimize_exact, perturbed_starts,
-                              projected_gradient_norm)
-from mothfit.policy_features import PolicyFeatures
-from mothfit.reward import RewardConfig, reward_map
+from mothfit.world.layouts import tile_trees
+from mothfit.evaluate.gradient import average_reward_gradient, chain_and_derivative
+from mothfit.mdp.grid import Grid
+from mothfit.refine.optimize import OptimizeConfig, kkt_residual, optimize_exact, perturbed_starts, projected_gradient_norm
+from mothfit.policy.compiled import PolicyFeatures
+from mothfit.world.reward import RewardConfig, reward_map
 
 from forest_cases import MOTH, STD, small_case
 
@@ -79,9 +79,9 @@ def test_derivative_along_values_equals_finite_differences(small, history):
     """sum_d dP(d | c)/dtheta_j v[c, d] against central differences of the chain's rows, for
     random values v, in both forms of the pass (History's span 18 x 40 nats is beyond
     ``KMS_SPAN``); a constant added to a cell's values changes nothing."""
-    from mothfit.chain import move_probabilities
-    from mothfit.gradient import KMS_SPAN, derivative_along
-    from mothfit.policy_features import KIND_HISTORY
+    from mothfit.evaluate.chain import move_probabilities
+    from mothfit.evaluate.gradient import KMS_SPAN, derivative_along
+    from mothfit.policy.compiled import KIND_HISTORY
 
     pf, R, w = small
     theta = np.array([1.5, -2.0, 0.7, -1.2, 0.4, 2.5])
@@ -105,8 +105,8 @@ def test_history_recursions_equal_the_direct_sums(small, history, monkeypatch):
     """The r^|u - u'| recursions of the passes give the chain and derivative of the direct
     sums (both the gradient's pass and the evaluation's), for History weights of either sign
     and previous-action weights with zeros."""
-    import mothfit.kms as kms
-    from mothfit.policy_features import KIND_HISTORY
+    import mothfit.policy.kms as kms
+    from mothfit.policy.compiled import KIND_HISTORY
 
     pf, R, _ = small
     theta = np.array([1.5, -2.0, 0.7, -1.2, 0.4, 2.5])
@@ -211,7 +211,7 @@ def test_barrier_ends_at_a_kkt_point_of_the_fence(small, monkeypatch):
 
     from scipy.optimize import minimize
 
-    import mothfit.optimize as om
+    import mothfit.refine.optimize as om
 
     pf, R, w = small
     real = om.average_reward_gradient
@@ -247,8 +247,8 @@ def test_optimizer_rejects_ill_conditioned_points(small, monkeypatch):
     trusted region, having counted its rejections; a start above the limit is refused."""
     from dataclasses import replace
 
-    import mothfit.optimize as om
-    from mothfit._io import InputError
+    import mothfit.refine.optimize as om
+    from mothfit.core.errors import InputError
 
     pf, R, w = small
     J0 = average_reward_gradient(pf, MOTH, R, w).value

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from mothfit import grid as G
-from mothfit.grid import Grid
+from mothfit.mdp import grid as G
+from mothfit.mdp.grid import Grid
 
 
 def test_constants():

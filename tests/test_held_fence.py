@@ -1,4 +1,4 @@
-"""The held-fence stage of the exact optimizer (``mothfit.held_fence``).
+"""The held-fence stage of the exact optimizer (``mothfit.refine.held_fence``).
 
 On problems whose KKT point is known the SQP steps must reach it: a concave quadratic below a
 linear fence (the closed form x = c - lambda Q^-1 a), with the fence binding or not, with a
@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from mothfit.held_fence import HOLD_MARGIN, HOLD_TOL, fence_certificate, fence_multiplier, held_fence_stage
-from mothfit.optimize import OptimizeConfig, optimize_exact
+from mothfit.refine.held_fence import HOLD_MARGIN, HOLD_TOL, fence_certificate, fence_multiplier, held_fence_stage
+from mothfit.refine.optimize import OptimizeConfig, optimize_exact
 
 from forest_cases import MOTH, small_case
 
@@ -139,7 +139,7 @@ def test_hold_ends_at_a_kkt_point_of_the_held_ball(small, monkeypatch):
     multiplier positive, grad J = lambda grad log kappa) and match SLSQP on that ball."""
     from dataclasses import replace
 
-    import mothfit.optimize as om
+    import mothfit.refine.optimize as om
 
     pf, R, w = small
     real = om.average_reward_gradient
@@ -167,7 +167,7 @@ def test_hold_ends_at_a_kkt_point_of_the_held_ball(small, monkeypatch):
 
 
 def test_hold_margin_is_checked():
-    from mothfit._io import InputError
+    from mothfit.core.errors import InputError
 
     with pytest.raises(InputError, match="hold_margin"):
         OptimizeConfig(fence="hold", hold_margin=0.0)
@@ -181,7 +181,7 @@ def test_hold_ends_at_the_free_optimum_when_the_fence_is_far(small):
     kappa_max): ``fence="hold"`` must release it (multiplier 0) and end certified at the
     stationary point L-BFGS-B without a fence reaches, from the moth theta and a perturbed start
     (the same J; off the OSD(0)/OSD(0.5) ridge the same theta to 1e-4, as in tests/test_newton.py)."""
-    from mothfit.optimize import perturbed_starts
+    from mothfit.refine.optimize import perturbed_starts
 
     pf, R, w = small
     for theta0 in [MOTH] + perturbed_starts(MOTH, 1, seed=0):

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from mothfit.grid import KERNEL_ACTION_EDGES, N_ACTIONS, N_HEADINGS
-from mothfit.kernel import KernelConfig, move_probabilities, step_agents, transition_kernel
+from mothfit.mdp.grid import KERNEL_ACTION_EDGES, N_ACTIONS, N_HEADINGS
+from mothfit.mdp.kernel import KernelConfig, move_probabilities, step_agents, transition_kernel
 
 E, N, W, S = range(4)
 

@@ -1,4 +1,4 @@
-"""The projected Newton stage of the exact optimizer (``mothfit.newton``).
+"""The projected Newton stage of the exact optimizer (``mothfit.refine.newton``).
 
 On functions whose maximizer is known, Newton's steps must reach it (a concave quadratic in a
 box: the box-constrained maximizer, in a few steps), climb from a saddle, and keep inside the
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from mothfit.gradient import average_reward_gradient
-from mothfit.newton import Curvature, barrier_value, certificate_floor, newton_stage, trust_region_step
-from mothfit.optimize import OptimizeConfig, optimize_exact, perturbed_starts
+from mothfit.evaluate.gradient import average_reward_gradient
+from mothfit.refine.newton import Curvature, barrier_value, certificate_floor, newton_stage, trust_region_step
+from mothfit.refine.optimize import OptimizeConfig, optimize_exact, perturbed_starts
 
 from forest_cases import MOTH, small_case
 
@@ -153,7 +153,7 @@ def test_trust_region_step_floors_only_the_curvature_the_differences_cannot_reso
 
 
 def test_newton_switch_is_checked():
-    from mothfit._io import InputError
+    from mothfit.core.errors import InputError
 
     with pytest.raises(InputError, match="newton_switch"):
         OptimizeConfig(newton_switch=0.0)
@@ -185,7 +185,7 @@ def test_restarts_end_certified(small, fence, restart_tol):
 
 
 def test_restart_tol_is_checked():
-    from mothfit._io import InputError
+    from mothfit.core.errors import InputError
 
     with pytest.raises(InputError, match="restart_tol"):
         OptimizeConfig(restart_tol=1.0)

@@ -1,6 +1,6 @@
 """The optional PARDISO LU (extra ``[pardiso]``) answers as SuperLU does, and is chosen only as told.
 
-``mothfit.pardiso`` binds MKL's PARDISO for the stationary solves of large chains; it keeps one
+``mothfit.evaluate.pardiso`` binds MKL's PARDISO for the stationary solves of large chains; it keeps one
 analysis per sparsity pattern, so a factorization whose handle a later matrix of the same
 pattern took must factorize its own numbers again before it solves. Without MKL every test
 but the choice's errors is skipped.
@@ -13,9 +13,9 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from mothfit import pardiso
-from mothfit._io import InputError
-from mothfit.stationary import PARDISO_MIN_CELLS, lu_backend, stationary_solve
+from mothfit.evaluate import pardiso
+from mothfit.core.errors import InputError
+from mothfit.evaluate.stationary import PARDISO_MIN_CELLS, lu_backend, stationary_solve
 
 from test_stationary import drift_chain, torus_chain
 
@@ -134,7 +134,7 @@ def test_threads_sharing_one_analysis_get_their_own_solutions():
 
 def test_a_bad_lu_choice_is_refused_before_any_work(monkeypatch, tmp_path, capsys):
     """``MOTHFIT_LU`` is checked with the other options: one line, exit 2, no output folder."""
-    from mothfit._io import run_cli
+    from mothfit.core.errors import run_cli
     from mothfit.cli.evaluate import main
 
     monkeypatch.setenv("MOTHFIT_LU", "umfpack")

@@ -10,11 +10,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mothfit._io import InputError, run_cli
-from mothfit.data import load_dataset
+from mothfit.core.errors import InputError, run_cli
+from mothfit.data.dataset import load_dataset
 from mothfit.cli.refine import main
-from mothfit.synthetic import DEFAULT_DATA_DIR
-from mothfit.theta import ThetaFile, load_theta
+from mothfit.data.dataset import DEFAULT_DATA_DIR
+from mothfit.fit.theta import ThetaFile, load_theta
 
 MOTH = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
 #: The small refinement the CLI tests run.
@@ -25,12 +25,12 @@ ARGS = ["--runs", "6", "--steps", "3000", "--top", "3", "--seed", "4"]
 def world(theta_file):
     """The synthetic forest evaluated here as the command does, but independently of it:
     weights and occupancy from the samples, the table at fog 6.6, the default reward."""
-    from mothfit.chain import action_frequencies, empirical_occupancy
-    from mothfit.evaluate import FOG_EVAL
+    from mothfit.world.builder import action_frequencies, empirical_occupancy
+    from mothfit.world.builder import FOG_EVAL
     from mothfit.features import Standardization, state_space_table
-    from mothfit.policy_features import PolicyFeatures
-    from mothfit.reward import RewardConfig, reward_map
-    from mothfit.samples import samples_from_dataset
+    from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.world.reward import RewardConfig, reward_map
+    from mothfit.data.samples import samples_from_dataset
 
     path, tf = theta_file
     ds = load_dataset(DEFAULT_DATA_DIR)
@@ -116,7 +116,7 @@ def test_cli_writes_outputs(theta_file, cli_out, tmp_path):
 def test_evaluation_json_is_evaluate_policy(cli_out, world):
     """evaluation.json's exact and damped rewards of the moth and the refined policy are
     evaluate_policy's, called here on the same table, reward, weights and occupancy."""
-    from mothfit.evaluate import evaluate_policy
+    from mothfit.evaluate.evaluation import evaluate_policy
 
     out, _, _ = cli_out
     ev = json.loads((out / "evaluation.json").read_text())
@@ -133,7 +133,7 @@ def test_evaluation_json_is_evaluate_policy(cli_out, world):
 
 def _fake_runs(monkeypatch, make):
     """Replace the actor-critic runs of mothfit.refine by ``make(pf, theta0, ...)``."""
-    import mothfit.refine as refine
+    import mothfit.refine.ac_refine as refine
 
     def fake(pf, theta0, R, a0, n_runs, config, seed=0, **kw):
         return make(pf, np.asarray(theta0, float), R, a0, n_runs, config, seed, kw)
@@ -145,7 +145,7 @@ def test_no_run_beats_the_moth_policy_keeps_the_moth_theta(theta_file, world, tm
     """Runs that all end worse than the moth policy (optic flow turned against the trees):
     theta.json keeps the moth theta and its solver, evaluation.json says "kept": "moth",
     and the command says so on stdout and stderr."""
-    from mothfit.actor_critic import RunResult
+    from mothfit.refine.actor_critic import RunResult
 
     path, tf = theta_file
     _reuse_table(monkeypatch, world)
@@ -177,7 +177,7 @@ def test_no_run_beats_the_moth_policy_keeps_the_moth_theta(theta_file, world, tm
 def test_diverged_runs_are_counted_and_reported(theta_file, world, tmp_path, monkeypatch):
     """Runs 1, 2 and 4 of six end non-finite (theta or estimate): runs.csv marks them, they
     are not among the top runs, evaluation.json counts them, stderr has one line for them."""
-    import mothfit.refine as refine
+    import mothfit.refine.ac_refine as refine
 
     path, tf = theta_file
     _reuse_table(monkeypatch, world)
@@ -247,8 +247,8 @@ def test_bad_arguments_refused(theta_file, tmp_path, capsys):
 
 def test_recorded_data_folder_is_found_by_fingerprint(theta_file, tmp_path):
     """A theta fitted on the embedded data set in another checkout still finds its data."""
-    from mothfit._io import InputError
-    from mothfit.refine import recorded_data_dir
+    from mothfit.core.errors import InputError
+    from mothfit.fit.theta import recorded_data_dir
 
     path, tf = theta_file
     moved = ThetaFile(**{**tf.__dict__, "data": {**tf.data, "dir": "/elsewhere/data/synthetic"}})
@@ -285,9 +285,9 @@ def test_out_under_a_file_refused_before_the_data_is_read(theta_file, tmp_path, 
 
 def test_refine_policy_is_the_work_of_the_command_line(theta_file, world, monkeypatch):
     """The library function behind the CLI: its result holds what the CLI writes."""
-    from mothfit.actor_critic import ActorCriticConfig
+    from mothfit.refine.actor_critic import ActorCriticConfig
     from mothfit.features import Standardization
-    from mothfit.refine import Refinement, refine_policy
+    from mothfit.refine.ac_refine import Refinement, refine_policy
 
     path, tf = theta_file
     _reuse_table(monkeypatch, world)
@@ -321,11 +321,11 @@ def test_refine_policy_is_the_work_of_the_command_line(theta_file, world, monkey
 def test_refine_policy_warns_and_counts_diverged_runs(theta_file, world, monkeypatch):
     """The library says what it drops: a RuntimeWarning with the count, and n_diverged; when
     every run diverged there is nothing to keep and it refuses."""
-    import mothfit.refine as refine
-    from mothfit._io import InputError
-    from mothfit.actor_critic import ActorCriticConfig
+    import mothfit.refine.ac_refine as refine
+    from mothfit.core.errors import InputError
+    from mothfit.refine.actor_critic import ActorCriticConfig
     from mothfit.features import Standardization
-    from mothfit.refine import refine_policy
+    from mothfit.refine.ac_refine import refine_policy
 
     path, tf = theta_file
     _reuse_table(monkeypatch, world)
@@ -352,7 +352,7 @@ def test_refine_policy_warns_and_counts_diverged_runs(theta_file, world, monkeyp
 # ------------------------------------------------------------------ variant, a0, protocol
 def _count_evaluations(monkeypatch):
     """Count the calls of evaluate_policy made by mothfit.refine (the choice and the report)."""
-    import mothfit.refine as refine
+    import mothfit.refine.ac_refine as refine
 
     calls, real = [], refine.evaluate_policy
 
@@ -443,9 +443,9 @@ def test_refine_policy_code_protocol_keeps_a_run_below_the_moth_policy(theta_fil
     """The code protocol evaluates nothing in the choice, not even against the moth policy: when
     the run of largest final estimate is worse than the moth policy it is still kept (with a
     RuntimeWarning), where the paper protocol keeps the moth theta."""
-    from mothfit.actor_critic import ActorCriticConfig, RunResult
+    from mothfit.refine.actor_critic import ActorCriticConfig, RunResult
     from mothfit.features import Standardization
-    from mothfit.refine import refine_policy
+    from mothfit.refine.ac_refine import refine_policy
 
     path, tf = theta_file
     _reuse_table(monkeypatch, world)

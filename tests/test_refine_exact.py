@@ -1,6 +1,6 @@
 """``python -m mothfit.refine --method exact`` on the embedded synthetic data set.
 
-L-BFGS-B on the exact Eq. (11) reward (``mothfit.refine_exact``): its outputs, their
+L-BFGS-B on the exact Eq. (11) reward (``mothfit.refine.exact_refine``): its outputs, their
 agreement with ``evaluate_policy``, the certificate (projected gradient) of the best start,
 starts read from an actor-critic runs.csv, the kept-moth rule and the refusals. The
 state-space table (the 8 evaluation headings only) is built once for the module and handed
@@ -17,12 +17,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mothfit._io import InputError, run_cli
+from mothfit.core.errors import InputError, run_cli
 from mothfit.cli.refine import main
-from mothfit.data import load_dataset
-from mothfit.held_fence import HOLD_TOL
-from mothfit.synthetic import DEFAULT_DATA_DIR
-from mothfit.theta import load_theta
+from mothfit.data.dataset import load_dataset
+from mothfit.refine.held_fence import HOLD_TOL
+from mothfit.data.dataset import DEFAULT_DATA_DIR
+from mothfit.fit.theta import load_theta
 
 MOTH = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
 #: The climb the main test runs: two starts in the box |theta_j| <= 2.
@@ -33,11 +33,11 @@ EXACT = ["--method", "exact", "--starts", "2", "--bound", "2", "--max-iter", "60
 def world(theta_file):
     """The synthetic forest as the command sees it, built here independently: weights and
     occupancy from the samples, the table of the 8 evaluation headings at fog 6.6."""
-    from mothfit.chain import action_frequencies, empirical_occupancy, eval_headings
+    from mothfit.world.builder import action_frequencies, empirical_occupancy, eval_headings
     from mothfit.features import Standardization, state_space_table
-    from mothfit.policy_features import PolicyFeatures
-    from mothfit.reward import RewardConfig, reward_map
-    from mothfit.samples import samples_from_dataset
+    from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.world.reward import RewardConfig, reward_map
+    from mothfit.data.samples import samples_from_dataset
 
     _, tf = theta_file
     ds = load_dataset(DEFAULT_DATA_DIR)
@@ -53,7 +53,7 @@ def world(theta_file):
 def _reuse_table(world):
     """Hand the command the module's table; the command must ask for the 8 headings only."""
     import mothfit.features as features
-    from mothfit.chain import eval_headings
+    from mothfit.world.builder import eval_headings
 
     asked = []
 
@@ -140,7 +140,7 @@ def test_exact_writes_the_outputs(theta_file, exact_out):
     assert st["pi_refined"].sum() == pytest.approx(1.0)
     assert "kept the exact optimum" in stdout
     assert "refine: start 2/2 (perturbed 1)" in stderr and "8 headings" in stderr
-    from mothfit.optimize import BARRIER_MU0
+    from mothfit.refine.optimize import BARRIER_MU0
 
     assert f"refine: start 1/2: stage 1, mu {BARRIER_MU0:.0e}, iteration 1: J " in stderr  # one progress line per iteration
 
@@ -149,7 +149,7 @@ def test_exact_writes_the_outputs(theta_file, exact_out):
 def test_exact_evaluation_is_evaluate_policy(exact_out, world):
     """evaluation.json's exact and damped rewards (computed through assess, with the gradient)
     are evaluate_policy's on the same table, reward, weights and occupancy."""
-    from mothfit.evaluate import evaluate_policy
+    from mothfit.evaluate.evaluation import evaluate_policy
 
     out, _, _ = exact_out
     ev = json.loads((out / "evaluation.json").read_text())
@@ -176,8 +176,8 @@ def _ac_runs_csv(path, names, thetas):
 
 
 def test_ac_run_starts_order(theta_file):
-    from mothfit._io import InputError
-    from mothfit.refine_exact import ac_run_starts
+    from mothfit.core.errors import InputError
+    from mothfit.refine.exact_refine import ac_run_starts
 
     _, tf = theta_file
     th = [np.full(6, float(i)) for i in range(4)]
@@ -216,9 +216,9 @@ def test_exact_keeps_the_moth_theta_when_the_optimum_is_worse(theta_file, world,
     """An end point below the moth policy (optic flow turned against the trees) is not kept."""
     import dataclasses
 
-    import mothfit.refine_exact as refine_exact
-    from mothfit.gradient import average_reward_gradient
-    from mothfit.optimize import ExactOptimum, StartResult
+    import mothfit.refine.exact_refine as refine_exact
+    from mothfit.evaluate.gradient import average_reward_gradient
+    from mothfit.refine.optimize import ExactOptimum, StartResult
 
     path, tf = theta_file
 
@@ -281,8 +281,8 @@ def test_exact_options_refused_with_the_actor_critic(theta_file, tmp_path, capsy
 
 
 def test_fence_options_give_the_optimizer_config():
-    from mothfit.cli._options import fence_config
-    from mothfit.optimize import MAX_CONDITION, OptimizeConfig
+    from mothfit.refine.options import fence_config
+    from mothfit.refine.optimize import MAX_CONDITION, OptimizeConfig
 
     assert fence_config(None, None) == {"fence": "hold", "max_condition": MAX_CONDITION}  # the default
     assert fence_config("barrier", None) == {"fence": "barrier", "max_condition": MAX_CONDITION}

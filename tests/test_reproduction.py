@@ -289,7 +289,7 @@ def test_study_summary_consistent():
 def test_exact_cliff_profile_consistent():
     """docs/evaluate.md's profile: made at the kept theta; fixing cell 0 the solve fails beyond
     t = 0, fixing the heaviest cell it stays at rounding level and J moves by about t |g|."""
-    from mothfit.theta import load_theta
+    from mothfit.fit.theta import load_theta
 
     cliff = _json("exact_cliff.json")
     np.testing.assert_array_equal(cliff["theta"], load_theta(FIG / "exact_cliff_theta.json").theta)
@@ -338,7 +338,7 @@ def test_sections_replace_in_place_and_append(tmp_path):
 
 
 def test_real_data_dir_honours_the_environment(monkeypatch, tmp_path):
-    from mothfit.data import real_data_dir
+    from mothfit.data.dataset import real_data_dir
 
     monkeypatch.setenv("MOTHFIT_REAL_DATA", str(tmp_path))
     assert real_data_dir() == tmp_path

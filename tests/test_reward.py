@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mothfit._io import InputError
-from mothfit.grid import Grid
-from mothfit.reward import PEAK, RewardConfig, reward_map, reward_polynomial
+from mothfit.core.errors import InputError
+from mothfit.mdp.grid import Grid
+from mothfit.world.reward import PEAK, RewardConfig, reward_map, reward_polynomial
 
 
 @pytest.mark.parametrize("f_zero", ["code", "paper"])

@@ -4,9 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mothfit.grid import Grid, heading_bin
+from mothfit.mdp.grid import Grid, heading_bin
 from mothfit.cli.samples import main
-from mothfit.samples import SAMPLE_COLUMNS, SampleConfig, make_samples, samples_from_dataset
+from mothfit.data.samples import SAMPLE_COLUMNS, SampleConfig, make_samples, samples_from_dataset
 
 # Action histogram of the 38,214 samples of the 6 available moths (published conventions),
 # measured with this module; actions 0..18.
@@ -76,7 +76,7 @@ def test_last_run_quirk():
 
 
 def test_rejects_bad_rows():
-    from mothfit._io import InputError
+    from mothfit.core.errors import InputError
 
     with pytest.raises(InputError, match="lack columns"):
         make_samples(pd.DataFrame({"x": [1.0]}), GRID)

@@ -11,13 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import mothfit.simulate as simmod
-from mothfit._io import InputError
+import mothfit.evaluate.simulation as simmod
+from mothfit.core.errors import InputError
 from mothfit.features import DEFAULT_FEATURES, state_space_table
-from mothfit.full_chain import full_chain_average_reward
-from mothfit.policy_features import PolicyFeatures
-from mothfit.reward import RewardConfig, reward_map
-from mothfit.simulate import SimulationConfig, parse_budget, simulate
+from mothfit.evaluate.mdp_chain import full_chain_average_reward
+from mothfit.policy.compiled import PolicyFeatures
+from mothfit.world.reward import RewardConfig, reward_map
+from mothfit.evaluate.simulation import SimulationConfig, parse_budget, simulate
 
 from forest_cases import MOTH, STD, periodic_forest
 

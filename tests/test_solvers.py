@@ -5,13 +5,12 @@ import warnings
 import numpy as np
 import pytest
 
-from mothfit._io import InputError
-from mothfit.datafit import ConditionalLogit
-from mothfit.penalty import L1
-from mothfit.solvers import (BFGS, Clarabel, ClarabelError, ConvergenceWarning, ProxNewton,
-                             SolverResult, certify, make_solver, solve)
-from mothfit.solvers.bfgs import DEFAULT_GAP_TOL
-from mothfit.testing import make_logit_problem
+from mothfit.core.errors import InputError
+from mothfit.fit.datafit import ConditionalLogit
+from mothfit.fit.penalty import L1
+from mothfit.fit.solvers import BFGS, Clarabel, ClarabelError, ConvergenceWarning, ProxNewton, SolverResult, certify, make_solver, solve
+from mothfit.fit.solvers.bfgs import DEFAULT_GAP_TOL
+from mothfit.fit.synthetic import make_logit_problem
 
 THETA = np.array([0.0, -0.1, 0.12, 0.76, -1.13, 0.75])
 LAMS = [1e-3, 1e-2, 0.1]
@@ -179,9 +178,9 @@ def test_fast_and_clarabel_agree_on_real_subsample(real_design):
 def real_chosen(real_design):
     """The CLI's selection and its three-solver refit on all real samples (one Clarabel solve)."""
     import mothfit.cli.path as mpath
-    from mothfit.audit import refit_all_solvers
-    from mothfit.cv import cross_validate
-    from mothfit.path import parse_lambdas
+    from mothfit.fit.audit import refit_all_solvers
+    from mothfit.fit.cv import cross_validate
+    from mothfit.fit.path import parse_lambdas
 
     args = mpath._parser().parse_args([])  # the CLI's defaults, from its own parser
     assert (args.cv, args.seed, args.solver, args.lambdas) == ("split:0.8", 0, "fast", None)
@@ -198,7 +197,7 @@ def real_chosen(real_design):
 @pytest.mark.realdata
 @pytest.mark.slow
 def test_real_data_cli_selection_is_the_least_validation_nll(real_chosen):
-    from mothfit.path import PAPER_GRID
+    from mothfit.fit.path import PAPER_GRID
 
     d, cv, refits = real_chosen
     assert d.F.shape == (d.n_samples, 19, 6) and d.n_samples > 30000  # all samples, 6 moths
@@ -214,8 +213,8 @@ def test_real_data_cli_selection_is_the_least_validation_nll(real_chosen):
 @pytest.mark.realdata
 @pytest.mark.slow
 def test_real_data_three_solvers_agree_at_the_chosen_lambda(real_chosen):
-    from mothfit.audit import OBJECTIVE_RTOL, THETA_TOL_BFGS, THETA_TOL_EXACT, solver_agreement
-    from mothfit.path import FAST_TOL
+    from mothfit.fit.audit import OBJECTIVE_RTOL, THETA_TOL_BFGS, THETA_TOL_EXACT, solver_agreement
+    from mothfit.fit.path import FAST_TOL
 
     _, cv, refits = real_chosen
     agree = solver_agreement(refits)

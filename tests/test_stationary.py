@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from mothfit.stationary import stationary_solve, torus_dissection
+from mothfit.evaluate.stationary import stationary_solve, torus_dissection
 
 
 def torus_chain(n_x: int, n_y: int, seed: int) -> sp.csr_matrix:
@@ -62,7 +62,7 @@ def test_a_cell_of_tiny_mass_is_not_the_fixed_one():
     visible mass."""
     import scipy.sparse as sp
 
-    from mothfit.stationary import stationary_solve
+    from mothfit.evaluate.stationary import stationary_solve
 
     n, p = 60, 0.75
     up, down = np.arange(n - 1), np.arange(1, n)
@@ -105,7 +105,7 @@ def test_a_failed_solve_points_at_the_cell_to_fix(shape, eps, grid):
     """Fixing cell 0 (pi_0 below 1e-17 of the largest) the raw solution is rounding noise and
     the solve is untrusted; stationary_solve then fixes the cell of that solution's largest
     magnitude, is trusted, and equals the lazy chain's power iteration on the visible mass."""
-    from mothfit.stationary import _pinned_solve
+    from mothfit.evaluate.stationary import _pinned_solve
 
     T = drift_chain(*shape, eps, seed=0)
     A = (T.T - sp.identity(T.shape[0], format="csr")).tocsc()

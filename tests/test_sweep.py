@@ -22,10 +22,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mothfit._io import InputError, run_cli
-from mothfit.sweep import (SweepConfig, SweepStore, add_backend_options, clear_worker_cache, read_sweep,
-                           run_sweep, sweep_config, unit_key, unit_nbytes, unit_seed, worker_cache,
-                           worker_cache_info)
+from mothfit.core.errors import InputError, run_cli
+from mothfit.sweep import SweepConfig, SweepStore, add_backend_options, clear_worker_cache, read_sweep, run_sweep, sweep_config, unit_key, unit_nbytes, unit_seed, worker_cache, worker_cache_info
 from mothfit.sweep.store import RESULTS
 
 
@@ -66,8 +64,8 @@ def slow_draw(unit: Unit, seed) -> dict:
 def forest_reward(unit: ForestUnit, seed) -> dict:
     """A small real unit: the artificial forest's reward map (built once per worker), sampled
     at cells drawn from the unit's seed and weighted by theta."""
-    from mothfit.forests import artificial_forest
-    from mothfit.reward import reward_map
+    from mothfit.world.layouts import artificial_forest
+    from mothfit.world.reward import reward_map
 
     def build():
         af = artificial_forest(unit.n, layout=unit.layout)

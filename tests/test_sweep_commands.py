@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 
 from forest_cases import MOTH, STD, TOWARD, varied_forest
-from mothfit._io import InputError, run_cli
+from mothfit.core.errors import InputError, run_cli
 from mothfit.features import DEFAULT_FEATURES
 
 W = np.full(19, 1 / 19)
@@ -28,9 +28,9 @@ RECIPE = {"builder": "test_sweep_commands:small_world", "args": {"nx": 6, "ny": 
 def small_world(nx: int, ny: int):
     """(pf, reward) of a varied periodic tile: a recipe's builder, run where the units go."""
     from mothfit.features import state_space_table
-    from mothfit.grid import FOG_SIM
-    from mothfit.policy_features import PolicyFeatures
-    from mothfit.reward import reward_map
+    from mothfit.mdp.grid import FOG_SIM
+    from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.world.reward import reward_map
 
     grid, forest, _ = varied_forest(nx, ny)
     pf = PolicyFeatures.compile(state_space_table(forest, grid, fog=FOG_SIM), DEFAULT_FEATURES, STD)
@@ -60,7 +60,7 @@ def _same_runs(a, b):
 
 
 def test_actor_critic_runs_on_a_local_cluster_equal_loky_and_threads(client):
-    from mothfit.actor_critic import ActorCriticConfig, run_many
+    from mothfit.refine.actor_critic import ActorCriticConfig, run_many
 
     pf, R = small_world(6, 5)
     cfg = ActorCriticConfig(steps=300, record_every=10)
@@ -74,9 +74,9 @@ def test_actor_critic_runs_on_a_local_cluster_equal_loky_and_threads(client):
 
 
 def _plan(**kw):
-    from mothfit.forest_units import ForestPlan
-    from mothfit.optimize import OptimizeConfig
-    from mothfit.simulate import SimulationConfig
+    from mothfit.forests.units import ForestPlan
+    from mothfit.refine.optimize import OptimizeConfig
+    from mothfit.evaluate.simulation import SimulationConfig
 
     base = dict(layout="code", ns=(1, 2), thetas={"moth": tuple(MOTH), "AC": tuple(TOWARD)},
                 features=tuple(DEFAULT_FEATURES), standardization=STD.to_dict(), weights=tuple(W),
@@ -86,7 +86,7 @@ def _plan(**kw):
 
 
 def test_a_forest_study_on_a_local_cluster_equals_loky(client, tmp_path):
-    from mothfit.forest_sweep import study_forests
+    from mothfit.forests.study import study_forests
 
     plan = _plan()
     dask = study_forests(plan, seed=3, backend="dask", scheduler=client, progress=False, out=tmp_path / "d")
@@ -99,12 +99,13 @@ def test_a_forest_study_on_a_local_cluster_equals_loky(client, tmp_path):
 
 
 def test_bootstrap_cv_and_simulation_chunks_agree_across_backends(client):
-    from mothfit.audit import bootstrap
-    from mothfit.cv import cross_validate
-    from mothfit.data import DEFAULT_DATA_DIR
-    from mothfit.simulate import SimulationConfig
-    from mothfit.testing import make_logit_problem
-    from mothfit.world import forest_world, simulate_policies, world_recipe
+    from mothfit.fit.audit import bootstrap
+    from mothfit.fit.cv import cross_validate
+    from mothfit.data.dataset import DEFAULT_DATA_DIR
+    from mothfit.evaluate.simulation import SimulationConfig
+    from mothfit.fit.synthetic import make_logit_problem
+    from mothfit.world.builder import forest_world, world_recipe
+    from mothfit.evaluate.agents import simulate_policies
 
     p = make_logit_problem(300, MOTH, seed=1, groups=6)
     boots = [bootstrap(p.F, p.y, groups=p.trial, lam=0.01, n_boot=5, seed=2, n_jobs=2, backend=b,
@@ -133,8 +134,8 @@ def test_bootstrap_cv_and_simulation_chunks_agree_across_backends(client):
 @pytest.fixture(scope="module")
 def policies(tmp_path_factory):
     """moth.json and toward.json, fitted (as far as the command can tell) on the synthetic data."""
-    from mothfit.data import DEFAULT_DATA_DIR, fingerprint
-    from mothfit.theta import ThetaFile, save_theta
+    from mothfit.data.dataset import DEFAULT_DATA_DIR, fingerprint
+    from mothfit.fit.theta import ThetaFile, save_theta
 
     d = tmp_path_factory.mktemp("policies")
     data = {"dir": str(DEFAULT_DATA_DIR), "fingerprint": fingerprint(DEFAULT_DATA_DIR)}
@@ -155,7 +156,7 @@ def _forests(policies, out, *extra):
 
 
 def test_a_stopped_forest_study_resumes_to_the_uninterrupted_tables(policies, tmp_path, monkeypatch, capsys):
-    import mothfit.forest_sweep as fs
+    import mothfit.forests.study as fs
 
     straight = tmp_path / "straight"
     assert _forests(policies, straight) == 0

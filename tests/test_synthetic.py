@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from mothfit import synthetic as sy
+from mothfit.fit import synthetic as sy
 from mothfit.cli.synthetic import main as synthetic_main
-from mothfit.data import load_dataset
-from mothfit.design import load_design
+from mothfit.data.dataset import load_dataset
+from mothfit.fit.design import load_design
 from mothfit.features import states_features
-from mothfit.samples import SampleConfig, samples_from_dataset
+from mothfit.data.samples import SampleConfig, samples_from_dataset
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +21,7 @@ def generated():
 
 
 def test_default_dir():
-    assert sy.DEFAULT_DATA_DIR == sy.Path(sy.__file__).resolve().parent.parent / "data" / "synthetic"
+    assert sy.DEFAULT_DATA_DIR == sy.Path(sy.__file__).resolve().parents[2] / "data" / "synthetic"
     assert (sy.DEFAULT_DATA_DIR / "forest.mat").is_file()
     assert sum(p.stat().st_size for p in sy.DEFAULT_DATA_DIR.iterdir()) < 2**20
 

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from mothfit._io import InputError
-from mothfit.theta import SCHEMA_VERSION, ThetaFile, load_theta, save_theta
+from mothfit.core.errors import InputError
+from mothfit.fit.theta import SCHEMA_VERSION, ThetaFile, load_theta, save_theta
 
 
 def _tf():

@@ -9,11 +9,11 @@ import pandas as pd
 import pytest
 
 import feature_oracle as oracle
-from mothfit import visibility as vis
-from mothfit import visibility_kernels as vk
-from mothfit._io import InputError
+from mothfit.features import visibility as vis
+from mothfit.features import visibility_kernels as vk
+from mothfit.core.errors import InputError
 from mothfit.features import state_features, states_features
-from mothfit.grid import Grid
+from mothfit.mdp.grid import Grid
 
 # one cell centred on the origin; the neighbours' centres lie off the grid at +-0.2 m
 ONE_CELL = Grid(-0.1, 0.1, -0.1, 0.1, 1, 1)

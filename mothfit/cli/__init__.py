@@ -4,7 +4,7 @@ Each module here is the command line of one ``python -m mothfit.X`` tool: it par
 arguments, checks its outputs and memory before any work, calls library functions and
 prints. ``mothfit.X`` itself ends in a two-line footer that runs ``mothfit.cli.X.run`` when
 executed as a script, so that ``python -m mothfit.X`` keeps working while no library module
-imports a command line. Every ``main(argv)`` raises :class:`mothfit._io.InputError` on bad
+imports a command line. Every ``main(argv)`` raises :class:`mothfit.core.errors.InputError` on bad
 input, which ``run`` turns into one line on stderr and exit status 2.
 
 =========================  ===========================================================

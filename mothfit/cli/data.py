@@ -6,11 +6,11 @@ Usage::
     python -m mothfit.data info [--data DIR] [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX] [--no-cache]
 
 ``convert`` writes any readable data folder (the published ``.mat`` files, or tables) as
-``trajectories.<fmt>``, ``obstacles.<fmt>`` and ``source.json`` (:mod:`mothfit.tables`),
+``trajectories.<fmt>``, ``obstacles.<fmt>`` and ``source.json`` (:mod:`mothfit.data.tables`),
 reads them back and checks that they give the same rows, forest and fingerprint. ``info``
 prints what a folder holds: format, rows, NaN rows dropped, trials, trees, grid, fingerprint
 (with ``--cell-size`` / ``--extent``, the grid those build) and whether it came from the
-parsed-data cache (:mod:`mothfit.cache`). Exit status 0, 2 on bad input.
+parsed-data cache (:mod:`mothfit.data.cache`). Exit status 0, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -19,11 +19,12 @@ import argparse
 from pathlib import Path
 from typing import Sequence
 
-from .._io import prepare_output_dir, run_cli
-from ..cache import add_cache_option, apply_cache_option, cache_dir
-from ..data import DEFAULT_DATA_DIR, convert, load_dataset, load_raw
-from ..grid import add_grid_options, grid_options
-from ..tables import TABLE_FORMATS
+from ..core.files import prepare_output_dir
+from ..core.errors import run_cli
+from ..data.cache import add_cache_option, apply_cache_option, cache_dir
+from ..data.dataset import DEFAULT_DATA_DIR, convert, load_dataset, load_raw
+from ..mdp.grid import add_grid_options, grid_options
+from ..data.tables import TABLE_FORMATS
 
 __all__ = ["main", "run"]
 

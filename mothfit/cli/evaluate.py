@@ -11,20 +11,20 @@ Usage::
 
 Evaluates every policy three ways in one forest: the exact expected average reward of the
 reduced chain of Eq. (11), the published damped iteration, and (``--simulate``) a Monte
-Carlo of the full MDP (``mothfit.simulate``), with the exact gradient of Eq. (11)'s average
-reward (``mothfit.gradient``). The forest is the experimental one of ``--data`` (default: the
+Carlo of the full MDP (``mothfit.evaluate.simulation``), with the exact gradient of Eq. (11)'s average
+reward (``mothfit.evaluate.gradient``). The forest is the experimental one of ``--data`` (default: the
 data set the first theta was fitted on) or an artificial one (``mothfit.forests``); the
 action frequencies of Eq. (11) always come from the data set. The state-space table is built
 once for all theta files. The grid of the experimental forest is built with ``--cell-size``
 and ``--extent`` (defaults: the published 0.23 m, the data's bounding box); a theta fitted on
-another grid is refused (:func:`mothfit.theta.check_grid`), and so is one whose cell size is
+another grid is refused (:func:`mothfit.fit.theta.check_grid`), and so is one whose cell size is
 not the 0.23 m of an artificial forest. Writes in ``--out``: ``evaluation.json``, ``stationary.npz``
 (reward, pi_i, damped_i) and ``stationary.png`` (Fig 6 style).
 
-The simulation is a sweep (:func:`mothfit.world.simulate_policies`) of chunks of
+The simulation is a sweep (:func:`mothfit.evaluate.agents.simulate_policies`) of chunks of
 ``--chunk-agents`` agents of each policy, whose agent means concatenate to the whole
 simulation's bit for bit. Without ``--backend``, one unit per policy runs here on ``--n-jobs``
-numba threads (as one call of :func:`mothfit.simulate.simulate`); ``--backend loky|threads``
+numba threads (as one call of :func:`mothfit.evaluate.simulation.simulate`); ``--backend loky|threads``
 spreads chunks (default 1/8 of the agents) over ``--n-jobs`` workers, ``dask`` over a cluster
 (its workers build the world and its table themselves, from the data folder at the same path).
 The finished chunks are kept in ``--out`` (``sweep.json``, ``sweep.jsonl``): ``--resume``
@@ -42,22 +42,26 @@ from typing import Sequence
 
 import numpy as np
 
-from .. import __version__, plotting
-from .._io import (InputError, add_max_memory_option, atomic_path, check_memory, prepare_output_dir,
-                   run_cli, write_json)
-from ..cache import add_cache_option, apply_cache_option
-from ..evaluate import FOG_EVAL, assess_policy
+from .. import __version__
+from ..core import plotting
+from ..core.errors import InputError, run_cli
+from ..core.memory import add_max_memory_option, check_memory
+from ..core.files import atomic_path, prepare_output_dir, write_json
+from ..data.cache import add_cache_option, apply_cache_option
+from ..world.builder import FOG_EVAL
+from ..evaluate.evaluation import assess_policy
 from ..features import table_nbytes
-from ..grid import CELL_SIDE, N_HEADINGS, add_grid_options, grid_options
-from ..refine import check_theta, recorded_data_dir
-from ..reward import RewardConfig
-from ..simulate import DEFAULT_AGENTS, DEFAULT_BURN_IN, DEFAULT_STEPS, parse_budget, simulation_nbytes
-from ..theta import check_grid, load_theta
-from ..optimize import MAX_CONDITION
+from ..mdp.grid import CELL_SIDE, N_HEADINGS, add_grid_options, grid_options
+from ..fit.theta import check_theta, recorded_data_dir
+from ..world.reward import RewardConfig
+from ..evaluate.simulation import DEFAULT_AGENTS, DEFAULT_BURN_IN, DEFAULT_STEPS, parse_budget, simulation_nbytes
+from ..fit.theta import check_grid, load_theta
+from ..refine.optimize import MAX_CONDITION
 
 #: Rounding unit of float64: the relative error of each entry of the chain.
 EPS = float(np.finfo(float).eps)
-from ..world import experimental_world, forest_world, parse_forest, simulate_policies, world_recipe
+from ..world.builder import experimental_world, forest_world, parse_forest, world_recipe
+from ..evaluate.agents import simulate_policies
 from ._options import backend_config, backend_options, fresh_store
 
 __all__ = ["main", "run"]

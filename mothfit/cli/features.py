@@ -1,10 +1,10 @@
 """The command line of the feature audit: ``python -m mothfit.features``.
 
 Checks its outputs before any data is read, then computes the raw features of a data set's
-samples (:func:`mothfit.design.load_design`) and writes them one row per (sample, action)
+samples (:func:`mothfit.fit.design.load_design`) and writes them one row per (sample, action)
 (``--out FILE``, .csv or .parquet) and/or the audit (``--audit OUTDIR``): the per-feature
 table and the correlation matrix (:mod:`mothfit.features.audit`) and two figures
-(:mod:`mothfit.plotting`)::
+(:mod:`mothfit.core.plotting`)::
 
     python -m mothfit.features [--data DIR] (--audit OUTDIR | --out FILE)
       [--features NAMES] [--per-trial] [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX]
@@ -21,13 +21,14 @@ from typing import Sequence
 
 import pandas as pd
 
-from .. import plotting
-from .._io import InputError, atomic_path, prepare_output_dir, prepare_output_file, run_cli, write_table
-from ..cache import add_cache_option, apply_cache_option
-from ..design import load_design
+from ..core import plotting
+from ..core.errors import InputError, run_cli
+from ..core.files import atomic_path, prepare_output_dir, prepare_output_file, write_table
+from ..data.cache import add_cache_option, apply_cache_option
+from ..fit.design import load_design
 from ..features import FEATURE_NAMES, check_names
 from ..features.audit import audit_table, long_table
-from ..grid import N_ACTIONS, add_grid_options, grid_options
+from ..mdp.grid import N_ACTIONS, add_grid_options, grid_options
 
 __all__ = ["main", "run"]
 

@@ -29,7 +29,7 @@ The units (a forest, a reward, a policy or a search: a few numbers) run through
 worker builds the state-space tables it needs. ``DIR`` holds the sweep's store (``sweep.json``,
 ``sweep.jsonl``, ``optimum/``; ``--resume`` continues an interrupted study) and, once every
 unit is done, the tables ``forests.csv`` (one row per forest and reward), ``searches.csv``,
-``optimizer.csv`` and the settings ``forests.json`` (:mod:`mothfit.forest_sweep`), written
+``optimizer.csv`` and the settings ``forests.json`` (:mod:`mothfit.forests.study`), written
 atomically. Progress on stderr, one summary line per forest on stdout. Exit status 0, or 2
 on bad input.
 """
@@ -42,32 +42,30 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 
 from .. import __version__
-from .._io import InputError, prepare_output_dir, run_cli
-from ..actor_critic import VARIANTS
-from ..cache import add_cache_option, apply_cache_option
-from ..chain import action_frequencies
-from ..data import load_dataset
+from ..core.errors import InputError, run_cli
+from ..core.files import prepare_output_dir
+from ..refine.actor_critic import VARIANTS
+from ..data.cache import add_cache_option, apply_cache_option
 from ..features import Standardization
-from ..forest_study import STUDY_SIMULATION
-from ..forest_sweep import check_study, study_forests
-from ..forest_units import BEST, ForestPlan
-from ..optimize import OptimizeConfig
-from ..protocols import PROTOCOLS
-from ..refine import recorded_data_dir
-from ..reward import RewardConfig
-from ..samples import samples_from_dataset
-from ..simulate import parse_budget
-from ..theta import load_theta
-from ._options import backend_config, backend_options, fence_config, fence_options, parse_range, refuse_held_sweep
+from ..forests.measure import STUDY_SIMULATION
+from ..forests.study import check_study, study_forests
+from ..forests.units import BEST, ForestPlan
+from ..refine.optimize import OptimizeConfig
+from ..refine.protocols import PROTOCOLS
+from ..fit.theta import recorded_data_dir
+from ..world.reward import RewardConfig
+from ..evaluate.simulation import parse_budget
+from ..fit.theta import load_theta
+from ._options import backend_config, backend_options, refuse_held_sweep
+from ..refine.options import fence_config, fence_options
+from ..forests.units import parse_range
+from ..forests.units import SEARCH_RUNS, SEARCH_TOP
+from ..world.builder import data_weights
 
-__all__ = ["main", "run", "SEARCH_RUNS", "SEARCH_TOP", "policy_names", "data_weights"]
+__all__ = ["main", "run", "policy_names"]
 
-#: Runs and top of a search under the paper protocol: the published artificial-forest
-#: script's 400 runs, the top 10 evaluated (``reference-conventions.md`` section 8).
-SEARCH_RUNS, SEARCH_TOP = 400, 10
 #: Names of bare ``--policies`` files, in order.
 DEFAULT_NAMES = ("moth", "AC")
 
@@ -129,14 +127,6 @@ def policy_names(specs: Sequence[str]) -> list[tuple[str, Path]]:
             raise InputError(f"--policies: the name {name!r} is taken; give NAME=FILE")
         out.append((name, Path(path)))
     return out
-
-
-def data_weights(data_dir) -> tuple:
-    """The weights of Eq. (11) of a data set: the action frequencies of its samples that have a
-    previous action (``load_design(data).y``'s), with the data set."""
-    ds = load_dataset(data_dir)
-    s = samples_from_dataset(ds)
-    return action_frequencies(s.loc[s["prev_action"] >= 0, "action"].to_numpy(np.int64)), ds
 
 
 def _plan(args) -> dict:

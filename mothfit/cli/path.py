@@ -1,9 +1,9 @@
 """The command line of the regularization path: ``python -m mothfit.path``.
 
 Parses the arguments, checks the output folder before any data is read, then runs the path
-and the cross-validation (:mod:`mothfit.cv`), the refit at the chosen lambda by all three
-solvers and its audit (:mod:`mothfit.audit`), and writes path.csv, theta.json,
-selection.csv (with ``--bootstrap``) and Figs 3-4 (:mod:`mothfit.plotting`)::
+and the cross-validation (:mod:`mothfit.fit.cv`), the refit at the chosen lambda by all three
+solvers and its audit (:mod:`mothfit.fit.audit`), and writes path.csv, theta.json,
+selection.csv (with ``--bootstrap``) and Figs 3-4 (:mod:`mothfit.core.plotting`)::
 
     python -m mothfit.path --lambdas                 # paper grid logspace(-4, 1, 40)
     python -m mothfit.path --lambdas 1e-4 1e-2 0.1   # a list
@@ -36,17 +36,18 @@ from typing import Sequence
 
 import numpy as np
 
-from .. import __version__, plotting
-from .._io import InputError, prepare_output_dir, run_cli, write_table
-from ..audit import (BOOTSTRAP_PERCENTILES, bootstrap, refit_all_solvers, solver_agreement,
-                     standard_errors)
-from ..cache import add_cache_option, apply_cache_option
-from ..cv import DEFAULT_CV, cross_validate
-from ..design import load_design
-from ..grid import add_grid_options, grid_options
-from ..path import DEFAULT_OUT, _datafit, parse_lambdas
-from ..solvers import SOLVERS, ConvergenceWarning
-from ..theta import ThetaFile, grid_record, save_theta
+from .. import __version__
+from ..core import plotting
+from ..core.errors import InputError, run_cli
+from ..core.files import prepare_output_dir, write_table
+from ..fit.audit import BOOTSTRAP_PERCENTILES, bootstrap, refit_all_solvers, solver_agreement, standard_errors
+from ..data.cache import add_cache_option, apply_cache_option
+from ..fit.cv import DEFAULT_CV, cross_validate
+from ..fit.design import load_design
+from ..mdp.grid import add_grid_options, grid_options
+from ..fit.path import DEFAULT_OUT, as_datafit, parse_lambdas
+from ..fit.solvers import SOLVERS, ConvergenceWarning
+from ..fit.theta import ThetaFile, grid_record, save_theta
 from ._options import backend_config, backend_options, fresh_store
 
 #: Sub-folders of --out holding the sweeps' stores.
@@ -144,7 +145,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"loading data ({args.data or 'embedded synthetic data set'}) ...", file=sys.stderr, flush=True)
     design = _load(args.data, args.features, spec)
     names = tuple(design.names)
-    df = _datafit(design.F, design.y, "the data set")
+    df = as_datafit(design.F, design.y, "the data set")
     print(f"{df.n_samples} samples x {df.n_actions} actions x {df.n_features} features; "
           f"{lambdas.size} lambdas; solver {args.solver}; cv {args.cv}", file=sys.stderr, flush=True)
     folds_groups = {"moth": design.moth, "trial": design.trial}
@@ -152,7 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     cvres = cross_validate(df, lambdas=lambdas, cv=args.cv, seed=args.seed, solver=args.solver,
                            n_jobs=args.n_jobs, verbose=True, **folds_groups, backend=config.backend,
                            scheduler=config.scheduler, store=stores[CV_STORE], resume=config.resume,
-                           recipe={"builder": "mothfit.cv:fold_arrays",
+                           recipe={"builder": "mothfit.fit.cv:fold_arrays",
                                    "args": {**where, "cv": args.cv, "seed": args.seed}})
     lam = cvres.best_lambda
     k = cvres.best_index
@@ -177,7 +178,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         boot = bootstrap(df, groups=design.trial, lam=lam, n_boot=args.bootstrap, seed=args.seed,
                          n_jobs=args.n_jobs, theta0=np.array(refits["fast"].theta), verbose=True,
                          backend=config.backend, scheduler=config.scheduler, store=stores[BOOT_STORE],
-                         resume=config.resume, recipe={"builder": "mothfit.audit:design_arrays",
+                         resume=config.resume, recipe={"builder": "mothfit.fit.audit:design_arrays",
                                                        "args": {**where, "groups": "trial"}})
 
     # ---- outputs ------------------------------------------------------------------------
@@ -258,5 +259,5 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def run(argv: Sequence[str] | None = None) -> int:
-    """``main`` with an :class:`~mothfit._io.InputError` as one line on stderr and exit 2."""
+    """``main`` with an :class:`~mothfit.core.errors.InputError` as one line on stderr and exit 2."""
     return run_cli(main, argv)

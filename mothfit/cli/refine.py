@@ -17,8 +17,8 @@ climbs) or ``published`` (the step-4 script's timing), ``--a0`` the estimate's s
 the variant's: ``exact``, ``zero``), ``--protocol paper`` (default; the ``--top`` highest final
 estimates evaluated exactly, the best kept) or ``code`` (the largest final estimate kept, no
 evaluation in the choice, not even against the moth policy); ``--runs`` / ``--top`` default to
-the protocol's (:data:`mothfit.protocols.PROTOCOLS`: 1000 / 10, 20 / 1). ``--method exact`` climbs the
-exact Eq. (11) reward by L-BFGS-B (:func:`mothfit.refine_exact.refine_exact`), keeping the
+the protocol's (:data:`mothfit.refine.protocols.PROTOCOLS`: 1000 / 10, 20 / 1). ``--method exact`` climbs the
+exact Eq. (11) reward by L-BFGS-B (:func:`mothfit.refine.exact_refine.refine_exact`), keeping the
 reduced chain's conditioning below ``--max-condition`` (default 1e10) by a log barrier
 (``--fence barrier``, default; ``reject``: the points beyond it rejected; ``none``), from the theta
 and K - 1 more starts (perturbations of it, seeded by ``--seed``, or the best K - 1 runs of an
@@ -29,9 +29,9 @@ where the fence does not bind), traces.png (J against the
 iteration) and stationary.npz; the kept-moth rule is the same.
 
 Checks the arguments and the output folder before anything is read; reads ``theta.json``
-(:mod:`mothfit.theta`) and the data set it names (or ``--data``); checks the theta
-(:func:`mothfit.refine.check_theta`) and the memory of the state-space feature table
-before it is built; then runs :func:`mothfit.refine.refine_policy` (paper Algorithm 1 and
+(:mod:`mothfit.fit.theta`) and the data set it names (or ``--data``); checks the theta
+(:func:`mothfit.fit.theta.check_theta`) and the memory of the state-space feature table
+before it is built; then runs :func:`mothfit.refine.ac_refine.refine_policy` (paper Algorithm 1 and
 the exact evaluation of Eq. 11) and writes in ``--out``:
 
 ``theta.json``        the refined theta, same schema and standardization; ``solver`` is
@@ -54,7 +54,7 @@ the exact evaluation of Eq. 11) and writes in ``--out``:
                       finished run; ``--resume`` continues an interrupted refinement (the
                       same options, or refused); without it an earlier store is replaced
 
-The runs go through :func:`mothfit.actor_critic.run_many`: ``--backend threads`` (default)
+The runs go through :func:`mothfit.refine.actor_critic.run_many`: ``--backend threads`` (default)
 shares the table built here between ``--n-jobs`` threads; ``loky`` (processes of this machine)
 and ``dask`` (``--scheduler``, ``docs/cluster.md``) workers build the table themselves from
 the data folder (at the same path), once per process; the runs' results are the same bit for
@@ -73,33 +73,29 @@ from typing import Sequence
 import numpy as np
 from joblib import effective_n_jobs
 
-from .. import __version__, plotting
-from .._io import (
-    InputError,
-    add_max_memory_option,
-    atomic_path,
-    check_memory,
-    prepare_output_dir,
-    run_cli,
-    write_json,
-    write_table,
-)
-from ..actor_critic import A0_RULES, VARIANTS, ActorCriticConfig, run_nbytes
-from ..data import load_dataset
-from ..evaluate import FOG_EVAL
+from .. import __version__
+from ..core import plotting
+from ..core.errors import InputError, run_cli
+from ..core.memory import add_max_memory_option, check_memory
+from ..core.files import atomic_path, prepare_output_dir, write_json, write_table
+from ..refine.actor_critic import A0_RULES, VARIANTS, ActorCriticConfig, run_nbytes
+from ..data.dataset import load_dataset
+from ..world.builder import FOG_EVAL
 from ..features import table_nbytes
-from ..cache import add_cache_option, apply_cache_option
-from ..grid import N_HEADINGS, add_grid_options, grid_options
-from ..policy_features import PolicyFeatures
-from ..optimize import DEFAULT_BOUND, OptimizeConfig
-from ..protocols import PROTOCOLS
-from ..refine import check_theta, diverged_runs, recorded_data_dir, refine_policy
-from ..reward import RewardConfig
-from ..stationary import describe_solve
-from ..theta import ThetaFile, check_grid, grid_record, load_theta, save_theta
+from ..data.cache import add_cache_option, apply_cache_option
+from ..mdp.grid import N_HEADINGS, add_grid_options, grid_options
+from ..policy.compiled import PolicyFeatures
+from ..refine.optimize import DEFAULT_BOUND, OptimizeConfig
+from ..refine.protocols import PROTOCOLS
+from ..fit.theta import check_theta, recorded_data_dir
+from ..refine.protocols import diverged_runs
+from ..refine.ac_refine import refine_policy
+from ..world.reward import RewardConfig
+from ..evaluate.stationary import describe_solve
+from ..fit.theta import ThetaFile, check_grid, grid_record, load_theta, save_theta
 from ._options import backend_config, backend_options, fresh_store, warnings_as_lines
-from ._options import bound as _bound
-from ._options import fence_config, fence_options
+from ..refine.options import bound as _bound
+from ..refine.options import fence_config, fence_options
 from ._options import count as _count
 
 #: Defaults of the options of one method only (None in the parser, to tell them apart).
@@ -341,8 +337,8 @@ def _main_exact(args) -> int:
     """``--method exact``: L-BFGS-B on the exact Eq. (11) reward; the same outputs as ``ac``."""
     import numba
 
-    from .._io import read_table
-    from ..refine_exact import ac_run_starts, refine_exact
+    from ..core.files import read_table
+    from ..refine.exact_refine import ac_run_starts, refine_exact
 
     k = _count("starts", args.starts)
     max_eval = None if args.max_eval is None else _count("max-eval", args.max_eval)
@@ -376,7 +372,7 @@ def _main_exact(args) -> int:
         "source_theta": str(theta_path.resolve()), "source_solver": tf.solver,
         "source_theta_values": list(tf.theta),
         "method": "exact: L-BFGS-B (scipy) on the exact Eq. (11) reward with its exact gradient "
-                  "(mothfit.gradient), the best end point of the starts",
+                  "(mothfit.evaluate.gradient), the best end point of the starts",
         "starts": k, "start_origins": list(res.origins),
         "ac_runs": None if args.ac_runs is None else str(Path(args.ac_runs).resolve()),
         "seed": args.seed, "bound": cfg.bound, "optimizer": cfg.to_dict(),

@@ -12,11 +12,12 @@ import argparse
 from pathlib import Path
 from typing import Sequence
 
-from .._io import prepare_output_file, run_cli, write_table
-from ..cache import add_cache_option, apply_cache_option
-from ..data import DEFAULT_DATA_DIR, load_dataset
-from ..grid import add_grid_options, grid_options
-from ..samples import SampleConfig, samples_from_dataset
+from ..core.files import prepare_output_file, write_table
+from ..core.errors import run_cli
+from ..data.cache import add_cache_option, apply_cache_option
+from ..data.dataset import DEFAULT_DATA_DIR, load_dataset
+from ..mdp.grid import add_grid_options, grid_options
+from ..data.samples import SampleConfig, samples_from_dataset
 
 __all__ = ["main", "run"]
 
@@ -40,7 +41,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Write the sample table (columns: :data:`mothfit.samples.SAMPLE_COLUMNS`)."""
+    """Write the sample table (columns: :data:`mothfit.data.samples.SAMPLE_COLUMNS`)."""
     args = _parser().parse_args(argv)
     spec = grid_options(args)
     apply_cache_option(args)

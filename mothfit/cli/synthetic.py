@@ -6,9 +6,10 @@ import argparse
 from pathlib import Path
 from typing import Sequence
 
-from .._io import prepare_output_dir, run_cli
-from ..data import DEFAULT_DATA_DIR
-from ..synthetic import SEED, write_dataset
+from ..core.files import prepare_output_dir
+from ..core.errors import run_cli
+from ..data.dataset import DEFAULT_DATA_DIR
+from ..fit.synthetic import SEED, write_dataset
 
 __all__ = ["main", "run"]
 

@@ -4,7 +4,7 @@ Every feature is a function of a state x = (cell centre, heading-bin centre w, p
 action u_prev) and an action u, evaluated for all 19 actions at once; a feature array has
 shape (n_states, 19, n_features) (the layout of :mod:`mothfit.policy`). Definitions follow
 the published code (``reference-conventions.md`` section 5); the geometry is in
-:mod:`mothfit.visibility` and its compiled batch kernels in :mod:`mothfit.visibility_kernels`.
+:mod:`mothfit.features.visibility` and its compiled batch kernels in :mod:`mothfit.features.visibility_kernels`.
 
 =================  =========  ==========================================================
 name               symbol     definition (raw range)
@@ -51,24 +51,13 @@ The submodules, one concern each (imports run down this list, never up):
 ===================  ====================================================================
 
 The command line ``python -m mothfit.features`` (the audit and the raw feature table) is
-:mod:`mothfit.cli.features`; its figures are drawn by :mod:`mothfit.plotting`.
+:mod:`mothfit.cli.features`; its figures are drawn by :mod:`mothfit.core.plotting`.
 """
 
 from .assembly import EQ4_EPS, sample_features, state_features, states_features
 from .audit import audit_table, long_table
 from .energy import ENERGY_GAUSS_WIDTH, ENERGY_LOGISTIC_SLOPE, energy_profiles
-from .registry import (
-    DEFAULT_FEATURES,
-    FEATURE_NAMES,
-    FEATURE_SETS,
-    FEATURES,
-    OSD_FAMILY,
-    OSD_SHIFT,
-    STRAIGHT_ACTION,
-    FeatureSpec,
-    check_names,
-    resolve_feature_names,
-)
+from .registry import DEFAULT_FEATURES, FEATURE_NAMES, FEATURE_SETS, FEATURES, OSD_FAMILY, OSD_SHIFT, STRAIGHT_ACTION, FeatureSpec, check_names, resolve_feature_names
 from .standardization import Standardization
 from .table import StateSpaceTable, state_space_table, table_nbytes
 

@@ -1,4 +1,5 @@
-"""python -m mothfit.features: the command line lives in mothfit.cli.features."""
+"""``python -m mothfit.features``: the feature audit and the raw feature table (:mod:`mothfit.cli.features`)."""
+
 from mothfit.cli.features import run
 
 raise SystemExit(run())

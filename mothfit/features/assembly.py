@@ -3,7 +3,7 @@ its blocks stacked into the (n, 19, p) array.
 
 :func:`states_features` (any states, e.g. one step of a simulation; :func:`state_features`
 for a single one) and :func:`sample_features` (the data samples, each at its trial's fog)
-run the batched kernel of :mod:`mothfit.visibility_kernels` for the geometry blocks the
+run the batched kernel of :mod:`mothfit.features.visibility_kernels` for the geometry blocks the
 requested names need (the code's OSD, OF, the paper's OSD, its expected value after one
 straight step) and stack the features from them (:func:`_assemble`, shared with the
 state-space table); :func:`_eq4` is the paper's Eq. (4). ``_entries`` lists the nonzero
@@ -19,21 +19,13 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from .. import visibility as vis
-from .. import visibility_kernels as vk
-from .._io import InputError
-from ..grid import FOG_SIM, N_ACTIONS, N_HEADINGS, Grid
-from ..kernel import MOVE_DX, MOVE_DY, transition_kernel
+from . import visibility as vis
+from . import visibility_kernels as vk
+from ..core.errors import InputError
+from ..mdp.grid import FOG_SIM, N_ACTIONS, N_HEADINGS, Grid
+from ..mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
 from .energy import _energy_cached
-from .registry import (
-    _NEEDS_NEXT,
-    _NEEDS_OF,
-    _NEEDS_PAPER,
-    _PAPER_THRESHOLD_OF,
-    _THRESHOLD_OF,
-    STRAIGHT_ACTION,
-    check_names,
-)
+from .registry import _NEEDS_NEXT, _NEEDS_OF, _NEEDS_PAPER, _PAPER_THRESHOLD_OF, _THRESHOLD_OF, STRAIGHT_ACTION, check_names
 
 __all__ = ["EQ4_EPS", "states_features", "state_features", "sample_features"]
 
@@ -237,7 +229,7 @@ def sample_features(
 
     Each sample is the state (cell, heading bin, previous action) at its trial's fog
     (column ``fog``). Rows without a previous action (``prev_action == -1``) get NaN for
-    History; :func:`mothfit.design.load_design` drops them.
+    History; :func:`mothfit.fit.design.load_design` drops them.
 
     Raises
     ------

@@ -2,7 +2,7 @@
 samples, and the long (sample, action) table of them.
 
 :func:`audit_table` and :func:`long_table` are what ``python -m mothfit.features`` writes
-(:mod:`mothfit.cli.features`); its figures are drawn by :mod:`mothfit.plotting`.
+(:mod:`mothfit.cli.features`); its figures are drawn by :mod:`mothfit.core.plotting`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from ..grid import N_ACTIONS
+from ..mdp.grid import N_ACTIONS
 from .registry import FEATURES
 from .standardization import Standardization
 

@@ -2,7 +2,7 @@
 over each action's visual segment.
 
 They depend on the action only (not on the state): the mean over OSD segment u (relative
-angles ``OSD_EDGES[u]..OSD_EDGES[u+1]`` of :mod:`mothfit.visibility`) of |a| / (pi/2),
+angles ``OSD_EDGES[u]..OSD_EDGES[u+1]`` of :mod:`mothfit.features.visibility`) of |a| / (pi/2),
 2 (1 / (1 + exp(-3|a| / (pi/2))) - 1/2) and exp(-a^2 / (pi/3)^2), each from its
 antiderivative (no quadrature).
 """
@@ -14,7 +14,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.special import erf
 
-from .. import visibility as vis
+from . import visibility as vis
 
 __all__ = ["ENERGY_LOGISTIC_SLOPE", "ENERGY_GAUSS_WIDTH", "energy_profiles"]
 

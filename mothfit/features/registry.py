@@ -15,9 +15,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .._io import InputError
-from ..grid import N_ACTIONS
-from ..visibility import OSD_THRESHOLDS
+from ..core.errors import InputError
+from ..mdp.grid import N_ACTIONS
+from .visibility import OSD_THRESHOLDS
 
 __all__ = [
     "FeatureSpec",

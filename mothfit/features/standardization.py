@@ -13,7 +13,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .._io import InputError
+from ..core.errors import InputError
 from .registry import FEATURES, OSD_SHIFT, check_names
 
 __all__ = ["Standardization"]

@@ -23,7 +23,7 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .._io import InputError
+from ..core.errors import InputError
 from .store import worker_name
 from .units import plain, unit_key
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .._io import InputError
+from ..core.errors import InputError
 from .backends import import_distributed, parse_local
 
 __all__ = ["SweepConfig", "add_backend_options", "sweep_config", "CLI_BACKENDS"]

@@ -18,7 +18,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .._io import InputError
+from ..core.errors import InputError
 from .backends import BACKENDS, execute, import_distributed
 from .store import MANIFEST, RESULTS, SweepStore, manifest_of, read_results
 from .units import canonical, check_root_seed, plain, spawn_key, unit_params

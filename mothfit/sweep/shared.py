@@ -31,7 +31,7 @@ from typing import Any, Iterator, Mapping
 
 import numpy as np
 
-from .._io import InputError
+from ..core.errors import InputError
 from .backends import resolve_n_jobs
 from .worker import call_recipe, worker_cache
 

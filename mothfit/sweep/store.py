@@ -28,7 +28,8 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from .._io import InputError, prepare_output_dir, write_json
+from ..core.errors import InputError
+from ..core.files import prepare_output_dir, write_json
 from .units import canonical
 
 __all__ = ["SweepStore", "MANIFEST", "RESULTS", "FORMAT"]
@@ -36,7 +37,9 @@ __all__ = ["SweepStore", "MANIFEST", "RESULTS", "FORMAT"]
 MANIFEST = "sweep.json"
 RESULTS = "sweep.jsonl"
 LOCK = ".sweep.lock"
-FORMAT = "mothfit-sweep/1"
+FORMAT = "mothfit-sweep/2"
+#: Formats of earlier mothfit versions, and why they cannot be resumed.
+OLD_FORMATS = {"mothfit-sweep/1": "written by mothfit 0.1, whose units named its modules by the old layout"}
 
 
 def _short(value: Any, width: int = 60) -> str:
@@ -161,11 +164,17 @@ class SweepStore:
             return None
         try:
             old = json.loads(text)
-            if not (isinstance(old, dict) and old.get("format") == FORMAT):
+            if not isinstance(old, dict):
                 raise ValueError
         except ValueError:
+            old = {}
+        fmt = old.get("format")
+        if fmt in OLD_FORMATS:
+            raise InputError(f"{self.manifest_path}: a sweep of format {fmt} ({OLD_FORMATS[fmt]}); this mothfit "
+                             f"continues only {FORMAT} sweeps: run again into another folder (or move it away)")
+        if fmt != FORMAT:
             raise InputError(f"{self.manifest_path}: not a {FORMAT} manifest; move it away or choose "
-                             "another folder") from None
+                             "another folder")
         return old
 
     def _check_same(self, old: Mapping, new: Mapping, where: str) -> None:

@@ -18,7 +18,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .._io import InputError
+from ..core.errors import InputError
 
 __all__ = ["plain", "unit_params", "unit_key", "canonical", "spawn_key", "unit_seed", "unit_nbytes"]
 

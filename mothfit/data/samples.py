@@ -1,0 +1,146 @@
+"""State-action samples of the MDP from the 60 Hz trajectories (conventions section 3).
+
+Rows are quantized to grid cells and every run of consecutive rows that stays in one cell
+becomes one sample: heading = circular mean of the rows' headings, position and torque =
+means, fog = the first row's, and control = the SUM of the rows' controls (the control
+accumulated while in the cell).  The merged heading and the summed control are then
+quantized (``grid.heading_bin``, ``grid.action_of_control``).  Sample i's state is
+(cell_i, heading_i), its label action_i and its previous action action_{i-1}.
+
+Two ways to treat trial boundaries (``SampleConfig.cross_trials``):
+
+* ``True`` (the published code, default): runs are merged and previous actions chained
+  across trial and moth boundaries alike; only the very first sample lacks a previous action.
+* ``False``: every trial starts a new run and its first sample has no previous action.
+
+The table (:func:`make_samples`) has the columns
+
+===========  ===============================================================
+moth         moth id of the run's first row
+trial        global trial index of the run's first row
+fog          fog_max of the run's first row (visibility distance F, m)
+cell_x       0-based cell column
+cell_y       0-based cell row
+heading_bin  0..71, the bin of the circular-mean heading
+action       0..18, the action of the summed control
+prev_action  action of the previous sample; -1 where there is none
+x, y         mean position (m)
+heading      circular-mean heading (rad)
+control      summed control
+torque       mean yaw torque
+n_rows       number of 60 Hz rows merged
+===========  ===============================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ..core.errors import InputError
+from .dataset import Dataset
+from ..mdp.grid import Grid, action_of_control, heading_bin
+
+__all__ = ["SAMPLE_COLUMNS", "SampleConfig", "make_samples", "samples_from_dataset"]
+
+SAMPLE_COLUMNS: tuple[str, ...] = (
+    "moth", "trial", "fog", "cell_x", "cell_y", "heading_bin", "action", "prev_action",
+    "x", "y", "heading", "control", "torque", "n_rows",
+)
+
+
+@dataclass(frozen=True)
+class SampleConfig:
+    """How trajectories become samples.
+
+    Attributes
+    ----------
+    cross_trials : bool
+        Merge runs and chain previous actions across trial boundaries (published code).
+    last_run_quirk : bool
+        Copy the published code's quirk of dividing the LAST run's summed control by its
+        length (it changes one sample's action). Off by default.
+    """
+
+    cross_trials: bool = True
+    last_run_quirk: bool = False
+
+
+def make_samples(rows: pd.DataFrame, grid: Grid, config: SampleConfig = SampleConfig()) -> pd.DataFrame:
+    """Merge 60 Hz rows into state-action samples (section 3).
+
+    Parameters
+    ----------
+    rows : DataFrame
+        Columns moth, trial, fog_max, x, y, heading, control, torque, in time order
+        (``Dataset.rows``); rows holding NaN must already be dropped.
+    grid : Grid
+        The state-space grid.
+    config : SampleConfig
+
+    Returns
+    -------
+    DataFrame
+        One row per sample, columns :data:`SAMPLE_COLUMNS`.
+    """
+    need = ("moth", "trial", "fog_max", "x", "y", "heading", "control", "torque")
+    missing = [c for c in need if c not in rows.columns]
+    if missing:
+        raise InputError(f"make_samples: rows lack columns {missing}")
+    if len(rows) == 0:
+        raise InputError("make_samples: no rows to make samples from")
+    x = rows["x"].to_numpy(float)
+    y = rows["y"].to_numpy(float)
+    h = rows["heading"].to_numpy(float)
+    u = rows["control"].to_numpy(float)
+    trial = rows["trial"].to_numpy(np.int64)
+    if not (np.isfinite(x).all() and np.isfinite(y).all() and np.isfinite(h).all() and np.isfinite(u).all()):
+        raise InputError("make_samples: rows hold NaN or inf; drop them first (load_dataset does)")
+    cx, cy = grid.cell_x(x), grid.cell_y(y)
+
+    new_run = np.ones(len(rows), dtype=bool)
+    new_run[1:] = (cx[1:] != cx[:-1]) | (cy[1:] != cy[:-1])
+    trial_start = np.ones(len(rows), dtype=bool)
+    trial_start[1:] = trial[1:] != trial[:-1]
+    if not config.cross_trials:
+        new_run |= trial_start
+    starts = np.flatnonzero(new_run)
+    n_rows = np.diff(np.append(starts, len(rows)))
+
+    def run_sum(v: np.ndarray) -> np.ndarray:
+        return np.add.reduceat(v, starts)
+
+    control = run_sum(u)
+    if config.last_run_quirk:
+        control[-1] /= n_rows[-1]
+    heading = np.arctan2(run_sum(np.sin(h)), run_sum(np.cos(h)))
+    action = action_of_control(control)
+    prev = np.empty_like(action)
+    prev[0] = -1
+    prev[1:] = action[:-1]
+    if not config.cross_trials:
+        prev[trial_start[starts]] = -1
+    first = lambda col: rows[col].to_numpy()[starts]  # noqa: E731
+    return pd.DataFrame({
+        "moth": first("moth").astype(np.int64),
+        "trial": first("trial").astype(np.int64),
+        "fog": first("fog_max").astype(float),
+        "cell_x": cx[starts],
+        "cell_y": cy[starts],
+        "heading_bin": heading_bin(heading),
+        "action": action,
+        "prev_action": prev,
+        "x": run_sum(x) / n_rows,
+        "y": run_sum(y) / n_rows,
+        "heading": heading,
+        "control": control,
+        "torque": run_sum(rows["torque"].to_numpy(float)) / n_rows,
+        "n_rows": n_rows.astype(np.int64),
+    })
+
+
+def samples_from_dataset(dataset: Dataset, config: SampleConfig = SampleConfig()) -> pd.DataFrame:
+    """:func:`make_samples` on a loaded data set, on its own grid."""
+    return make_samples(dataset.rows, dataset.grid, config)

@@ -1,0 +1,35 @@
+"""A policy measured: exactly on the chain of Eq. (11), damped, on the full MDP, and simulated.
+
+=================  =============================================================
+``chain``          the reduced chain over cells of Eq. (11) (compiled pass)
+``stationary``     its stationary distribution: sparse LU (``pardiso``: MKL's), damped
+``mdp_chain``      the full chain of the MDP over (cell, heading, previous action)
+``gradient``       the exact gradient of J (adjoint; ``gradient_kernels``: its pass)
+``simulation``     the full MDP by Monte Carlo (``prefetch``: its memory hint)
+``agents``         several policies simulated as one sweep of chunks of agents
+``evaluation``     :func:`evaluate_policy`, :func:`assess`: a policy three ways
+=================  =============================================================
+
+``python -m mothfit.evaluate`` is its command line (:mod:`mothfit.cli.evaluate`).
+"""
+
+from .evaluation import Evaluation, damped_start, evaluate_policy, PolicyAssessment, assess, assess_policy
+from .chain import move_probabilities, chain_matrix, reduced_chain
+from .stationary import (DAMPING, LU_BACKENDS, PARDISO_MIN_CELLS, N_DAMPED, UNIFORM_MIX, StationarySolve,
+    stationary_solve, stationary_distribution, damped_iteration, torus_dissection, lu_backend,
+    describe_solve)
+from .mdp_chain import full_chain_average_reward, full_chain_nbytes
+from .gradient import (KMS_SPAN, ExactGradient, derivative_along, chain_and_derivative,
+    average_reward_gradient, log_condition_gradient)
+from .simulation import (AGENT_BLOCK, DEFAULT_AGENTS, DEFAULT_STEPS, DEFAULT_BURN_IN, EXACT_SCORE_RANGE,
+    Z_95, SimulationConfig, Simulation, parse_budget, kernel_support, simulate, simulation_nbytes)
+from .agents import AgentChunk, simulate_chunk, simulate_policies
+
+__all__ = ["Evaluation", "damped_start", "evaluate_policy", "PolicyAssessment", "assess", "assess_policy",
+    "move_probabilities", "chain_matrix", "reduced_chain", "DAMPING", "LU_BACKENDS", "PARDISO_MIN_CELLS",
+    "N_DAMPED", "UNIFORM_MIX", "StationarySolve", "stationary_solve", "stationary_distribution",
+    "damped_iteration", "torus_dissection", "lu_backend", "describe_solve", "full_chain_average_reward",
+    "full_chain_nbytes", "KMS_SPAN", "ExactGradient", "derivative_along", "chain_and_derivative",
+    "average_reward_gradient", "log_condition_gradient", "AGENT_BLOCK", "DEFAULT_AGENTS", "DEFAULT_STEPS",
+    "DEFAULT_BURN_IN", "EXACT_SCORE_RANGE", "Z_95", "SimulationConfig", "Simulation", "parse_budget",
+    "kernel_support", "simulate", "simulation_nbytes", "AgentChunk", "simulate_chunk", "simulate_policies"]

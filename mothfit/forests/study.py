@@ -1,0 +1,224 @@
+"""A forest study (Figs 8-9) run as sweeps, on any backend, resumable, into csv tables.
+
+:func:`study_forests` runs the units of a :class:`~mothfit.forests.units.ForestPlan`
+(:mod:`mothfit.forests.units`) through :func:`mothfit.sweep.run_sweep`: first the policies'
+rewards and simulations, the actor-critic searches and the exact optimizer's starts, then
+the simulation of each forest's exact optimum. :func:`forest_tables` turns the units' rows
+into the tables:
+
+``forests``
+    one row per forest and reward: layout, n, alpha, beta, block_m, density, cells,
+    R_mean_cells, studied, then the columns of :meth:`mothfit.forests.measure.ForestStudy.row`
+    (R_<policy>, R_<policy>_damped; R_best_AC_mean/sd/min/max and per seed; R_best_exact and
+    per start, the optimum's theta; R_<policy>_sim and its ci95) and the ratios of the first
+    policy's reward to the others' (``moth_over_AC``, ``moth_over_best_exact``, ...);
+``searches``
+    one row per actor-critic search: its seed, R_best_AC, whether a run was kept, its theta;
+``optimizer``
+    one row per start of the exact optimizer: J at the start and the end, the projected
+    gradient, iterations, its end point.
+
+``python -m mothfit.forests`` (:mod:`mothfit.cli.forests`) writes them as csv; the figure
+script ``analysis/fig_artificial_forests.py`` draws Figs 8-9 from them.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..core.files import write_json, write_table
+from .measure import ratio_ci95
+from .units import ForestPlan, OptimumUnit, forest_unit, optimum_unit
+from ..world.layouts import artificial_forest
+from ..world.reward import RewardConfig, reward_map
+from ..sweep import check_sweep, run_sweep
+
+__all__ = ["TABLES", "OPTIMUM_STORE", "ForestTables", "forest_tables", "study_forests", "check_study"]
+
+#: The csv files :func:`study_forests` writes (``searches`` and ``optimizer`` when they ran).
+TABLES = ("forests.csv", "searches.csv", "optimizer.csv")
+#: Sub-folder of the output folder holding the second sweep (the exact optima simulated).
+OPTIMUM_STORE = "optimum"
+#: The name of the study's (first) sweep, in its manifest.
+SWEEP_NAME = "mothfit.forests"
+
+
+def _records(table: pd.DataFrame | None) -> list[dict]:
+    """The rows of a sweep's table (a unit's task says which of its result columns are its own)."""
+    return [] if table is None or not len(table) else table.to_dict("records")
+
+
+def _best_start(starts: list[dict]) -> int:
+    """Position of the first start of highest J (``ExactOptimum.best``: ``max`` by value)."""
+    return max(range(len(starts)), key=lambda i: starts[i]["value"])
+
+
+def _ratios(df: pd.DataFrame, names: tuple) -> pd.DataFrame:
+    """``{first}_over_{k}`` (exact, best exact, best AC, simulated with its 95 % interval)."""
+    first, others = names[0], names[1:]
+    for k in others:
+        df[f"{first}_over_{k}"] = df[f"R_{first}"] / df[f"R_{k}"]
+    if "R_best_exact" in df:
+        df[f"{first}_over_best_exact"] = df[f"R_{first}"] / df["R_best_exact"]
+    if "R_best_AC_mean" in df:
+        df[f"{first}_over_best_AC"] = df[f"R_{first}"] / df["R_best_AC_mean"]
+    for k in others:
+        if f"R_{first}_sim" in df and f"R_{k}_sim" in df:
+            a, b = f"R_{first}_sim", f"R_{k}_sim"
+            df[f"{first}_over_{k}_sim"] = df[a] / df[b]
+            df[f"{first}_over_{k}_sim_ci95"] = [ratio_ci95(*v) for v in
+                                               df[[a, f"{a}_ci95", b, f"{b}_ci95"]].to_numpy()]
+    return df
+
+
+@dataclass(frozen=True)
+class ForestTables:
+    """The tables of a forest study (DataFrames; empty when that part did not run)."""
+
+    forests: pd.DataFrame
+    searches: pd.DataFrame
+    optimizer: pd.DataFrame
+    seconds_by_part: dict
+
+
+def forest_tables(plan: ForestPlan, units: pd.DataFrame, optima: pd.DataFrame | None = None) -> ForestTables:
+    """The tables of a study from its sweeps' tables (:func:`mothfit.sweep.run_sweep`'s).
+
+    ``forests``: one row per forest and reward: layout, n, alpha, beta, block_m, density,
+    cells, R_mean_cells, studied, then the columns of ``ForestStudy.row`` (R_<policy>,
+    R_<policy>_damped, R_best_AC_mean/sd/min/max and per seed, R_best_exact and per start,
+    the optimum's theta, R_<policy>_sim and its ci95) and the ratios to the first policy.
+    """
+    names, feats = plan.names, plan.features
+    recs = _records(units)
+    opt_recs = {(r["n"], r["alpha"], r["beta"]): r for r in _records(optima)}
+    secs = {"table": 0.0, "exact": 0.0, "search": 0.0, "optimize": 0.0, "simulate": 0.0}
+    def sec(r, k) -> float:
+        v = r.get(k)
+        return 0.0 if v is None or v != v else float(v)
+
+    for r in recs + list(opt_recs.values()):
+        secs["table"] += sec(r, "seconds_table")
+        secs["simulate"] += sec(r, "seconds_simulate")
+        if "task" in r:
+            secs[{"policy": "exact"}.get(r["task"], r["task"])] += sec(r, "seconds") - sec(r, "seconds_simulate")
+    rows, searches, starts = [], [], []
+    for n in plan.ns:
+        af = artificial_forest(n, layout=plan.layout)
+        w, h = af.block_size
+        for a, b in plan.rewards:
+            mine = [r for r in recs if r["n"] == n and r["alpha"] == a and r["beta"] == b]
+            pol = sorted((r for r in mine if r["task"] == "policy"), key=lambda r: r["index"])
+            srch = sorted((r for r in mine if r["task"] == "search"), key=lambda r: r["index"])
+            opt = sorted((r for r in mine if r["task"] == "optimize"), key=lambda r: r["index"])
+            row = {"layout": plan.layout, "n": n, "alpha": a, "beta": b, "block_m": f"{w:.2f} x {h:.2f}",
+                   "density": af.density, "cells": af.grid.n_cells,
+                   "R_mean_cells": float(reward_map(af.forest, af.grid, RewardConfig(alpha=a, beta=b)).mean()),
+                   "studied": n in plan.study_n}
+            row.update({f"R_{k}": r["exact"] for k, r in zip(names, pol)})
+            row.update({f"R_{k}_damped": r["damped"] for k, r in zip(names, pol)})
+            if srch:
+                v = np.array([s["value"] for s in srch], float)
+                row.update({"R_best_AC_mean": float(v.mean()), "R_best_AC_sd": float(v.std(ddof=1)) if v.size > 1
+                            else 0.0, "R_best_AC_min": float(v.min()), "R_best_AC_max": float(v.max())})
+                row.update({f"R_best_AC_seed{j}": float(x) for j, x in enumerate(v)})
+                row["search_runs_kept_start"] = int(sum(not s["from_runs"] for s in srch))
+                row["search_diverged"] = int(sum(s["n_diverged"] for s in srch))
+            if opt:
+                b_i = _best_start(opt)
+                row["R_best_exact"] = opt[b_i]["value"]
+                for k, s in zip(names, opt):
+                    row[f"R_best_exact_from_{k}"] = s["value"]
+                    row[f"pg_from_{k}"] = s["pg_norm"]
+                    row[f"iterations_from_{k}"] = int(s["n_iter"])
+                    row[f"condition_from_{k}"] = s.get("condition", np.nan)
+                row["best_exact_start"] = names[b_i]
+                row["best_exact_converged"] = bool(opt[b_i]["converged"])
+                row.update({f"best_exact_{f}": float(t) for f, t in zip(feats, opt[b_i]["theta"])})
+            for k, r in zip(names, pol):
+                if r["simulate"]:
+                    row[f"R_{k}_sim"], row[f"R_{k}_sim_ci95"] = r["sim_mean"], r["sim_ci95"]
+            if (n, a, b) in opt_recs:
+                row["R_best_exact_sim"] = opt_recs[(n, a, b)]["sim_mean"]
+                row["R_best_exact_sim_ci95"] = opt_recs[(n, a, b)]["sim_ci95"]
+            rows.append(row)
+            lead = {"layout": plan.layout, "n": n, "alpha": a, "beta": b}
+            for s in srch:
+                searches.append({**lead, "search": s["index"], "seed": int(s["seed"]), "R_best_AC": s["value"],
+                                 "from_runs": bool(s["from_runs"]), "runs": int(s["n_runs"]),
+                                 "diverged": int(s["n_diverged"]),
+                                 **{f"theta_{f}": t for f, t in zip(feats, s["theta"])}})
+            for k, s in zip(names, opt):
+                starts.append({**lead, "start": k, "J_start": s["value0"], "J": s["value"], "pg_norm": s["pg_norm"],
+                               "iterations": int(s["n_iter"]), "evaluations": int(s["n_eval"]),
+                               "converged": bool(s["converged"]), "condition": s.get("condition", np.nan),
+                               "multiplier": s.get("multiplier", np.nan), "rejected": s.get("n_rejected", np.nan),
+                               "newton_steps": s.get("n_newton", np.nan),
+                               "message": s["message"], **{f"theta_{f}": t for f, t in zip(feats, s["theta"])}})
+    forests = _ratios(pd.DataFrame(rows), names)
+    return ForestTables(forests, pd.DataFrame(searches), pd.DataFrame(starts), secs)
+
+
+def check_study(plan: ForestPlan, *, seed: int, out: str | Path, resume: bool) -> None:
+    """Refuse now (one line, nothing written) a study that :func:`study_forests` would refuse
+    at its start: ``out`` holding a study without ``resume``, or a resumed one with other
+    settings (:func:`mothfit.sweep.check_sweep`)."""
+    check_sweep(plan.units(), seed=seed, store=out, name=SWEEP_NAME, params=plan.params(), resume=resume)
+
+
+def study_forests(plan: ForestPlan, *, seed: int = 0, out: str | Path | None = None, backend: str = "loky",
+                  n_jobs: int | None = None, scheduler=None, resume: bool = False, progress: bool = True,
+                  info: dict | None = None) -> ForestTables:
+    """Run the study's sweeps and return (and, with ``out``, write) its tables.
+
+    Parameters
+    ----------
+    plan : ForestPlan
+    seed : int
+        The root seed (the searches' and simulations' seeds derive from it as in
+        :mod:`mothfit.forests.measure`).
+    out : path, optional
+        The output folder: the sweep's store (``sweep.json``, ``sweep.jsonl``; the optima's
+        simulations in ``optimum/``) and the tables ``forests.csv``, ``searches.csv``,
+        ``optimizer.csv`` and ``forests.json`` (the settings, with ``info``), each written
+        atomically once every unit is done.
+    backend, n_jobs, scheduler, resume, progress
+        Of :func:`mothfit.sweep.run_sweep`.
+    """
+    params = plan.params()
+    sweep = dict(backend=backend, n_jobs=n_jobs, scheduler=scheduler, resume=resume, progress=progress)
+    t0 = time.perf_counter()
+    units = run_sweep(forest_unit, plan.units(), seed=seed, params=params, name=SWEEP_NAME,
+                      store=out, **sweep)
+    optima = None
+    if plan.simulation is not None and plan.optimize_n:
+        todo = []
+        recs = _records(units)
+        for n in plan.optimize_n:
+            for a, b in plan.rewards:
+                opt = sorted((r for r in recs if r["task"] == "optimize"
+                              and (r["n"], r["alpha"], r["beta"]) == (n, a, b)), key=lambda r: r["index"])
+                todo.append(OptimumUnit(plan.layout, n, a, b, tuple(opt[_best_start(opt)]["theta"])))
+        optima = run_sweep(optimum_unit, todo, seed=seed, name="mothfit.forests.compare.optimum",
+                           params={k: params[k] for k in ("features", "standardization", "weights", "simulation")}
+                           | {"n_policies": len(plan.thetas)},
+                           store=None if out is None else Path(out) / OPTIMUM_STORE, **sweep)
+    tables = forest_tables(plan, units, optima)
+    if out is not None:
+        out = Path(out)
+        write_table(tables.forests, out / "forests.csv")
+        for name, df in (("searches.csv", tables.searches), ("optimizer.csv", tables.optimizer)):
+            if len(df):
+                write_table(df, out / name)
+        write_json({**(info or {}), "layout": plan.layout, "n": list(plan.ns), "study_n": list(plan.study_n),
+                    "optimize_n": list(plan.optimize_n), "rewards": [list(r) for r in plan.rewards],
+                    "best": list(plan.best), "runs": plan.search[0], "steps": plan.search[1], "top": plan.search[2],
+                    "seeds": plan.seeds, "seed": seed, "search_seeds": "seed + n + 1000 j",
+                    **params, "seconds_by_part": tables.seconds_by_part,
+                    "seconds": time.perf_counter() - t0}, out / "forests.json")
+    return tables

@@ -1,0 +1,20 @@
+"""The Boltzmann policy mu(u | x; theta) of Eq. (2), and its compiled form over a forest's states.
+
+``boltzmann`` is the policy on a feature array (n, 19, p): scores, log mu, mu and the
+centred features psi of Eq. (8). ``compiled`` is :class:`PolicyFeatures`, the policy's
+scores over a state-space table, with the compiled helpers every user of it shares (the
+reduced chain, the exact gradient, the simulation, the actor-critic): a feature's raw value
+(:func:`raw_feature`), the scores of a heading (:func:`heading_base`, :func:`linear_base`),
+a row of mu (:func:`policy_row`), a draw from a cumulative row (:func:`draw`). ``kms``
+holds History's sums over actions by the r^|u - u'| recursions.
+"""
+
+from .boltzmann import scores, log_policy, policy, compatible_features
+from .compiled import (KIND_OSD, KIND_OSD_THRESHOLD, KIND_OF, KIND_HISTORY, KIND_ENERGY, PolicyFeatures,
+    raw_feature, history_terms, score_terms, linear_base, policy_row, heading_base, draw)
+from .kms import KMS_SPAN, history_ratio, kms_product, kms_moments
+
+__all__ = ["scores", "log_policy", "policy", "compatible_features", "KIND_OSD", "KIND_OSD_THRESHOLD",
+    "KIND_OF", "KIND_HISTORY", "KIND_ENERGY", "PolicyFeatures", "raw_feature", "history_terms",
+    "score_terms", "linear_base", "policy_row", "heading_base", "draw", "KMS_SPAN", "history_ratio",
+    "kms_product", "kms_moments"]

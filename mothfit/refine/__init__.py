@@ -1,0 +1,26 @@
+"""Refining a policy: the LSTD actor-critic of Algorithm 1, and the exact optimizer of Eq. (11).
+
+===================  ===========================================================
+``actor_critic``     Algorithm 1's runs (``actor_critic_kernels``: the compiled loops)
+``protocols``        which run is kept: the paper's (top runs evaluated) or the code's
+``ac_refine``        :func:`refine_policy`: runs, the protocol, the evaluations
+``objective``        the exact optimizer's counted objective J and its fence test
+``newton``           trust-region Newton steps on the barrier objective
+``held_fence``       SQP steps holding the conditioning fence (the default end)
+``optimize``         :func:`optimize_exact`: L-BFGS-B, then the held fence
+``options``          the optimizer's command-line options
+``exact_refine``     :func:`refine_exact`: the exact optimizer from several starts
+===================  ===========================================================
+
+``python -m mothfit.refine`` is its command line (:mod:`mothfit.cli.refine`).
+"""
+
+from .actor_critic import ActorCriticConfig, RunResult, run_actor_critic, run_many, VARIANTS
+from .protocols import Protocol, PROTOCOLS, Selection, diverged_runs, select_runs
+from .ac_refine import Refinement, refine_policy
+from .optimize import OptimizeConfig, StartResult, ExactOptimum, optimize_exact
+from .exact_refine import ExactRefinement, refine_exact
+
+__all__ = ["ActorCriticConfig", "RunResult", "run_actor_critic", "run_many", "VARIANTS", "Protocol",
+    "PROTOCOLS", "Selection", "diverged_runs", "select_runs", "Refinement", "refine_policy",
+    "OptimizeConfig", "StartResult", "ExactOptimum", "optimize_exact", "ExactRefinement", "refine_exact"]

@@ -1,0 +1,309 @@
+"""Refine the moth policy with the LSTD actor-critic and evaluate both (Table 1, Figs 5-6).
+
+The library of ``python -m mothfit.refine`` (whose command line is :mod:`mothfit.cli.refine`).
+The pipeline (paper, "Refining the moth control policy"):
+
+1. :func:`check_theta`: the refiner can compute the theta's features (names it supports, in
+   order) and the stored standardization is the one the feature library fits on that data
+   set (when it is the data set the theta was fitted on); otherwise InputError;
+2. :func:`refine_policy`: from the data set's samples the action frequencies and occupancy
+   of Eq. (11); the state-space feature table of the forest at fog 6.6 (all 72 heading bins)
+   and the reward map (Eqs. 9-10); the moth policy evaluated exactly on the reduced chain of
+   Eq. (11) (its average reward of Eq. 3 starts the estimate, unless the configuration's
+   ``a0`` says 0 or the damped value); ``runs`` independent runs of Algorithm 1 in the
+   configuration's variant (threads, seeds ``SeedSequence(seed).spawn(runs)``); one run
+   chosen by a protocol (:func:`mothfit.refine.protocols.select_runs`): ``"paper"`` (default)
+   evaluates exactly the ``top`` runs with the highest final average-reward estimate and
+   keeps the best, ``"code"`` keeps the largest final estimate with no evaluation in the
+   choice; the chosen run evaluated exactly and with the published damped iteration.  Runs
+   that diverged (non-finite estimate or theta) are excluded, counted
+   (:attr:`Refinement.n_diverged`) and reported by a RuntimeWarning.  Under a protocol that
+   evaluates, the best run is kept only if its exact Eq. (11) reward is at least the moth
+   policy's; otherwise the moth theta is kept (:attr:`Refinement.kept` is ``"moth"``, with a
+   RuntimeWarning).  Under ``"code"`` the chosen run is kept whatever its exact reward (a
+   RuntimeWarning says when it falls short of the moth policy's).  It returns a
+   :class:`Refinement`.
+
+The command line writes theta.json, runs.csv (:meth:`Refinement.runs_frame`),
+evaluation.json, estimates.png and stationary.npz from it.  The exact optimizer beside the
+actor-critic (``--method exact``, L-BFGS-B on the exact J) is :mod:`mothfit.refine.exact_refine`.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field, fields, replace
+from typing import Callable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from ..core.errors import InputError
+from ..core.progress import progress
+from .actor_critic import ActorCriticConfig, RunResult, run_many
+from ..world.builder import action_frequencies, empirical_occupancy
+from ..world.builder import FOG_EVAL
+from ..evaluate.evaluation import Evaluation, evaluate_policy
+from ..policy.compiled import PolicyFeatures
+from .protocols import PROTOCOLS, Protocol, diverged_runs, select_runs
+from ..world.reward import RewardConfig, reward_map
+
+__all__ = ["data_inputs", "Refinement", "refine_policy", "world_recipe", "refine_world"]
+
+
+
+
+
+def data_inputs(ds, say: Callable[[str], None] | None = None):
+    """The data set's samples, the previous-action weights and the occupancy of Eq. (11)."""
+    from ..data.samples import samples_from_dataset
+
+    samples = samples_from_dataset(ds)
+    weights = action_frequencies(samples["action"].to_numpy())
+    occupancy = empirical_occupancy(samples["cell_x"].to_numpy(), samples["cell_y"].to_numpy(), ds.grid)
+    if say is not None:
+        say(f"data {ds.data_dir} ({len(ds.forest)} trees, grid {ds.grid.n_x} x {ds.grid.n_y}, "
+            f"{len(samples)} samples)")
+    return samples, weights, occupancy
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """The result of :func:`refine_policy`.
+
+    Attributes
+    ----------
+    features : tuple of str
+        Feature names of theta.
+    theta0 : ndarray of shape (p,)
+        The moth policy the runs start from.
+    moth, refined : Evaluation
+        Exact and damped evaluation (Eqs. 3 and 11) of the moth policy and of the chosen run.
+    runs : tuple of RunResult
+        Every actor-critic run, in run order (the diverged ones included).
+    top : tuple of (float, RunResult)
+        The exact average reward and the run of each of the top runs, in the order of their
+        final estimates (highest first); NaN for a protocol that does not evaluate.
+    best : RunResult
+        The run the protocol chose: the top run with the highest exact average reward
+        (``"paper"``), or the run with the largest final estimate (``"code"``).
+    reward : ndarray of shape (n_x, n_y)
+        The one-step reward map.
+    config : ActorCriticConfig
+    reward_config : RewardConfig
+    seed : int
+        Root seed of the runs.
+    n_samples : int
+        Samples of the data set (they give the weights and the occupancy of Eq. 11).
+    table_nbytes : int
+        Bytes of the state-space feature table.
+    seconds : dict
+        Wall-clock seconds of the table (``"table"``) and of the runs (``"runs"``).
+    n_diverged : int
+        Runs whose final estimate or theta is not finite; excluded from the top runs.
+    kept : {"refined", "moth"}
+        ``"refined"`` if the best run's exact reward is >= the moth policy's or the protocol
+        does not evaluate, else ``"moth"`` (then :attr:`theta` is the moth theta).
+    protocol : Protocol
+        The protocol that chose the run (with ``runs`` and ``top`` as used).
+    """
+
+    features: tuple
+    theta0: np.ndarray = field(repr=False)
+    moth: Evaluation
+    refined: Evaluation
+    runs: tuple = field(repr=False)
+    top: tuple = field(repr=False)
+    best: RunResult = field(repr=False)
+    reward: np.ndarray = field(repr=False)
+    config: ActorCriticConfig
+    reward_config: RewardConfig
+    seed: int
+    n_samples: int
+    table_nbytes: int
+    seconds: dict
+    n_diverged: int = 0
+    kept: str = "refined"
+    protocol: Protocol = PROTOCOLS["paper"]
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The theta kept: the best run's, or the moth theta if that run is worse."""
+        return self.best.theta if self.kept == "refined" else self.theta0
+
+    def runs_frame(self) -> pd.DataFrame:
+        """One row per run (runs.csv): run, seed, variant, a0, protocol (the same in every
+        row), estimate, seconds, n_singular, diverged, theta_<name>..., top, exact (the top
+        runs' exact reward, else NaN; NaN throughout for a protocol that does not
+        evaluate), best."""
+        runs = self.runs
+        bad = set(diverged_runs(runs))
+        rows = pd.DataFrame({"run": [r.run for r in runs], "seed": self.seed,
+                             "variant": self.config.variant, "a0": self.config.a0,
+                             "protocol": self.protocol.name,
+                             "estimate": [r.estimate for r in runs],
+                             "seconds": [r.seconds for r in runs],
+                             "n_singular": [r.n_singular for r in runs],
+                             "diverged": [i in bad for i in range(len(runs))]})
+        for j, n in enumerate(self.features):
+            rows[f"theta_{n}"] = [float(r.theta[j]) for r in runs]
+        rows["top"] = rows["run"].isin([r.run for _, r in self.top])
+        rows["exact"] = np.nan
+        for e, r in self.top:
+            rows.loc[rows["run"] == r.run, "exact"] = e
+        rows["best"] = rows["run"] == self.best.run
+        return rows
+
+
+def world_recipe(ds, features: Sequence[str], standardization, reward_config: RewardConfig) -> dict:
+    """How a worker rebuilds the runs' world of ``ds`` (:func:`refine_world`): plain values only."""
+    return {"builder": "mothfit.refine.ac_refine:refine_world",
+            "args": {"data_dir": str(ds.data_dir), "fingerprint": str(ds.fingerprint),
+                     "grid": {**ds.grid.to_dict(), "cell_size": float(ds.grid.cell_size)},
+                     "features": [str(n) for n in features], "standardization": standardization.to_dict(),
+                     "reward": {f.name: getattr(reward_config, f.name) for f in fields(reward_config)}}}
+
+
+def refine_world(data_dir: str, fingerprint: str, grid: dict, features, standardization: dict, reward: dict):
+    """The compiled features (fog 6.6, 72 headings) and reward map of a data set's forest, as
+    :func:`refine_policy` builds them: what a worker of ``--backend loky|dask`` builds itself.
+
+    Raises
+    ------
+    InputError
+        The folder holds another data set than the one the sweep was made with.
+    """
+    from ..data.dataset import load_dataset
+    from ..features import Standardization, state_space_table
+    from ..mdp.grid import Grid
+
+    ds = load_dataset(data_dir)
+    if ds.fingerprint != fingerprint:
+        raise InputError(f"{data_dir}: holds the data set {ds.fingerprint} here, not {fingerprint}: give every "
+                         "worker the same data at the same path")
+    g = Grid(**grid)
+    table = state_space_table(ds.forest, g, fog=FOG_EVAL)
+    pf = PolicyFeatures.compile(table, tuple(features), Standardization.from_dict(standardization))
+    return pf, reward_map(ds.forest, g, RewardConfig(**reward))
+
+
+def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: int, top: int,
+                  config: ActorCriticConfig = ActorCriticConfig(),
+                  reward_config: RewardConfig = RewardConfig(), seed: int = 0, n_jobs: int = -1,
+                  max_memory: int | str | None = None,
+                  log: Callable[[str], None] | None = None,
+                  protocol: str | Protocol = "paper", *, backend: str = "threads", scheduler=None,
+                  store=None, resume: bool = False) -> Refinement:
+    """Refine ``theta0`` by the actor-critic in the forest of ``ds`` and evaluate both exactly.
+
+    Parameters
+    ----------
+    ds : Dataset
+        ``mothfit.data.dataset.load_dataset(...)``: its forest, grid and samples.
+    features : sequence of str
+        Feature names of theta (:class:`PolicyFeatures` must support them).
+    theta0 : array_like of shape (p,)
+        The moth policy.
+    standardization : Standardization
+        The fit's standardization of ``features`` (:func:`check_theta`).
+    runs, top : int
+        Actor-critic runs, and how many of them (highest final estimate) the protocol
+        chooses from (``"paper"``: evaluated exactly; ``"code"``: the first is kept).
+    config : ActorCriticConfig
+        Its ``variant`` chooses the algorithm; its ``a0`` the start of the estimate (the moth
+        policy's exact value, its damped value, or 0).
+    reward_config : RewardConfig
+    seed, n_jobs : int
+        Root seed and threads of the runs.
+    max_memory : int or str, optional
+        Limit on the feature table and the runs' buffers (default the memory available).
+    log : callable, optional
+        Receives progress messages (and progress lines are printed on stderr); silent if None.
+    protocol : {"paper", "code"} or Protocol
+        How the run is chosen (:func:`mothfit.refine.protocols.select_runs`, with ``top``).
+    backend, scheduler : str
+        Where the runs go (:func:`mothfit.refine.actor_critic.run_many`): ``threads`` (default) share
+        the table built here; ``loky`` / ``dask`` workers build it themselves
+        (:func:`world_recipe`, :func:`refine_world`).
+    store, resume
+        The runs' results store (a folder) and whether to continue the sweep it holds
+        (:func:`mothfit.sweep.run_sweep`).
+
+    Raises
+    ------
+    InputError
+        Bad ``runs`` / ``top`` / ``protocol``, features or standardization the refiner cannot
+        use, memory beyond ``max_memory``, or every run diverged.
+
+    Warns
+    -----
+    RuntimeWarning
+        Some runs diverged (they are excluded); or the chosen run falls short of the moth
+        policy's exact reward (under ``"paper"`` the moth theta is then kept).
+    """
+    from ..features import state_space_table
+
+    for name, v in (("runs", runs), ("top", top)):
+        if not (isinstance(v, (int, np.integer)) and v >= 1):
+            raise InputError(f"The '{name}' parameter of refine_policy must be an int >= 1. Got {v!r} instead.")
+    if top > runs:
+        raise InputError(f"top ({top}) exceeds runs ({runs})")
+    if isinstance(protocol, str) and protocol not in PROTOCOLS:
+        raise InputError(f"The 'protocol' parameter of refine_policy must be one of {list(PROTOCOLS)}. "
+                         f"Got {protocol!r} instead.")
+    say = log if log is not None else (lambda msg: None)
+    features = tuple(str(n) for n in features)
+    theta0 = np.asarray(theta0, dtype=float).ravel()
+    samples, weights, occupancy = data_inputs(ds, say)
+    t0 = time.perf_counter()
+    say("building the state-space feature table (fog 6.6, 72 headings) ...")
+    table = state_space_table(ds.forest, ds.grid, fog=FOG_EVAL, max_memory=max_memory)
+    t_table = time.perf_counter() - t0
+    say(f"table {table.nbytes / 2**30:.2f} GiB in {t_table:.1f} s")
+    pf = PolicyFeatures.compile(table, features, standardization)
+    R = reward_map(ds.forest, ds.grid, reward_config)
+    ev0 = evaluate_policy(pf, theta0, R, weights, start=occupancy)
+    say(f"moth policy: exact {ev0.exact:.6f}, damped {ev0.damped:.6f} "
+        f"({sum(ev0.seconds.values()):.1f} s)")
+
+    t0 = time.perf_counter()
+    a0 = ev0.damped if config.a0 == "damped" else ev0.exact  # ignored for a0 = "zero"
+    results = run_many(pf, theta0, R, a0, runs, config, seed=seed, n_jobs=n_jobs,
+                       progress_desc="refine: actor-critic runs" if log is not None else None,
+                       max_memory=max_memory, backend=backend, scheduler=scheduler, store=store, resume=resume,
+                       recipe=world_recipe(ds, features, standardization, reward_config))
+    t_runs = time.perf_counter() - t0
+    protocol = replace(PROTOCOLS[protocol] if isinstance(protocol, str) else protocol, runs=runs)  # as used
+    evaluates = protocol.evaluate
+    n_eval = min(top, len(results) - len(diverged_runs(results)))
+    ticks = None
+    if log is not None and evaluates and n_eval > 0:
+        ticks = progress(range(n_eval), desc="refine: exact evaluation of the top runs")
+        next(ticks)  # starts the clock; each evaluation then moves it on
+
+    def exact(theta) -> float:
+        value = evaluate_policy(pf, theta, R, weights, start=occupancy, damped=False).exact
+        if ticks is not None:
+            next(ticks, None)
+        return value
+
+    sel = select_runs(results, protocol, evaluate=exact, top=top)  # InputError if all diverged
+    if sel.n_diverged:
+        warnings.warn(f"{sel.n_diverged} of {len(results)} runs diverged (non-finite theta); they are "
+                      "excluded", RuntimeWarning, stacklevel=2)
+    best = sel.best
+    ev1 = evaluate_policy(pf, best.theta, R, weights, start=occupancy)
+    kept = "refined" if ev1.exact >= ev0.exact or not sel.protocol.evaluate else "moth"
+    if kept == "moth":
+        warnings.warn(f"no refined run reaches the moth policy's exact reward (best run {best.run}: "
+                      f"{ev1.exact:.6f} < moth {ev0.exact:.6f}); the moth theta is kept",
+                      RuntimeWarning, stacklevel=2)
+    elif ev1.exact < ev0.exact:
+        warnings.warn(f"the run kept by the {sel.protocol.name!r} protocol (run {best.run}, largest final "
+                      f"estimate) falls short of the moth policy's exact reward ({ev1.exact:.6f} < moth "
+                      f"{ev0.exact:.6f}); it is kept, as the protocol evaluates nothing", RuntimeWarning,
+                      stacklevel=2)
+    return Refinement(features, theta0, ev0, ev1, tuple(results), sel.top, best, R,
+                      config, reward_config, int(seed), len(samples), int(table.nbytes),
+                      {"table": t_table, "runs": t_runs}, sel.n_diverged, kept, sel.protocol)

@@ -1,0 +1,447 @@
+"""The exact optimizer: L-BFGS-B on the Eq. (11) average reward, beside the actor-critic.
+
+Algorithm 1 (``mothfit.refine.actor_critic``) climbs J(theta) from noisy samples; here J and its
+exact gradient (``mothfit.evaluate.gradient``) are computed on the reduced chain itself, so a
+quasi-Newton method can climb to a stationary point and certify it. J is not concave:
+several starts (the moth theta, perturbations of it, or the best actor-critic runs) and the
+best end point kept.
+
+    maximize_theta  J(theta) = R . pi(theta)
+    subject to      log kappa(theta) <= log kappa_max,   |theta_j| <= bound (optional)
+
+kappa is the chain's conditioning (``ExactGradient.condition``, steps to forget the start):
+where a policy nearly closes a set of cells on itself kappa grows without bound and J is no
+longer determined by the arithmetic. On the experimental forest J climbs towards such
+policies, so the fence is where the optimum lies (``docs/evaluate.md``). Three ways to keep it:
+
+* ``fence="barrier"``: a log barrier, L-BFGS-B on
+  ``J + mu log(log kappa_max - log kappa)`` for mu = 1e-2, 1e-3, ..., 1e-6, each stage from
+  the last one's end (``d log kappa / dtheta`` by a second adjoint solve,
+  :func:`mothfit.evaluate.gradient.log_condition_gradient`). Every iterate lies inside the fence; the
+  end point is certified by the KKT residual (:func:`kkt_residual`) with the multiplier
+  ``lambda = mu / (log kappa_max - log kappa)``, whose complementarity gap ``lambda s`` is
+  the last mu (1e-6, the resolution of J at kappa_max).
+* ``fence="hold"`` (default): the barrier's first stage (mu_0) by L-BFGS-B until it slows, then the
+  fence held ``hold_margin`` inside log kappa_max as a constraint of its own, by trust-region
+  SQP steps (:func:`mothfit.refine.held_fence.held_fence_stage`) to a KKT point of
+  ``log kappa <= log kappa_max - hold_margin``, certified with the least-squares multiplier.
+* ``fence="reject"``: points beyond the fence get the value :data:`REJECTED_VALUE` and a zero
+  gradient, so that L-BFGS-B's line search steps back. It does not see the fence coming: on
+  the experimental forest it spent 16 of 43 evaluations on rejected points (docs/benchmarks.md).
+
+When L-BFGS-B slows (gains below ``restart_tol``) or its line search fails, it starts again
+with an empty memory; or, with ``newton_switch`` set, projected trust-region Newton steps
+(:func:`mothfit.refine.newton.newton_stage`) take over for that stage and the later ones; they also
+finish a last stage where a fresh L-BFGS-B cannot move (its unit first step is too long there).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy.optimize import minimize
+
+from ..core.errors import InputError
+from ..evaluate.gradient import average_reward_gradient
+from .held_fence import HOLD_MARGIN, fence_certificate, held_fence_stage
+from .newton import barrier_value, kkt_residual, newton_stage, projected_gradient_norm
+from .objective import Objective
+from ..policy.compiled import PolicyFeatures
+
+__all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "FENCES", "DEFAULT_FENCE", "BARRIER_MU0", "BARRIER_MU_MIN",
+           "NEWTON_SWITCH", "RESTART_TOL",
+           "OptimizeConfig", "StartResult", "ExactOptimum", "projected_gradient_norm", "kkt_residual",
+           "barrier_schedule", "perturbed_starts", "describe_rejections", "optimize_exact"]
+
+
+#: Default box |theta_j| <= 100 of the exact optimizer (the paper's refined weights reach 66.5).
+DEFAULT_BOUND: float = 100.0
+#: Largest conditioning ``ExactGradient.condition`` (steps for the chain to forget its start)
+#: at which J is trusted: rounding of the chain's entries (1e-16) moves J by up to about
+#: condition x 1e-16, here 1e-6, what a line search comparing values needs (the experimental
+#: forest's moth policy: about 10^4; an unguarded optimizer climbed to 2.5e16, where J jumped
+#: from 0.62 to 0.01 as theta moved by 1e-3).
+MAX_CONDITION: float = 1e10
+#: The value L-BFGS-B is given at a rejected point: below every reward (R >= -0.1), with a
+#: zero gradient, so that its line search steps back.
+REJECTED_VALUE: float = -1.0
+#: How the conditioning fence is kept: a log barrier; the barrier's first stage, then the
+#: fence held as a constraint; or rejection of the points beyond it.
+FENCES: tuple = ("barrier", "hold", "reject")
+#: The default of ``OptimizeConfig.fence``: the only one that certified an optimum of the
+#: experimental forest, where the fence binds (docs/evaluate.md).
+DEFAULT_FENCE: str = "hold"
+#: First weight mu of the log barrier: its pull (mu / s) d log kappa against J's gradient
+#: (about 1e-2 near the experimental forest's optima). With 1e-2 a climb there keeps away
+#: from the fence and goes higher on the same budget; with 1e-4 it reaches the fence and
+#: follows it (docs/benchmarks.md).
+BARRIER_MU0: float = 1e-2
+#: A switch for the Newton stage (``OptimizeConfig.newton_switch``; off by default): L-BFGS-B
+#: hands over to projected Newton steps (``mothfit.refine.newton``) when an iteration raises the
+#: objective by less than this (relative to max(|f|, 1): scipy's ``ftol``), or its line
+#: search fails. On the small test forest it certifies with fewer evaluations; on the
+#: experimental forest L-BFGS-B alone finished the barrier stages sooner (docs/benchmarks.md).
+NEWTON_SWITCH: float = 1e-5
+#: A relative gain per iteration below which L-BFGS-B starts again with an empty memory
+#: (``OptimizeConfig.restart_tol``, the default): a run without it once spent 100 evaluations of the
+#: first stage in failing line searches; in a later pair of runs the two were even (docs/evaluate.md).
+RESTART_TOL: float = 1e-6
+#: Last weight mu of the log barrier: the complementarity gap of the end point, about the
+#: resolution of J at :data:`MAX_CONDITION` (1e10 x 1e-16).
+BARRIER_MU_MIN: float = 1e-6
+
+
+@dataclass(frozen=True)
+class OptimizeConfig:
+    """Settings of :func:`optimize_exact`.
+
+    Attributes
+    ----------
+    max_iter : int
+        L-BFGS-B iterations per start.
+    max_eval : int or None
+        Evaluations of (J, gradient) per start, the start's included (None: no limit beyond
+        L-BFGS-B's own); a budget that compares methods fairly. L-BFGS-B checks it after each
+        iteration, so a line search under way may add a few.
+    pgtol : float
+        Stop when the certificate (:func:`kkt_residual`: the projected gradient of the
+        Lagrangian) falls below this.
+    bound : float or None
+        Box ``|theta_j| <= bound`` (default :data:`DEFAULT_BOUND`). None leaves theta free;
+        then J's supremum is approached by ever more deterministic policies (theta -> inf,
+        where the gradient vanishes), and an unbounded run ends far out at a saturated policy.
+    memory : int
+        L-BFGS-B's number of stored corrections.
+    max_condition : float or None
+        kappa_max: the fence on the chain's ``condition`` (default :data:`MAX_CONDITION`);
+        None trusts every J (plain L-BFGS-B).
+    fence : {"barrier", "hold", "reject"}
+        How the fence is kept (module docstring; default :data:`DEFAULT_FENCE`, "hold").
+    hold_margin : float
+        With ``fence="hold"``: the fence is held at log kappa_max - hold_margin
+        (:data:`mothfit.refine.held_fence.HOLD_MARGIN`).
+    barrier_mu0, barrier_mu_min : float
+        First and last barrier weight (:data:`BARRIER_MU0`, :data:`BARRIER_MU_MIN`), a factor
+        10 between stages; ``max_iter`` counts the iterations of all stages.
+    newton_switch : float or None
+        L-BFGS-B's smallest relative gain per iteration before projected Newton steps take
+        over, for that stage and the later ones (e.g. :data:`NEWTON_SWITCH`); None (default):
+        L-BFGS-B alone.
+        ``max_iter`` and ``max_eval`` count the Newton steps and the Hessians' differences.
+    restart_tol : float or None
+        Without the Newton stage: when an L-BFGS-B iteration raises the objective by less than
+        this (relative, scipy's ``ftol``) or its line search fails, before the stage's
+        tolerance, L-BFGS-B starts again from that point with an empty memory (default
+        :data:`RESTART_TOL`). When a fresh start cannot move either, the stage ends there (the
+        last stage goes on without the gain test). None: one L-BFGS-B run per stage. Either way a
+        last stage left short of ``pgtol`` within budget is finished by projected Newton steps.
+    """
+
+    max_iter: int = 300
+    max_eval: int | None = None
+    pgtol: float = 1e-8
+    bound: float | None = DEFAULT_BOUND
+    memory: int = 10
+    max_condition: float | None = MAX_CONDITION
+    fence: str = DEFAULT_FENCE
+    barrier_mu0: float = BARRIER_MU0
+    barrier_mu_min: float = BARRIER_MU_MIN
+    newton_switch: float | None = None
+    restart_tol: float | None = RESTART_TOL
+    hold_margin: float = HOLD_MARGIN
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:
+            raise InputError(f"The 'max_iter' parameter must be an int >= 1. Got {self.max_iter!r} instead.")
+        if self.max_eval is not None and (not isinstance(self.max_eval, (int, np.integer)) or self.max_eval < 2):
+            raise InputError(f"The 'max_eval' parameter must be an int >= 2 or None. Got {self.max_eval!r} instead.")
+        if not (self.pgtol > 0):
+            raise InputError(f"The 'pgtol' parameter must be a float > 0. Got {self.pgtol!r} instead.")
+        if self.bound is not None and not (np.isfinite(self.bound) and self.bound > 0):
+            raise InputError(f"The 'bound' parameter must be a float > 0 or None. Got {self.bound!r} instead.")
+        if self.max_condition is not None and not (self.max_condition > 0):
+            raise InputError(f"The 'max_condition' parameter must be a float > 0 or None. Got {self.max_condition!r} instead.")
+        if self.fence not in FENCES:
+            raise InputError(f"The 'fence' parameter must be one of {list(FENCES)}. Got {self.fence!r} instead.")
+        if not (0 < self.barrier_mu_min <= self.barrier_mu0):
+            raise InputError(f"The barrier weights must satisfy 0 < barrier_mu_min <= barrier_mu0. Got "
+                             f"{self.barrier_mu_min!r} and {self.barrier_mu0!r} instead.")
+        if not (np.isfinite(self.hold_margin) and self.hold_margin > 0):
+            raise InputError(f"The 'hold_margin' parameter must be a float > 0. Got {self.hold_margin!r} instead.")
+        for name in ("newton_switch", "restart_tol"):  # relative gains per iteration
+            if getattr(self, name) is not None and not (0 < getattr(self, name) < 1):
+                raise InputError(f"The {name!r} parameter must be a float in (0, 1) or None. Got "
+                                 f"{getattr(self, name)!r} instead.")
+
+    def to_dict(self) -> dict:
+        """The settings, with ``method`` naming the algorithm (not a field)."""
+        method = "L-BFGS-B (scipy)" + (", then SQP steps holding the fence" if self.fence == "hold" else
+                                       "" if self.newton_switch is None else ", then projected Newton")
+        return {"method": method, "max_iter": int(self.max_iter),
+                "max_eval": None if self.max_eval is None else int(self.max_eval), "pgtol": self.pgtol,
+                "bound": self.bound, "memory": int(self.memory), "max_condition": self.max_condition,
+                "fence": self.fence, "barrier_mu0": self.barrier_mu0, "barrier_mu_min": self.barrier_mu_min,
+                "newton_switch": self.newton_switch, "restart_tol": self.restart_tol, "hold_margin": self.hold_margin}
+
+
+@dataclass(frozen=True)
+class StartResult:
+    """One start of the optimizer.
+
+    Attributes
+    ----------
+    start : int
+    theta0, theta : ndarray of shape (p,)
+        Start and end point.
+    value0, value : float
+        J at both.
+    trace_value, trace_pg, trace_seconds : ndarray
+        J, the certificate (:func:`kkt_residual`: the projected gradient norm unless the
+        barrier holds J back) and the seconds since the start's first evaluation, at the
+        start and after every iteration.
+    n_iter, n_eval : int
+        Iterations (L-BFGS-B's and Newton steps) and evaluations of (J, gradient).
+    seconds : float
+    converged : bool
+        The certificate reached ``pgtol`` (in the barrier's last stage).
+    message : str
+        The last stage's message (scipy's, or "Newton: ..." from ``mothfit.refine.newton``).
+    n_rejected : int
+        Evaluations rejected: their chain's conditioning beyond the fence
+        (``OptimizeConfig.max_condition``), or an untrusted stationary solve.
+    n_untrusted : int
+        Those of them rejected for an untrusted solve (``mothfit.evaluate.stationary.stationary_solve``).
+    n_newton : int
+        Of the iterations, projected Newton steps (or the held fence's SQP steps).
+    n_restarts : int
+        Times L-BFGS-B was started again with a fresh memory (``OptimizeConfig.restart_tol``).
+    condition : float
+        The conditioning of the end point's chain.
+    multiplier : float
+        lambda, the fence's multiplier at the end point (0 without the barrier).
+    mu : float
+        The complementarity gap: with the barrier its last weight, lambda x (log kappa_max -
+        log kappa); with the fence held, lambda x (the slack to the held fence), or 0.
+    pin : int
+        The cell of the end point's largest pi: the cell a later stationary solve of its chain
+        should fix (``mothfit.evaluate.stationary.stationary_solve``).
+    """
+
+    start: int
+    theta0: np.ndarray
+    theta: np.ndarray
+    value0: float
+    value: float
+    trace_value: np.ndarray = field(repr=False)
+    trace_pg: np.ndarray = field(repr=False)
+    n_iter: int
+    n_eval: int
+    seconds: float
+    converged: bool
+    message: str
+    n_rejected: int = 0
+    condition: float = float("nan")
+    multiplier: float = 0.0
+    mu: float = 0.0
+    pin: int = 0
+    trace_seconds: np.ndarray = field(default=None, repr=False)
+    n_untrusted: int = 0
+    n_newton: int = 0
+    n_restarts: int = 0
+
+    @property
+    def pg_norm(self) -> float:
+        return float(self.trace_pg[-1])
+
+
+@dataclass(frozen=True)
+class ExactOptimum:
+    """All starts and the best end point."""
+
+    starts: tuple
+    config: OptimizeConfig
+
+    @property
+    def best(self) -> StartResult:
+        return max(self.starts, key=lambda s: s.value)
+
+
+def perturbed_starts(theta0, k: int, seed: int = 0, scale: float = 0.5) -> list[np.ndarray]:
+    """``k`` starts around ``theta0``: theta0 + scale * max(|theta0|, 1) * N(0, 1), seeded."""
+    theta0 = np.asarray(theta0, dtype=float)
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(0x5EED,)))
+    return [theta0 + scale * np.maximum(np.abs(theta0), 1.0) * rng.standard_normal(theta0.size)
+            for _ in range(int(k))]
+
+
+def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None) -> StartResult:
+    """One start: L-BFGS-B on J (``fence="reject"`` or no fence), or on the barrier stages."""
+    theta0 = np.asarray(theta0, dtype=float).copy()
+    if config.bound is not None:
+        theta0 = np.clip(theta0, -config.bound, config.bound)
+    limit = np.inf if config.max_condition is None else float(config.max_condition)
+    obj = Objective(average_reward_gradient, pf, reward, weights, kernel, limit)
+    eg0 = obj(theta0)
+    if not eg0.trusted:
+        raise InputError(f"start {start}: the stationary solve of this theta's reduced chain failed "
+                         f"(||pi T - pi||_1 = {eg0.residual:.1e}): its J is not determined")
+    if not eg0.condition <= limit:
+        raise InputError(f"start {start}: the reduced chain of this theta is ill-conditioned (condition "
+                         f"{eg0.condition:.1e} > max_condition {limit:.0e}): its J is not determined")
+    barrier = config.max_condition is not None and config.fence in ("barrier", "hold")
+    hold = barrier and config.fence == "hold"  # the barrier's first stage, then the fence held
+    log_limit = float(np.log(limit)) if barrier else np.inf
+    state = {"mu": 0.0, "held": False}
+
+    def margin(eg):  # s = log kappa_max - log kappa, > 0 inside the fence (kappa 0: R constant)
+        return log_limit - np.log(max(eg.condition, 1.0))
+
+    def multiplier(eg, theta=None) -> float:
+        if state["held"]:  # the least-squares multiplier of the held fence
+            return fence_certificate(theta, eg, log_limit - config.hold_margin, config.bound)[1]
+        return state["mu"] / margin(eg) if barrier and state["mu"] > 0 else 0.0
+
+    def certificate(theta, eg) -> float:
+        return kkt_residual(theta, eg.gradient, multiplier(eg, theta), eg.log_condition_gradient, config.bound)
+
+    def fun(theta):
+        eg = obj(theta)
+        if not obj.determined(eg):  # step back
+            return -(REJECTED_VALUE + state["mu"] * np.log(1e-300)), np.zeros(theta.size)
+        value, grad = barrier_value(eg, state["mu"], log_limit)  # J alone without the barrier
+        return -value, -grad
+
+    trace_v, trace_pg, trace_t = [eg0.value], [certificate(theta0, eg0)], [0.0]
+    t0 = time.perf_counter()
+    n_iter, stage, n_newton, n_restarts = [0], [0], [0], [0]
+
+    def callback(xk):
+        eg = obj(np.asarray(xk))
+        n_iter[0] += 1
+        n_newton[0] += bool(state.get("newton"))
+        trace_v.append(eg.value)
+        trace_pg.append(certificate(xk, eg))
+        trace_t.append(time.perf_counter() - t0)
+        if progress is not None:
+            tag = f"stage {stage[0] + 1}, mu {state['mu']:.0e}, " if barrier and not state["held"] else ""
+            tag += "held-fence step" if state["held"] else "Newton step" if state.get("newton") else "iteration"
+            progress(f"{tag} {n_iter[0]}: J {eg.value:.6f}, {'KKT residual' if barrier else 'projected gradient'} "
+                     f"{trace_pg[-1]:.2e}, condition {eg.condition:.1e}, {obj.n_eval} evaluations "
+                     f"({describe_rejections(obj.n_rejected, obj.n_untrusted)}), {trace_t[-1]:.0f} s")
+
+    bounds = None if config.bound is None else [(-config.bound, config.bound)] * theta0.size
+    mus = [config.barrier_mu0] if hold else barrier_schedule(config) if barrier else [0.0]
+    theta, message, curvature = theta0, "", [None]
+
+    def budget():  # iterations and evaluations left
+        return (int(config.max_iter) - n_iter[0],
+                np.inf if config.max_eval is None else int(config.max_eval) - obj.n_eval)
+
+    for stage[0], mu in enumerate(mus):
+        left, evals = budget()
+        if left < 1 or evals < 1:
+            break
+        state["mu"] = float(mu)
+        last = stage[0] == len(mus) - 1 and not hold  # earlier stages only need to be near their own optimum
+        gtol = float(config.pgtol) if last else max(float(config.pgtol), 1e-2 * mu)
+        ftol = config.newton_switch or config.restart_tol or 0.0
+        while not state.get("newton") and left >= 1 and evals >= 1:
+            res = minimize(fun, theta, jac=True, method="L-BFGS-B", bounds=bounds, callback=callback,
+                           options={"maxiter": left, "maxfun": int(min(evals, 10**9)), "gtol": gtol,
+                                    "ftol": ftol, "maxcor": int(config.memory)})
+            theta, message = np.asarray(res.x, dtype=float), str(res.message)
+            # slowed down (ftol) or stuck (line search), not at the stage's tolerance nor out of budget
+            stalled = res.status != 1 and certificate(theta, obj(theta)) > gtol
+            if config.newton_switch is not None or hold or not (ftol and stalled) or (res.nit <= 1 and not last):
+                state["newton"] = stalled and (config.newton_switch is not None or last) and not hold  # Newton finishes
+                break  # handed over, done, or (a fresh start that could not move) on to the next stage
+            n_restarts[0] += 1  # again with an empty memory; in the last stage, stuck: without ftol
+            ftol = ftol if res.nit > 1 else 0.0
+            left, evals = budget()
+        if state.get("newton"):
+            left, evals = budget()
+            nr = newton_stage(obj, theta, state["mu"], log_limit, config.bound, gtol, left, evals, curvature[0],
+                              callback=callback)
+            theta, message, curvature[0] = nr.theta, nr.message, nr.curvature
+    left, evals, held = *budget(), None
+    if hold and left >= 1 and evals >= 1:  # the fence held: SQP steps to a KKT point
+        state["held"], state["newton"] = True, True
+        held = held_fence_stage(obj, theta, log_limit, config.bound, float(config.pgtol), left, evals,
+                                config.hold_margin, callback=callback)
+        theta, message = held.theta, held.message
+    seconds = time.perf_counter() - t0
+    eg = obj(theta)
+    pg = certificate(theta, eg)
+    if held is not None:  # certified with the slack too; the gap lambda c
+        converged, gap = held.converged, held.multiplier * max(held.slack, 0.0)
+    else:  # the barrier's last stage reached (with fence="hold": its first stage, not held)
+        converged, gap = state["mu"] == mus[-1] and not hold and pg <= config.pgtol, float(state["mu"])
+    if trace_pg[-1] != pg or trace_v[-1] != eg.value:
+        trace_v.append(eg.value)
+        trace_pg.append(pg)
+        trace_t.append(seconds)
+    return StartResult(int(start), theta0, theta, float(eg0.value), float(eg.value), np.array(trace_v),
+                       np.array(trace_pg), int(n_iter[0]), int(obj.n_eval), seconds, bool(converged), message,
+                       int(obj.n_rejected), float(eg.condition), float(multiplier(eg, theta)), gap,
+                       int(np.argmax(eg.pi)), np.array(trace_t), int(obj.n_untrusted), int(n_newton[0]),
+                       int(n_restarts[0]))
+
+
+def describe_rejections(n_rejected: int, n_untrusted: int) -> str:
+    """'k rejected' and, when some were, why: beyond the fence or an untrusted solve."""
+    return f"{n_rejected} rejected: {n_rejected - n_untrusted} fence, {n_untrusted} solve" if n_rejected else "0 rejected"
+
+
+def barrier_schedule(config: OptimizeConfig) -> list[float]:
+    """The barrier weights mu_0, mu_0 / 10, ..., down to ``config.barrier_mu_min``."""
+    n = int(np.floor(np.log10(config.barrier_mu0 / config.barrier_mu_min) + 1e-9)) + 1
+    return [config.barrier_mu0 / 10.0 ** k for k in range(max(n - 1, 0))] + [float(config.barrier_mu_min)]
+
+
+def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, weights,
+                   config: OptimizeConfig = OptimizeConfig(), kernel: np.ndarray | None = None,
+                   log: Callable[[str], None] | None = None,
+                   progress: Callable[[str], None] | None = None) -> ExactOptimum:
+    """Maximize J(theta) of Eq. (11) by L-BFGS-B with the exact gradient, from each start,
+    inside the conditioning fence ``config.max_condition`` (module docstring).
+
+    Parameters
+    ----------
+    pf : PolicyFeatures
+        Over the evaluation headings (``mothfit.world.builder.eval_headings``) at least.
+    starts : sequence of array_like of shape (p,)
+        Start points (the moth theta first, by convention).
+    reward : ndarray of shape (n_x, n_y)
+    weights : array_like of shape (19,)
+    config : OptimizeConfig
+    log : callable, optional
+        Receives one line per finished start.
+    progress : callable, optional
+        Receives one line per iteration (barrier stage, J, certificate, condition, evaluations,
+        seconds).
+
+    Returns
+    -------
+    ExactOptimum
+        Every start's end point, trace and certificate; ``best`` the highest J.
+    """
+    starts = [np.asarray(s, dtype=float).ravel() for s in starts]
+    if not starts:
+        raise InputError("optimize_exact needs at least one start")
+    for s in starts:
+        pf.coef(s)  # length check
+        if not np.isfinite(s).all():
+            raise InputError("optimize_exact: a start holds non-finite values")
+    out = []
+    for i, s in enumerate(starts):
+        r = _one_start(pf, s, reward, weights, config, i, kernel, progress)
+        out.append(r)
+        if log is not None:
+            log(f"start {i + 1}/{len(starts)}: J {r.value0:.6f} -> {r.value:.6f}, certificate "
+                f"{r.pg_norm:.2e} (condition {r.condition:.1e}, multiplier {r.multiplier:.2e}), {r.n_iter} "
+                f"iterations, {r.n_eval} evaluations ({describe_rejections(r.n_rejected, r.n_untrusted)}), {r.seconds:.1f} s "
+                f"({r.message})")
+    return ExactOptimum(tuple(out), config)
