@@ -197,7 +197,7 @@ def experimental(args, K, out: Path) -> dict:
     from mothfit.features import Standardization, state_space_table
     from mothfit.evaluate.gradient import average_reward_gradient
     from mothfit.policy.compiled import PolicyFeatures
-    from mothfit.refine.ac_refine import data_inputs
+    from mothfit.world.builder import make_world
     from mothfit.world.reward import RewardConfig, reward_map
     from mothfit.evaluate.simulation import SimulationConfig, simulate
     from mothfit.fit.theta import load_theta
@@ -206,7 +206,8 @@ def experimental(args, K, out: Path) -> dict:
     tf = load_theta(args.theta)
     theta = tf.theta_array
     ds = load_dataset(args.data)
-    _, w, occ = data_inputs(ds)
+    world = make_world("experimental", ds)
+    w, occ = world.weights, world.occupancy
     t0 = time.perf_counter()
     table = state_space_table(ds.forest, ds.grid, fog=FOG_EVAL)
     res["seconds"]["table"] = time.perf_counter() - t0

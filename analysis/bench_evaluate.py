@@ -50,7 +50,7 @@ from mothfit.policy.compiled import PolicyFeatures, history_terms
 from mothfit.evaluate.simulation import SimulationConfig, _state_scores, simulate
 from mothfit.evaluate.stationary import lu_backend, stationary_solve
 from mothfit.fit.theta import load_theta
-from mothfit.world.builder import experimental_world
+from mothfit.world.builder import make_world
 
 TABLE1_MOTH = np.array([0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546])
 
@@ -94,7 +94,7 @@ def main(argv=None) -> int:
                     help="the certificate at which an optimization stops (default %(default)g)")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
-    world = experimental_world(args.data)
+    world = make_world("experimental", args.data)
     if args.theta:
         tf = load_theta(args.theta)
         names, theta, std = tuple(tf.features), tf.theta_array, Standardization.from_dict(tf.standardization)

@@ -34,7 +34,7 @@ from mothfit.data.dataset import real_data_dir
 from mothfit.fit.design import load_design
 from mothfit.refine.optimize import NEWTON_SWITCH, OptimizeConfig, describe_rejections, optimize_exact
 from mothfit.policy.compiled import PolicyFeatures
-from mothfit.world.builder import experimental_world
+from mothfit.world.builder import make_world
 
 STUDY = Path(__file__).resolve().parents[1] / "docs" / "figures" / "study_policies.json"
 _LINE = re.compile(r"^stage (\d+), mu (\S+), .*KKT residual (\S+), .* (\d+) evaluations .*, (\d+) s$")
@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     names = tuple(study["features"])
     start = np.array(next(p for p in study["policies"] if p["key"] == "exact")["theta"], dtype=float)
     load0 = os.getloadavg()[0]
-    world = experimental_world(args.data)
+    world = make_world("experimental", args.data)
     std = load_design(args.data, names).standardization
     pf = PolicyFeatures.compile(world.table(headings="eval"), names, std)
     R, w = world.reward, world.weights

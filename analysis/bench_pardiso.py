@@ -37,7 +37,7 @@ from mothfit.features import DEFAULT_FEATURES
 from mothfit.evaluate.gradient import average_reward_gradient
 from mothfit.policy.compiled import PolicyFeatures
 from mothfit.evaluate.stationary import stationary_solve
-from mothfit.world.builder import experimental_world
+from mothfit.world.builder import make_world
 
 TABLE1_MOTH = np.array([0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546])
 STUDY = Path(__file__).resolve().parents[1] / "docs" / "figures" / "study_policies.json"
@@ -59,7 +59,7 @@ def main(argv=None) -> int:
         return 2
     data = args.data or real_data_dir()
     load0 = os.getloadavg()[0]
-    world = experimental_world(data)
+    world = make_world("experimental", data)
     std = load_design(data, DEFAULT_FEATURES).standardization
     pf = PolicyFeatures.compile(world.table(headings="eval"), DEFAULT_FEATURES, std)
     R, w = world.reward, world.weights

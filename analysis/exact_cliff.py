@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     from mothfit.evaluate.gradient import average_reward_gradient
     from mothfit.refine.optimize import MAX_CONDITION
     from mothfit.policy.compiled import PolicyFeatures
-    from mothfit.refine.ac_refine import data_inputs
+    from mothfit.world.builder import make_world
     from mothfit.world.reward import RewardConfig, reward_map
     from mothfit.fit.theta import load_theta
 
@@ -54,7 +54,7 @@ def main(argv=None) -> int:
     data = Path(args.data) if args.data else real_data_dir()
     tf = load_theta(args.theta)
     ds = load_dataset(data)
-    _, weights, _ = data_inputs(ds)
+    weights = make_world("experimental", ds).weights
     say = lambda msg: print(f"exact_cliff: {msg}", file=sys.stderr, flush=True)  # noqa: E731
     say("building the state-space table (8 headings) ...")
     table = state_space_table(ds.forest, ds.grid, fog=FOG_EVAL, headings=eval_headings())

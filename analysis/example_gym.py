@@ -36,7 +36,7 @@ import numpy as np
 
 import gymnasium as gym
 
-import mothfit.env
+import mothfit.env  # noqa: F401  (registers mothfit/Forest-v0)
 from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset
 from mothfit.fit.design import load_design
 from mothfit.evaluate.simulation import Z_95

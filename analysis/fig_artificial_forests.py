@@ -70,7 +70,7 @@ from mothfit.refine.actor_critic import VARIANTS
 from mothfit.sweep import add_backend_options, sweep_config
 from mothfit.forests.units import parse_range
 from mothfit.forests.units import SEARCH_RUNS, SEARCH_TOP
-from mothfit.world.builder import data_weights
+from mothfit.world.builder import DataSource
 from mothfit.data.dataset import real_data_dir
 from mothfit.features import Standardization
 from mothfit.forests.measure import STUDY_SIMULATION, ratio_ci95
@@ -150,14 +150,14 @@ def main(argv=None) -> int:
     if tuple(moth.features) != tuple(refined.features):
         raise SystemExit(f"{args.refined}: features {refined.features} differ from {args.moth}")
     std = Standardization.from_dict(moth.standardization)
-    weights, ds = data_weights(args.data)
-    if ds.fingerprint != moth.data.get("fingerprint"):
+    source = DataSource.load(args.data)
+    if source.fingerprint != moth.data.get("fingerprint"):
         raise SystemExit(f"--data {args.data} is not the data set {args.moth} was fitted on "
-                         f"({ds.fingerprint} vs {moth.data.get('fingerprint')})")
+                         f"({source.fingerprint} vs {moth.data.get('fingerprint')})")
     thetas = {"moth": moth.theta_array, "AC": refined.theta_array}
     args.common = dict(thetas={k: tuple(float(t) for t in v) for k, v in thetas.items()},
                        features=tuple(moth.features), standardization=std.to_dict(),
-                       weights=tuple(float(w) for w in weights))
+                       source=source.to_dict())
     out = Path(args.out)
 
     figs = {f.strip() for f in args.figs.split(",")}

@@ -47,27 +47,26 @@ def main(argv=None) -> int:
     from mothfit.refine.actor_critic import ACRun, ActorCriticConfig, ac_run
     from mothfit.fit.audit import Replicate, _boot_unit
     from mothfit.fit.cv import Fold, _fold_unit
-    from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset
+    from mothfit.data.dataset import DEFAULT_DATA_DIR
     from mothfit.fit.design import load_design
     from mothfit.features import DEFAULT_FEATURES, table_nbytes
     from mothfit.forests.units import ForestPlan, ForestUnit, OptimumUnit, forest_unit, optimum_unit
     from mothfit.world.layouts import artificial_forest
     from mothfit.fit.path import PAPER_GRID
-    from mothfit.refine.ac_refine import world_recipe as refine_recipe
-    from mothfit.world.reward import RewardConfig
+    from mothfit.refine.ac_refine import runs_recipe
     from mothfit.evaluate.simulation import SimulationConfig
     from mothfit.sweep.shared import digest
     from mothfit.evaluate.agents import AgentChunk, simulate_chunk
-    from mothfit.world.builder import experimental_world, world_recipe
+    from mothfit.world.builder import make_world, world_recipe
 
     data = Path(args.data) if args.data else DEFAULT_DATA_DIR
-    ds = load_dataset(data)
+    world = make_world("experimental", data)
     design = load_design(data)
     std = design.standardization
     rows = []
 
     plan = ForestPlan(layout="paper", ns=tuple(range(2, 21)), thetas={"moth": THETA, "AC": REFINED},
-                      features=tuple(DEFAULT_FEATURES), standardization=std.to_dict(), weights=tuple(np.full(19, 1 / 19)),
+                      features=tuple(DEFAULT_FEATURES), standardization=std.to_dict(), source=world.source.to_dict(),
                       simulation=SimulationConfig(256, 40_000, 20_000, "uniform"))
     params = plan.params()
     unit = ForestUnit("search", "paper", 8, 1.0, 1.0, 0, "all", False)
@@ -78,7 +77,7 @@ def main(argv=None) -> int:
                  f"state-space table {format_size(table_nbytes(artificial_forest(8).grid))} (paper:8), "
                  f"{format_size(table_nbytes(artificial_forest(20).grid))} (paper:20)"))
     opt = OptimumUnit("paper", 8, 1.0, 1.0, REFINED)
-    opt_params = {k: params[k] for k in ("features", "standardization", "weights", "simulation")} | {"n_policies": 2}
+    opt_params = {k: params[k] for k in ("features", "standardization", "source", "simulation")} | {"n_policies": 2}
     rows.append(("`mothfit.forests` (2nd sweep)", "a forest's exact optimum (its theta) to simulate",
                  unit_nbytes(opt), unit_nbytes(opt, optimum_unit, opt_params), back({"sim_mean": 0.1, "sim_ci95": 0.01,
                                                                                      "seconds_table": 1.0,
@@ -87,14 +86,14 @@ def main(argv=None) -> int:
 
     cfg = ActorCriticConfig()
     ac_params = {"theta0": list(THETA), "a0": 0.1, "config": cfg.to_dict(), "record_at": None,
-                 "recipe": refine_recipe(ds, DEFAULT_FEATURES, std, RewardConfig())}
+                 "recipe": runs_recipe(world, DEFAULT_FEATURES, std)}
     p = len(THETA)
     rows.append(("`mothfit.refine`", "one actor-critic run (its index)", unit_nbytes(ACRun(17)),
                  unit_nbytes(ACRun(17), ac_run, ac_params),
                  back({"theta": np.zeros(p), "estimate": 0.1, "trace": np.zeros(cfg.steps // cfg.record_every),
                        "seconds": 1.0, "n_singular": 0, "critic": np.zeros(p), "A": np.zeros((p, p)), "b": np.zeros(p),
                        "a0": 0.1}),
-                 f"the experimental forest's table ({format_size(table_nbytes(ds.grid))} here; 3.7 GB for the "
+                 f"the experimental forest's table ({format_size(table_nbytes(world.grid))} here; 3.7 GB for the "
                  "published data), built by each worker from the recipe"))
 
     arrays = {"F": design.F, "y": design.y, "group_index": np.unique(design.trial, return_inverse=True)[1]}
@@ -110,7 +109,6 @@ def main(argv=None) -> int:
                  unit_nbytes(Fold(1), partial(_fold_unit, source=files), c_params),
                  back({"train_nll": np.zeros(L), "val_nll": np.zeros(L), "coefs": np.zeros((p, L))}), "the same design"))
 
-    world = experimental_world(data)
     sim = SimulationConfig()
     e_params = {"world": world_recipe(world), "config": {"agents": sim.agents, "steps": sim.steps,
                                                          "burn_in": sim.burn_in, "start": world.start},

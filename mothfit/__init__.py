@@ -46,6 +46,7 @@ _API = {
     "reward_map": "world",
     "artificial_forest": "world",
     "World": "world",
+    "make_world": "world",
     "reduced_chain": "evaluate",
     "evaluate_policy": "evaluate",
     "refine_policy": "refine",

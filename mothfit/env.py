@@ -44,8 +44,7 @@ from .data.dataset import DEFAULT_DATA_DIR
 from .mdp.grid import N_ACTIONS, N_HEADINGS
 from .mdp.kernel import MOVE_DX, MOVE_DY, MOVES, transition_kernel
 from .world.reward import RewardConfig
-from .world.builder import World, experimental_world, forest_world
-from .world.builder import obstacle_world
+from .world.builder import World, make_world
 
 __all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "ForestEnv"]
 
@@ -77,7 +76,8 @@ class ForestEnv(gym.Env):
     forest : str, optional
         An artificial forest, ``"paper:N"`` or ``"code:K"`` (:mod:`mothfit.forests`).
     obstacles : DataFrame or path, optional
-        A user's obstacle map (:func:`obstacle_world`).
+        A user's obstacle map: a frame or a csv/parquet table of x, y, r
+        (:func:`mothfit.world.make_world`).
     world : mothfit.world.builder.World, optional
         A world built beforehand (takes precedence).
     observation : {"state", "features"}
@@ -109,14 +109,9 @@ class ForestEnv(gym.Env):
             raise InputError(f"The 'render_mode' parameter of ForestEnv must be None or 'ansi'. Got {render_mode!r}.")
         if sum(x is not None for x in (forest, obstacles, world)) > 1:
             raise InputError("ForestEnv takes one of forest, obstacles and world")
-        data_dir = DEFAULT_DATA_DIR if data is None else data
         if world is None:
-            if forest is not None:
-                world = forest_world(forest, data_dir, reward_config)
-            elif obstacles is not None:
-                world = obstacle_world(obstacles, data_dir, reward_config)
-            else:
-                world = experimental_world(data_dir, reward_config)
+            where = forest if forest is not None else obstacles if obstacles is not None else "experimental"
+            world = make_world(where, DEFAULT_DATA_DIR if data is None else data, reward_config)
         self.world = world
         self.render_mode = render_mode
         self.observation = observation

@@ -20,14 +20,14 @@ from mothfit.data.dataset import DEFAULT_DATA_DIR
 from mothfit.env import ENV_ID, MAX_EPISODE_STEPS, ForestEnv
 from mothfit.features import Standardization
 from mothfit.mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
-from mothfit.world.builder import experimental_world
+from mothfit.world.builder import make_world
 
 TRUE = json.loads((DEFAULT_DATA_DIR / "theta_true.json").read_text())
 
 
 @pytest.fixture(scope="module")
 def world():
-    return experimental_world(DEFAULT_DATA_DIR)
+    return make_world("experimental", DEFAULT_DATA_DIR)
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,7 @@ from mothfit.features import Standardization
 from mothfit.policy.compiled import PolicyFeatures
 from mothfit.evaluate.simulation import SimulationConfig
 from mothfit.fit.theta import ThetaFile, save_theta
-from mothfit.world.builder import experimental_world, forest_world
+from mothfit.world.builder import make_world
 
 MOTH = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
 OTHER = (0.5, 1.0, -0.5, 2.0, -0.5, 0.3)
@@ -50,7 +50,7 @@ def test_outputs_equal_the_library(thetas, tmp_path, capsys):
                  "--out", str(out)]) == 0
     doc = json.loads((out / "evaluation.json").read_text())
     assert [p["theta_file"] for p in doc["policies"]] == list(map(str, thetas))
-    world = experimental_world(DEFAULT_DATA_DIR)
+    world = make_world("experimental", DEFAULT_DATA_DIR)
     table = world.table()
     std = load_design(DEFAULT_DATA_DIR).standardization
     pf = PolicyFeatures.compile(table, std.names, std)
@@ -77,7 +77,7 @@ def test_artificial_forest_uses_the_data_weights(thetas, tmp_path):
     assert main(["--theta", str(thetas[0]), "--forest", "paper:2", "--out", str(out)]) == 0
     doc = json.loads((out / "evaluation.json").read_text())
     assert doc["forest"]["kind"] == "paper:2" and doc["forest"]["start"] == "uniform"
-    world = forest_world("paper:2", DEFAULT_DATA_DIR)
+    world = make_world("paper:2", DEFAULT_DATA_DIR)
     std = load_design(DEFAULT_DATA_DIR).standardization
     pf = PolicyFeatures.compile(world.table(headings="eval"), std.names, std)
     ev = evaluate_policy(pf, MOTH, world.reward, world.weights)

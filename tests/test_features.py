@@ -64,13 +64,14 @@ def test_feature_sets_expand():
 
 def test_path_cli_expands_feature_sets():
     from mothfit.cli import path
+    from mothfit.fit.design import load_design  # what mothfit.fit.estimation loads --features with
 
     args = path._parser().parse_args(["--features", "paper"])
-    d = path._load(args.data, args.features)
+    d = load_design(args.data, args.features)
     assert d.names == fe.FEATURE_SETS["paper"] and d.F.shape[2] == 6
     assert np.isfinite(d.F).all() and d.standardization.shift[:3] == (0.5, 0.5, 0.5)
-    assert path._load(None, path._parser().parse_args(["--features", "table1"]).features).names == fe.DEFAULT_FEATURES
-    assert path._load(None, ["OSD[paper]", "History"]).names == ("OSD[paper]", "History")
+    assert load_design(None, path._parser().parse_args(["--features", "table1"]).features).names == fe.DEFAULT_FEATURES
+    assert load_design(None, ["OSD[paper]", "History"]).names == ("OSD[paper]", "History")
 
 
 def test_energy_profiles_equal_quadrature():

@@ -53,6 +53,13 @@ def test_bad_parameters():
 W = np.full(19, 1 / 19)
 
 
+def _world1():
+    """artificial_forest(1) as the world of the comparisons, with the weights W."""
+    from mothfit.world.builder import DataSource, make_world
+
+    return make_world(("paper", 1), DataSource("tests", "uniform weights", tuple(W), 0))
+
+
 @pytest.fixture(scope="module")
 def forest1():
     """artificial_forest(1) (18 x 14 cells of 0.23 m, reward -0.08 to 1), its compiled
@@ -87,8 +94,8 @@ def _compare(af, seed, monkeypatch, alter=None, **kw):
         return runs
 
     monkeypatch.setattr(ac, "run_many", spy)
-    c = compare_in_forest(af, {"moth": MOTH, "away": AWAY, "toward": TOWARD}, DEFAULT_FEATURES,
-                          STD, W, best_of=(8, 2000, 3), seed=seed, n_jobs=1, **kw)
+    c = compare_in_forest(_world1(), {"moth": MOTH, "away": AWAY, "toward": TOWARD}, DEFAULT_FEATURES,
+                          STD, best_of=(8, 2000, 3), seed=seed, n_jobs=1, **kw)
     return c, seen
 
 
@@ -203,7 +210,7 @@ def test_exact_best_beats_the_search_and_the_moth_policy(forest1):
 
     af, pf, R = forest1
     sim = SimulationConfig(agents=16, steps=300, burn_in=10, start="uniform")
-    st = study_forest(af, {"moth": MOTH, "toward": TOWARD}, DEFAULT_FEATURES, STD, W, search=(8, 2000, 3), n_seeds=2,
+    st = study_forest(_world1(), {"moth": MOTH, "toward": TOWARD}, DEFAULT_FEATURES, STD, search=(8, 2000, 3), n_seeds=2,
                       optimize=OptimizeConfig(pgtol=1e-7), simulation=sim, seed=5, n_jobs=1)
     best = st.best_exact
     assert best.pg_norm < 1e-6 and best.converged
@@ -217,6 +224,6 @@ def test_exact_best_beats_the_search_and_the_moth_policy(forest1):
     assert row["R_best_AC_max"] == st.search_values.max() and row["R_best_AC_seed1"] == st.searches[1].value
     assert set(st.simulated) == {"moth", "toward", "best_exact"}
     assert all(np.isfinite(s.mean) and s.ci95 > 0 for s in st.simulated.values())
-    c = compare_in_forest(af, {"moth": MOTH}, DEFAULT_FEATURES, STD, W, best_of=(8, 2000, 3), seed=6, n_jobs=1)
+    c = compare_in_forest(_world1(), {"moth": MOTH}, DEFAULT_FEATURES, STD, best_of=(8, 2000, 3), seed=6, n_jobs=1)
     assert c.exact["best"] == pytest.approx(st.searches[0].value, rel=1e-12)
     assert ratio_ci95(2.0, 0.2, 4.0, 0.2) == pytest.approx(0.5 * np.hypot(0.1, 0.05))

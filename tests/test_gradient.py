@@ -211,7 +211,7 @@ def test_barrier_ends_at_a_kkt_point_of_the_fence(small, monkeypatch):
 
     from scipy.optimize import minimize
 
-    import mothfit.refine.optimize as om
+    import mothfit.refine.climb as om  # where each start's objective is made
 
     pf, R, w = small
     real = om.average_reward_gradient
@@ -247,7 +247,7 @@ def test_optimizer_rejects_ill_conditioned_points(small, monkeypatch):
     trusted region, having counted its rejections; a start above the limit is refused."""
     from dataclasses import replace
 
-    import mothfit.refine.optimize as om
+    import mothfit.refine.climb as om  # where each start's objective is made
     from mothfit.core.errors import InputError
 
     pf, R, w = small

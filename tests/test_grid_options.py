@@ -227,12 +227,12 @@ def test_no_cache_bypasses_the_cache(tool, thetas, tmp_path, cache_folder, monke
     """Without --no-cache the run stores the parsed folder; with it, nothing is read or stored.
     (path stops right after reading its data, refine and evaluate at --max-memory.)"""
     if tool == "path":
-        import mothfit.cli.path as cli_path
+        import mothfit.fit.estimation as estimate_module
 
         def stop(*a, **k):
             raise InputError("stopped after the data was read")
 
-        monkeypatch.setattr(cli_path, "cross_validate", stop)
+        monkeypatch.setattr(estimate_module, "cross_validate", stop)
     theta = thetas["default"]
     codes = {"path": 2, "refine": 2, "evaluate": 2}
     cached = _copy(tmp_path, "cached")

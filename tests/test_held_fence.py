@@ -139,7 +139,7 @@ def test_hold_ends_at_a_kkt_point_of_the_held_ball(small, monkeypatch):
     multiplier positive, grad J = lambda grad log kappa) and match SLSQP on that ball."""
     from dataclasses import replace
 
-    import mothfit.refine.optimize as om
+    import mothfit.refine.climb as om  # where each start's objective is made
 
     pf, R, w = small
     real = om.average_reward_gradient

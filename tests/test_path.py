@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 
 import mothfit.cli.path as mpath
+import mothfit.fit.estimation as estimate_module
 from mothfit.mdp.grid import Grid
 from mothfit.core.errors import InputError, run_cli
 from mothfit.fit.audit import OBJECTIVE_RTOL, THETA_TOL_BFGS, THETA_TOL_EXACT, SingularInformationWarning, bootstrap, solver_agreement, standard_errors
@@ -140,7 +141,7 @@ def fake_design(monkeypatch):
     p = make_logit_problem(500, THETA, seed=2, groups=10)
     d = _Design(p.F, p.y, ("OSD", "OSD(0)", "OSD(0.5)", "OF", "History", "Energy"), p.moth, p.trial,
                 _Std(), "gen", "<generator>")
-    monkeypatch.setattr(mpath, "_load", lambda data, features, grid=None: d)
+    monkeypatch.setattr(estimate_module, "load_design", lambda data, features, grid=None: d)
     return d
 
 
@@ -303,7 +304,7 @@ def test_full_rank_information_does_not_warn():
 def test_cli_prints_the_singular_information_warning(tmp_path, fake_design, capsys, monkeypatch):
     p, F = _aliased_problem()
     d = replace(fake_design, F=F, y=p.y)
-    monkeypatch.setattr(mpath, "_load", lambda data, features, grid=None: d)
+    monkeypatch.setattr(estimate_module, "load_design", lambda data, features, grid=None: d)
     out = tmp_path / "o"
     rc = run_cli(mpath.main, ["--lambdas", "0.01", "--out", str(out), "--n-jobs", "1"])
     err = capsys.readouterr().err

@@ -15,6 +15,7 @@ from mothfit.data.dataset import load_dataset
 from mothfit.cli.refine import main
 from mothfit.data.dataset import DEFAULT_DATA_DIR
 from mothfit.fit.theta import ThetaFile, load_theta
+from mothfit.world.builder import make_world
 
 MOTH = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
 #: The small refinement the CLI tests run.
@@ -291,9 +292,9 @@ def test_refine_policy_is_the_work_of_the_command_line(theta_file, world, monkey
 
     path, tf = theta_file
     _reuse_table(monkeypatch, world)
-    ds = load_dataset(DEFAULT_DATA_DIR)
+    forest = make_world("experimental", DEFAULT_DATA_DIR)
     std = Standardization.from_dict(tf.standardization)
-    res = refine_policy(ds, tf.features, tf.theta_array, std, runs=4, top=2,
+    res = refine_policy(forest, tf.features, tf.theta_array, std, runs=4, top=2,
                         config=ActorCriticConfig(steps=2000, record_every=10), seed=4, n_jobs=1)
     assert isinstance(res, Refinement)
     assert len(res.runs) == 4 and len(res.top) == 2
@@ -303,7 +304,7 @@ def test_refine_policy_is_the_work_of_the_command_line(theta_file, world, monkey
     assert res.refined.exact == pytest.approx(max(e for e, _ in res.top), rel=1e-12)
     assert res.best.run in {r.run for _, r in res.top}
     np.testing.assert_array_equal(res.theta0, tf.theta_array)
-    assert res.moth.residual < 1e-10 and res.reward.shape == ds.grid.shape
+    assert res.moth.residual < 1e-10 and res.reward.shape == forest.grid.shape
     assert res.n_samples > 0 and res.table_nbytes > 0 and set(res.seconds) == {"table", "runs"}
     assert res.n_diverged == 0
     assert res.kept == ("refined" if res.refined.exact >= res.moth.exact else "moth")
@@ -338,15 +339,15 @@ def test_refine_policy_warns_and_counts_diverged_runs(theta_file, world, monkeyp
                 for i, r in enumerate(runs)]
 
     _fake_runs(monkeypatch, make)
-    ds = load_dataset(DEFAULT_DATA_DIR)
+    forest = make_world("experimental", DEFAULT_DATA_DIR)
     std = Standardization.from_dict(tf.standardization)
     kw = dict(runs=4, top=2, config=ActorCriticConfig(steps=500), seed=1, n_jobs=1)
     with pytest.warns(RuntimeWarning, match=r"^2 of 4 runs diverged \(non-finite theta\); they are excluded$"):
-        res = refine_policy(ds, tf.features, tf.theta_array, std, **kw)
+        res = refine_policy(forest, tf.features, tf.theta_array, std, **kw)
     assert res.n_diverged == 2 and {r.run for _, r in res.top} == {1, 2}
     spoil["which"] = {0, 1, 2, 3}
     with pytest.raises(InputError, match="every one of the 4 actor-critic runs diverged"):
-        refine_policy(ds, tf.features, tf.theta_array, std, **kw)
+        refine_policy(forest, tf.features, tf.theta_array, std, **kw)
 
 
 # ------------------------------------------------------------------ variant, a0, protocol
@@ -457,17 +458,17 @@ def test_refine_policy_code_protocol_keeps_a_run_below_the_moth_policy(theta_fil
                           0.0, 0) for i in range(n_runs)]
 
     _fake_runs(monkeypatch, make)
-    ds = load_dataset(DEFAULT_DATA_DIR)
+    forest = make_world("experimental", DEFAULT_DATA_DIR)
     std = Standardization.from_dict(tf.standardization)
     kw = dict(runs=3, top=1, config=ActorCriticConfig(steps=100), seed=0, n_jobs=1)
     with pytest.warns(RuntimeWarning, match="kept by the 'code' protocol .* falls short of the moth policy"):
-        res = refine_policy(ds, tf.features, tf.theta_array, std, protocol="code", **kw)
+        res = refine_policy(forest, tf.features, tf.theta_array, std, protocol="code", **kw)
     assert res.best.run == 2 and res.kept == "refined" and res.refined.exact < res.moth.exact
     np.testing.assert_array_equal(res.theta, tf.theta_array * worse)
     assert res.protocol.name == "code" and res.protocol.runs == 3 and np.isnan(res.top[0][0])
     with pytest.warns(RuntimeWarning, match="the moth theta is kept"):
-        paper = refine_policy(ds, tf.features, tf.theta_array, std, protocol="paper", **kw)
+        paper = refine_policy(forest, tf.features, tf.theta_array, std, protocol="paper", **kw)
     assert paper.best.run == 2 and paper.kept == "moth"
     np.testing.assert_array_equal(paper.theta, tf.theta_array)
     with pytest.raises(InputError, match="'protocol' parameter of refine_policy must be one of"):
-        refine_policy(ds, tf.features, tf.theta_array, std, protocol="best", **kw)
+        refine_policy(forest, tf.features, tf.theta_array, std, protocol="best", **kw)

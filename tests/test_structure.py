@@ -142,6 +142,22 @@ def test_every_package_names_its_api_and_concern(name):
                    for n in tree.body), f"mothfit/{name}/__init__.py names no __all__"
 
 
+@pytest.mark.parametrize("name", [u for u in PACKAGES if u not in ("", "env", "cli")])
+def test_no_package_name_hides_one_of_its_modules(name):
+    """``mothfit.X.m`` is the module m, never a function of X's API of the same name (which
+    would break ``import mothfit.X.m as m`` and monkeypatching)."""
+    import importlib
+    import types
+
+    pkg = importlib.import_module(f"mothfit.{name}")
+    for p in sorted((PACKAGE / name).glob("*.py")):
+        if p.stem.startswith("__"):
+            continue
+        mod = importlib.import_module(f"mothfit.{name}.{p.stem}")
+        assert isinstance(getattr(pkg, p.stem), types.ModuleType) and getattr(pkg, p.stem) is mod, (
+            f"mothfit.{name}.{p.stem} names {getattr(pkg, p.stem)!r}, not its module")
+
+
 def test_every_module_has_a_package():
     missing = sorted({_unit(m) for m in _graph()} - set(RANK))
     assert not missing, f"modules outside PACKAGES (and docs/architecture.md): {missing}"

@@ -79,7 +79,8 @@ def _plan(**kw):
     from mothfit.evaluate.simulation import SimulationConfig
 
     base = dict(layout="code", ns=(1, 2), thetas={"moth": tuple(MOTH), "AC": tuple(TOWARD)},
-                features=tuple(DEFAULT_FEATURES), standardization=STD.to_dict(), weights=tuple(W),
+                features=tuple(DEFAULT_FEATURES), standardization=STD.to_dict(),
+                source={"data_dir": "tests", "fingerprint": "uniform weights", "weights": list(W), "n_samples": 0},
                 search=(4, 200, 2), seeds=2, optimizer=OptimizeConfig(max_iter=2),
                 simulation=SimulationConfig(agents=8, steps=200, burn_in=50, start="uniform"))
     return ForestPlan(**{**base, **kw})
@@ -104,7 +105,7 @@ def test_bootstrap_cv_and_simulation_chunks_agree_across_backends(client):
     from mothfit.data.dataset import DEFAULT_DATA_DIR
     from mothfit.evaluate.simulation import SimulationConfig
     from mothfit.fit.synthetic import make_logit_problem
-    from mothfit.world.builder import forest_world, world_recipe
+    from mothfit.world.builder import make_world, world_recipe
     from mothfit.evaluate.agents import simulate_policies
 
     p = make_logit_problem(300, MOTH, seed=1, groups=6)
@@ -118,7 +119,7 @@ def test_bootstrap_cv_and_simulation_chunks_agree_across_backends(client):
     assert all(np.array_equal(cvs[0].val_nll, c.val_nll) and np.array_equal(cvs[0].fold_coefs, c.fold_coefs)
                for c in cvs[1:])
 
-    world = forest_world(("code", 2), DEFAULT_DATA_DIR)
+    world = make_world(("code", 2), DEFAULT_DATA_DIR)
     table = world.table()
     pols = [(DEFAULT_FEATURES, STD.to_dict(), MOTH), (DEFAULT_FEATURES, STD.to_dict(), TOWARD)]
     cfg = SimulationConfig(agents=20, steps=300, burn_in=50)

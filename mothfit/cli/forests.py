@@ -18,7 +18,7 @@ Measures named policies (``--policies [NAME=]FILE ...``; bare files are named ``
 (default 1 x 1): exact and damped rewards of Eq. (11); in the forests of ``--study-n``
 (default all) the best policy two ways (``--best``): the actor-critic search, ``--seeds``
 searches of ``--runs`` runs of ``--steps`` steps from the first policy (``R_best_AC``; seeds
-``seed + n + 1000 j``), and the exact optimizer (L-BFGS-B from every policy, in the forests
+``seed + n + 1000 j``), and the exact optimizer (L-BFGS-B, then SQP steps holding the fence, from every policy, in the forests
 of ``--optimize-n``, default all studied); and the full-MDP simulation of every policy and of
 the exact optimum (``--simulate``, agents starting uniformly). The previous-action weights
 of Eq. (11) come from ``--data`` (default the data set the first policy was fitted on, which
@@ -43,26 +43,21 @@ from pathlib import Path
 from typing import Sequence
 
 
-from .. import __version__
 from ..core.errors import InputError, run_cli
 from ..core.files import prepare_output_dir
 from ..refine.actor_critic import VARIANTS
 from ..data.cache import add_cache_option, apply_cache_option
-from ..features import Standardization
 from ..forests.measure import STUDY_SIMULATION
-from ..forests.study import check_study, study_forests
-from ..forests.units import BEST, ForestPlan
+from ..forests.study import check_study, plan_from_files, study_forests
+from ..forests.units import BEST
 from ..refine.optimize import OptimizeConfig
 from ..refine.protocols import PROTOCOLS
-from ..fit.theta import recorded_data_dir
 from ..world.reward import RewardConfig
 from ..evaluate.simulation import parse_budget
-from ..fit.theta import load_theta
 from ._options import backend_config, backend_options, refuse_held_sweep
 from ..refine.options import fence_config, fence_options
 from ..forests.units import parse_range
 from ..forests.units import SEARCH_RUNS, SEARCH_TOP
-from ..world.builder import data_weights
 
 __all__ = ["main", "run", "policy_names"]
 
@@ -162,10 +157,6 @@ def _plan(args) -> dict:
                 simulation=sim)
 
 
-def _has(row: dict, key: str) -> bool:
-    return key in row and row[key] == row[key]  # present and not NaN
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the forest study of the arguments; write its tables into ``--out``."""
     args = _parser().parse_args(argv)
@@ -176,43 +167,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = prepare_output_dir(args.out)
     refuse_held_sweep(out, config.resume)
     t0 = time.perf_counter()
-    tfs = [(name, path, load_theta(path)) for name, path in names]
-    first_name, first_path, first = tfs[0]
-    std = Standardization.from_dict(first.standardization)
-    for name, path, tf in tfs[1:]:
-        if tuple(tf.features) != tuple(first.features):
-            raise InputError(f"--policies {path}: features {list(tf.features)} differ from {first_path}'s "
-                             f"{list(first.features)}")
-        if Standardization.from_dict(tf.standardization) != std:
-            raise InputError(f"--policies {path}: its standardization differs from {first_path}'s; the policies "
-                             "of a study share one")
-    data = args.data if args.data is not None else recorded_data_dir(first, first_path)
-    weights, ds = data_weights(data)
-    if ds.fingerprint != first.data.get("fingerprint"):
-        raise InputError(f"--data {data} is not the data set {first_path} was fitted on "
-                         f"({ds.fingerprint} vs {first.data.get('fingerprint')})")
-    plan = ForestPlan(thetas={n: tuple(float(t) for t in tf.theta) for n, _, tf in tfs},
-                      features=tuple(first.features), standardization=std.to_dict(),
-                      weights=tuple(float(w) for w in weights), **settings)
+    plan, info = plan_from_files(names, args.data, **settings)
     check_study(plan, seed=args.seed, out=out, resume=config.resume)  # a refusal before any table is built
     _log(f"{len(plan.units())} units: {len(plan.ns)} {plan.layout} forests x {len(plan.rewards)} reward(s), "
-         f"{len(tfs)} policies, best {' and '.join(plan.best) or 'none'}; on {config.describe()}")
-    info = {"policies": {n: {"path": str(p), "solver": tf.solver} for n, p, tf in tfs},
-            "data": {"dir": str(ds.data_dir), "fingerprint": ds.fingerprint}, "mothfit_version": __version__}
+         f"{len(names)} policies, best {' and '.join(plan.best) or 'none'}; on {config.describe()}")
     tables = study_forests(plan, seed=args.seed, out=out, info=info, **config.kwargs())
-    var = "k" if plan.layout == "code" else "n"
-    for r in tables.forests.to_dict("records"):
-        line = f"{plan.layout} {var} = {r['n']:2d}, alpha {r['alpha']:g}, beta {r['beta']:g}: " + "  ".join(
-            f"R_{k} {r[f'R_{k}']:.4f}" for k in plan.names)
-        if _has(r, "R_best_exact"):
-            line += f"  R_best exact {r['R_best_exact']:.4f}"
-        if _has(r, "R_best_AC_mean"):
-            line += (f"  AC search {r['R_best_AC_mean']:.4f} [{r['R_best_AC_min']:.4f}, "
-                     f"{r['R_best_AC_max']:.4f}]")
-        print(line)
-    written = ", ".join(t for t, df in (("forests.csv", tables.forests), ("searches.csv", tables.searches),
-                                        ("optimizer.csv", tables.optimizer)) if len(df))
-    print(f"wrote {out}/{written}, forests.json ({time.perf_counter() - t0:.0f} s)")
+    print("\n".join(tables.report(plan, out, time.perf_counter() - t0)))
     return 0
 
 

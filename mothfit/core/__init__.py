@@ -5,7 +5,7 @@
 ``files``      atomic outputs (:func:`atomic_path`, :func:`write_table`, :func:`write_json`),
                the output checks made before any work (:func:`prepare_output_dir`)
 ``memory``     :func:`check_memory` before a large allocation; ``--max-memory SIZE``
-``progress``   :func:`progress`: periodic lines on stderr
+``reporting``  :func:`progress`: periodic lines on stderr
 ``plotting``   the figures' one style (imported on use: ``from mothfit.core import plotting``)
 =============  =================================================================
 
@@ -16,7 +16,7 @@ from .errors import InputError, run_cli
 from .files import (atomic_path, write_table, read_table, write_json, json_default, prepare_output_dir,
     prepare_output_file)
 from .memory import parse_size, format_size, available_memory, check_memory, add_max_memory_option
-from .progress import progress
+from .reporting import progress
 
 __all__ = ["InputError", "run_cli", "atomic_path", "write_table", "read_table", "write_json", "json_default",
     "prepare_output_dir", "prepare_output_file", "parse_size", "format_size", "available_memory",

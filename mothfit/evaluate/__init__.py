@@ -8,6 +8,7 @@
 ``simulation``     the full MDP by Monte Carlo (``prefetch``: its memory hint)
 ``agents``         several policies simulated as one sweep of chunks of agents
 ``evaluation``     :func:`evaluate_policy`, :func:`assess`: a policy three ways
+``job``            :func:`evaluate_theta_files`: the work of ``python -m mothfit.evaluate``
 =================  =============================================================
 
 ``python -m mothfit.evaluate`` is its command line (:mod:`mothfit.cli.evaluate`).
@@ -19,17 +20,18 @@ from .stationary import (DAMPING, LU_BACKENDS, PARDISO_MIN_CELLS, N_DAMPED, UNIF
     stationary_solve, stationary_distribution, damped_iteration, torus_dissection, lu_backend,
     describe_solve)
 from .mdp_chain import full_chain_average_reward, full_chain_nbytes
-from .gradient import (KMS_SPAN, ExactGradient, derivative_along, chain_and_derivative,
+from .gradient import (KMS_SPAN, MAX_CONDITION, ExactGradient, derivative_along, chain_and_derivative,
     average_reward_gradient, log_condition_gradient)
 from .simulation import (AGENT_BLOCK, DEFAULT_AGENTS, DEFAULT_STEPS, DEFAULT_BURN_IN, EXACT_SCORE_RANGE,
     Z_95, SimulationConfig, Simulation, parse_budget, kernel_support, simulate, simulation_nbytes)
 from .agents import AgentChunk, simulate_chunk, simulate_policies
+from .job import EvaluateJob, EvaluateOutcome, evaluate_theta_files
 
 __all__ = ["Evaluation", "damped_start", "evaluate_policy", "PolicyAssessment", "assess", "assess_policy",
     "move_probabilities", "chain_matrix", "reduced_chain", "DAMPING", "LU_BACKENDS", "PARDISO_MIN_CELLS",
     "N_DAMPED", "UNIFORM_MIX", "StationarySolve", "stationary_solve", "stationary_distribution",
     "damped_iteration", "torus_dissection", "lu_backend", "describe_solve", "full_chain_average_reward",
-    "full_chain_nbytes", "KMS_SPAN", "ExactGradient", "derivative_along", "chain_and_derivative",
+    "full_chain_nbytes", "KMS_SPAN", "MAX_CONDITION", "ExactGradient", "derivative_along", "chain_and_derivative",
     "average_reward_gradient", "log_condition_gradient", "AGENT_BLOCK", "DEFAULT_AGENTS", "DEFAULT_STEPS",
     "DEFAULT_BURN_IN", "EXACT_SCORE_RANGE", "Z_95", "SimulationConfig", "Simulation", "parse_budget",
-    "kernel_support", "simulate", "simulation_nbytes", "AgentChunk", "simulate_chunk", "simulate_policies"]
+    "kernel_support", "simulate", "simulation_nbytes", "AgentChunk", "simulate_chunk", "simulate_policies", "EvaluateJob", "EvaluateOutcome", "evaluate_theta_files"]

@@ -38,14 +38,12 @@ def simulate_chunk(unit: AgentChunk, seed, *, world, policies, config, here=None
     builds them (:func:`mothfit.sweep.worker_build`). The simulation's root seed is the
     sweep's (``seed.entropy``): agent ``i`` draws from ``(seed, i)`` alone.
     """
-    from ..features import Standardization
-    from ..policy.compiled import PolicyFeatures
-    from ..evaluate.simulation import SimulationConfig, simulate
     from ..sweep import worker_build
+    from .simulation import SimulationConfig, simulate
 
     w, table = here if here is not None else worker_build(world)
     pol = policies[unit.policy]
-    pf = PolicyFeatures.compile(table, tuple(pol["features"]), Standardization.from_dict(pol["standardization"]))
+    pf = w.policy_features(pol["features"], pol["standardization"], table=table)
     cfg = SimulationConfig(**{**config, "agents": int(unit.agents)})
     sim = simulate(pf, np.asarray(pol["theta"], float), w.reward, w.weights, cfg, occupancy=w.occupancy,
                    seed=int(seed.entropy), n_jobs=n_jobs, max_memory=max_memory, first_agent=int(unit.first))

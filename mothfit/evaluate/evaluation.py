@@ -129,7 +129,7 @@ class PolicyAssessment:
         The full-MDP Monte Carlo (``mothfit.evaluate.simulation``), when asked for.
     condition : float
         Conditioning of the reduced chain (``mothfit.evaluate.gradient.ExactGradient.condition``):
-        above ``mothfit.refine.optimize.MAX_CONDITION`` the exact value is not determined.
+        above ``mothfit.evaluate.gradient.MAX_CONDITION`` the exact value is not determined.
     """
 
     features: tuple
@@ -191,8 +191,6 @@ def assess(pf: PolicyFeatures, theta, reward: np.ndarray, weights, occupancy: np
 def assess_policy(world, table, tf, simulation: SimulationConfig | None = None, seed: int = 0,
                   n_jobs: int | None = None, max_memory=None) -> PolicyAssessment:
     """:func:`assess` of a theta.json (``ThetaFile``) in a ``mothfit.world.builder.World``."""
-    from ..features import Standardization
-
-    pf = PolicyFeatures.compile(table, tuple(tf.features), Standardization.from_dict(tf.standardization))
+    pf = world.policy_features(tf.features, tf.standardization, table=table)
     return assess(pf, tf.theta_array, world.reward, world.weights, world.occupancy, simulation, seed,
                   n_jobs, max_memory=max_memory)

@@ -39,8 +39,15 @@ from ..policy.kms import KMS_SPAN, history_ratio
 from ..policy.compiled import PolicyFeatures, history_terms, score_terms
 from .stationary import stationary_solve
 
-__all__ = ["KMS_SPAN", "ExactGradient", "derivative_along", "chain_and_derivative", "average_reward_gradient",
+__all__ = ["KMS_SPAN", "MAX_CONDITION", "ExactGradient", "derivative_along", "chain_and_derivative", "average_reward_gradient",
            "log_condition_gradient"]
+
+#: Largest conditioning ``ExactGradient.condition`` (steps for the chain to forget its start)
+#: at which J is trusted: rounding of the chain's entries (1e-16) moves J by up to about
+#: condition x 1e-16, here 1e-6, what a line search comparing values needs (the experimental
+#: forest's moth policy: about 10^4; an unguarded optimizer climbed to 2.5e16, where J jumped
+#: from 0.62 to 0.01 as theta moved by 1e-3).
+MAX_CONDITION: float = 1e10
 
 
 def derivative_along(pf: PolicyFeatures, theta, weights, values, kernel: np.ndarray | None = None,
@@ -133,7 +140,7 @@ class ExactGradient:
         up to about condition x 1e-16. When a policy nearly closes a set of cells on itself
         it grows without bound, and pi (so J) is then not determined by the arithmetic: J jumps between the values of the nearly closed sets as theta moves by
         1e-3 (``docs/evaluate.md``). ``mothfit.refine.optimize`` keeps its optimizers below
-        :data:`mothfit.refine.optimize.MAX_CONDITION`.
+        :data:`MAX_CONDITION`.
     log_condition_gradient : ndarray of shape (p,)
         d log(condition) / dtheta, by a second adjoint solve (:func:`log_condition_gradient`).
     trusted : bool

@@ -69,7 +69,10 @@ __all__ = [
     "FEATURE_SETS",
     "OSD_FAMILY",
     "STRAIGHT_ACTION",
+    "OSD_SHIFT",
     "EQ4_EPS",
+    "ENERGY_LOGISTIC_SLOPE",
+    "ENERGY_GAUSS_WIDTH",
     "resolve_feature_names",
     "check_names",
     "energy_profiles",
@@ -80,4 +83,6 @@ __all__ = [
     "StateSpaceTable",
     "state_space_table",
     "table_nbytes",
+    "audit_table",
+    "long_table",
 ]

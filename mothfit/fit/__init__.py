@@ -9,6 +9,7 @@
 ``cv``         :func:`cross_validate`: lambda by held-out NLL, then the refit
 ``audit``      standard errors, the bootstrap over trials, the solvers' agreement
 ``theta``      theta.json: :func:`load_theta`, :func:`save_theta`, the checks of a theta
+``estimation`` :func:`estimate`: the whole fit of ``python -m mothfit.path``, audited
 ``synthetic``  data from a known theta: a logit problem, a data set in the published format
 =============  =================================================================
 """
@@ -26,6 +27,7 @@ from .theta import (SCHEMA_VERSION, STD_RTOL, ThetaFile, load_theta, save_theta,
     check_theta, recorded_data_dir)
 from .synthetic import (DEFAULT_DATA_DIR, SEED, LogitProblem, make_logit_problem, THETA_TRUE,
     SyntheticConfig, generate, write_dataset)
+from .estimation import CV_STORE, BOOT_STORE, EstimateConfig, Estimate, estimate
 
 __all__ = ["Design", "load_design", "ConditionalLogit", "L1", "PAPER_GRID_LO", "PAPER_GRID_HI",
     "PAPER_GRID_N", "PAPER_GRID", "DEFAULT_OUT", "FAST_TOL", "PathResult", "fit_lambda", "fit_path",
@@ -35,4 +37,4 @@ __all__ = ["Design", "load_design", "ConditionalLogit", "L1", "PAPER_GRID_LO", "
     "design_arrays", "refit_all_solvers", "solver_agreement", "SCHEMA_VERSION", "STD_RTOL", "ThetaFile",
     "load_theta", "save_theta", "grid_record", "check_grid", "check_theta", "recorded_data_dir",
     "DEFAULT_DATA_DIR", "SEED", "LogitProblem", "make_logit_problem", "THETA_TRUE", "SyntheticConfig",
-    "generate", "write_dataset"]
+    "generate", "write_dataset", "CV_STORE", "BOOT_STORE", "EstimateConfig", "Estimate", "estimate"]

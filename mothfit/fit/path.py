@@ -31,7 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from ..core.errors import InputError
-from ..core.progress import progress
+from ..core.reporting import progress
 from .datafit import ConditionalLogit
 from .penalty import L1
 from .solvers import SOLVERS, SolverResult, make_solver

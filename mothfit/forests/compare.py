@@ -15,15 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.errors import InputError
-from ..mdp.grid import FOG_SIM
-from ..world.layouts import ArtificialForest
+from ..world.builder import World
 
-__all__ = ["ForestComparison", "SearchResult", "forest_features", "search_best", "compare_in_forest"]
-
-
-
-
-
+__all__ = ["ForestComparison", "SearchResult", "search_best", "compare_in_forest"]
 
 
 @dataclass(frozen=True)
@@ -32,7 +26,8 @@ class ForestComparison:
 
     Attributes
     ----------
-    forest : ArtificialForest
+    world : World
+        The forest (:func:`mothfit.world.make_world`), its reward and Eq. (11) weights.
     exact, damped : dict of str to float
         Expected average reward (Eq. 3 on the reduced chain of Eq. 11) of each named policy:
         with the exact stationary distribution, and after the published damped iteration
@@ -45,28 +40,12 @@ class ForestComparison:
         theta; excluded, with a RuntimeWarning); 0 when no runs were asked for.
     """
 
-    forest: ArtificialForest
+    world: World
     exact: dict
     damped: dict
     best_theta: np.ndarray | None = field(default=None, repr=False)
     n_runs: int = 0
     n_diverged: int = 0
-
-
-def forest_features(af: ArtificialForest, names, standardization, reward_config=None, headings=None):
-    """The compiled features (fog 6.6, all 72 headings unless ``headings``) and reward map of a forest.
-
-    Returns
-    -------
-    (PolicyFeatures, ndarray of shape (n_x, n_y))
-    """
-    from ..features import state_space_table
-    from ..policy.compiled import PolicyFeatures
-    from ..world.reward import RewardConfig, reward_map
-
-    reward_config = RewardConfig() if reward_config is None else reward_config
-    table = state_space_table(af.forest, af.grid, fog=FOG_SIM, headings=headings)
-    return PolicyFeatures.compile(table, list(names), standardization), reward_map(af.forest, af.grid, reward_config)
 
 
 @dataclass(frozen=True)
@@ -144,24 +123,21 @@ def search_best(pf, reward: np.ndarray, weights, theta0, value0: float, best_of:
     return SearchResult(int(seed), float(value0), theta0.copy(), False, len(runs), len(bad), **tags)
 
 
-def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization, weights,
-                      reward_config=None, best_of: tuple[int, int, int] | None = None,
+def compare_in_forest(world: World, thetas: dict, names, standardization, best_of: tuple[int, int, int] | None = None,
                       seed: int = 0, n_jobs: int = -1, variant: str = "natural",
                       protocol: str = "paper") -> ForestComparison:
     """Evaluate named policies in an artificial forest, optionally refining the first one.
 
     Parameters
     ----------
-    af : ArtificialForest
+    world : World
+        An artificial forest (``make_world("paper:N", data)``): its reward map (Eqs. 9-10) and
+        the previous-action weights of Eq. (11).
     thetas : dict of str to array_like
         The policies (same feature names and standardization), e.g. ``{"moth": ..., "AC": ...}``.
     names : sequence of str
         Feature names of theta (``theta.json``'s ``features``).
     standardization : Standardization
-    weights : array_like of shape (19,)
-        Previous-action distribution of Eq. (11) (``chain.action_frequencies``).
-    reward_config : RewardConfig, optional
-        The reward of Eqs. (9)-(10); alpha = beta = 1 by default.
     best_of : (runs, steps, top), optional
         Also run the actor-critic in this forest from the FIRST policy (the code: 400 runs of
         5000 steps), evaluate the ``top`` runs by final estimate exactly and report the best
@@ -181,7 +157,7 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
     """
     from ..evaluate.evaluation import evaluate_policy
 
-    pf, R = forest_features(af, names, standardization, reward_config)
+    pf, R, weights = world.policy_features(names, standardization), world.reward, world.weights
     exact, damped = {}, {}
     for key, th in thetas.items():
         ev = evaluate_policy(pf, np.asarray(th, float), R, weights)
@@ -189,7 +165,7 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
     best, n_runs, n_bad = None, 0, 0
     if best_of is not None:
         first = next(iter(thetas))
-        s = search_best(pf, R, weights, thetas[first], exact[first], best_of, seed, n_jobs, f" (n = {af.n})",
+        s = search_best(pf, R, weights, thetas[first], exact[first], best_of, seed, n_jobs, f" ({world.kind})",
                         variant=variant, protocol=protocol)
         best, n_runs, n_bad = s.theta, s.n_runs, s.n_diverged
         if s.from_runs:
@@ -197,4 +173,4 @@ def compare_in_forest(af: ArtificialForest, thetas: dict, names, standardization
             exact["best"], damped["best"] = ev.exact, ev.damped
         else:
             exact["best"], damped["best"] = exact[first], damped[first]
-    return ForestComparison(af, exact, damped, best, int(n_runs), n_bad)
+    return ForestComparison(world, exact, damped, best, int(n_runs), n_bad)

@@ -32,8 +32,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..world.layouts import ArtificialForest
-from .compare import SearchResult, forest_features, search_best
+from ..world.builder import World, parse_forest
+from .compare import SearchResult, search_best
 from ..refine.optimize import ExactOptimum, OptimizeConfig, optimize_exact
 from ..evaluate.simulation import Simulation, SimulationConfig, simulate
 
@@ -194,24 +194,26 @@ def study_policies(pf, reward: np.ndarray, thetas: dict, weights, *, search: tup
     return ForestStudy(names, exact, damped, tuple(searches), opt, sims, seconds)
 
 
-def study_forest(af: ArtificialForest, thetas: dict, features, standardization, weights, reward_config=None, *,
+def study_forest(world: World, thetas: dict, features, standardization, *,
                  search: tuple[int, int, int] | None = None, n_seeds: int = 0, optimize: OptimizeConfig | None = None,
                  simulation: SimulationConfig | None = None, seed: int = 0, n_jobs: int = -1,
                  log: Callable[[str], None] | None = None, variant: str = "natural",
                  protocol: str = "paper") -> ForestStudy:
-    """:func:`study_policies` in the artificial forest ``af``, seeds from ``seed`` and ``af.n``.
+    """:func:`study_policies` in the artificial forest ``world`` (``make_world("paper:N", data)``),
+    seeds from ``seed`` and the forest's size n.
 
     Builds the forest's features once (fog 6.6, all 72 headings) for every measurement: the
-    searches use :func:`search_seeds` ``(seed, af.n, n_seeds)``, the simulations
-    :func:`simulation_seed` ``(seed, af.n, i)``; ``variant`` and ``protocol`` are the searches'.
+    searches use :func:`search_seeds` ``(seed, n, n_seeds)``, the simulations
+    :func:`simulation_seed` ``(seed, n, i)``; ``variant`` and ``protocol`` are the searches'.
     """
+    layout, n = parse_forest(world.kind)
     t0 = time.perf_counter()
-    pf, R = forest_features(af, features, standardization, reward_config)
+    pf = world.policy_features(features, standardization)
     table_s = time.perf_counter() - t0
-    st = study_policies(pf, R, thetas, weights, search=search, seeds=search_seeds(seed, af.n, n_seeds),
+    st = study_policies(pf, world.reward, thetas, world.weights, search=search, seeds=search_seeds(seed, n, n_seeds),
                         optimize=optimize, simulation=simulation,
-                        sim_seeds=[simulation_seed(seed, af.n, i) for i in range(len(thetas) + 1)],
-                        n_jobs=n_jobs, label=f"{af.layout} {'k' if af.layout == 'code' else 'n'} = {af.n}", log=log,
+                        sim_seeds=[simulation_seed(seed, n, i) for i in range(len(thetas) + 1)],
+                        n_jobs=n_jobs, label=f"{layout} {'k' if layout == 'code' else 'n'} = {n}", log=log,
                         variant=variant, protocol=protocol)
     st.seconds["table"] = table_s
     return st

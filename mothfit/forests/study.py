@@ -31,14 +31,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .. import __version__
+from ..core.errors import InputError
 from ..core.files import write_json, write_table
 from .measure import ratio_ci95
 from .units import ForestPlan, OptimumUnit, forest_unit, optimum_unit
 from ..world.layouts import artificial_forest
-from ..world.reward import RewardConfig, reward_map
+from ..world.builder import DataSource, make_world
+from ..world.reward import RewardConfig
 from ..sweep import check_sweep, run_sweep
 
-__all__ = ["TABLES", "OPTIMUM_STORE", "ForestTables", "forest_tables", "study_forests", "check_study"]
+__all__ = ["TABLES", "OPTIMUM_STORE", "ForestTables", "forest_tables", "plan_from_files", "study_forests", "check_study"]
 
 #: The csv files :func:`study_forests` writes (``searches`` and ``optimizer`` when they ran).
 TABLES = ("forests.csv", "searches.csv", "optimizer.csv")
@@ -85,6 +88,70 @@ class ForestTables:
     optimizer: pd.DataFrame
     seconds_by_part: dict
 
+    def report(self, plan: ForestPlan, out, seconds: float) -> list[str]:
+        """``python -m mothfit.forests``' stdout: one line per forest and reward, the files written."""
+        var, lines = "k" if plan.layout == "code" else "n", []
+        for r in self.forests.to_dict("records"):
+            line = f"{plan.layout} {var} = {r['n']:2d}, alpha {r['alpha']:g}, beta {r['beta']:g}: " + "  ".join(
+                f"R_{k} {r[f'R_{k}']:.4f}" for k in plan.names)
+            if _has(r, "R_best_exact"):
+                line += f"  R_best exact {r['R_best_exact']:.4f}"
+            if _has(r, "R_best_AC_mean"):
+                line += f"  AC search {r['R_best_AC_mean']:.4f} [{r['R_best_AC_min']:.4f}, {r['R_best_AC_max']:.4f}]"
+            lines.append(line)
+        written = ", ".join(t for t, df in (("forests.csv", self.forests), ("searches.csv", self.searches),
+                                            ("optimizer.csv", self.optimizer)) if len(df))
+        return lines + [f"wrote {out}/{written}, forests.json ({seconds:.0f} s)"]
+
+
+def _has(row: dict, key: str) -> bool:
+    return key in row and row[key] == row[key]  # present and not NaN
+
+
+def plan_from_files(policies, data=None, **settings) -> tuple[ForestPlan, dict]:
+    """The plan of a study of theta files and what forests.json records of them.
+
+    Parameters
+    ----------
+    policies : sequence of (name, path)
+        The policies' theta.json files (one feature set and standardization); the first
+        starts the searches and names the data set.
+    data : path, optional
+        The data set of the Eq. (11) weights (default the first policy's, which it must be).
+    **settings
+        The other :class:`ForestPlan` fields.
+
+    Raises
+    ------
+    InputError
+        Policies of other features or standardizations, or another data set than the first
+        policy's.
+    """
+    from ..features import Standardization
+    from ..fit.theta import load_theta, recorded_data_dir
+
+    tfs = [(name, Path(path), load_theta(path)) for name, path in policies]
+    _, first_path, first = tfs[0]
+    std = Standardization.from_dict(first.standardization)
+    for _, path, tf in tfs[1:]:
+        if tuple(tf.features) != tuple(first.features):
+            raise InputError(f"--policies {path}: features {list(tf.features)} differ from {first_path}'s "
+                             f"{list(first.features)}")
+        if Standardization.from_dict(tf.standardization) != std:
+            raise InputError(f"--policies {path}: its standardization differs from {first_path}'s; the policies "
+                             "of a study share one")
+    data = data if data is not None else recorded_data_dir(first, first_path)
+    source = DataSource.load(data)
+    if source.fingerprint != first.data.get("fingerprint"):
+        raise InputError(f"--data {data} is not the data set {first_path} was fitted on "
+                         f"({source.fingerprint} vs {first.data.get('fingerprint')})")
+    plan = ForestPlan(thetas={n: tuple(float(t) for t in tf.theta) for n, _, tf in tfs},
+                      features=tuple(first.features), standardization=std.to_dict(), source=source.to_dict(),
+                      **settings)
+    info = {"policies": {n: {"path": str(p), "solver": tf.solver} for n, p, tf in tfs},
+            "data": {"dir": source.data_dir, "fingerprint": source.fingerprint}, "mothfit_version": __version__}
+    return plan, info
+
 
 def forest_tables(plan: ForestPlan, units: pd.DataFrame, optima: pd.DataFrame | None = None) -> ForestTables:
     """The tables of a study from its sweeps' tables (:func:`mothfit.sweep.run_sweep`'s).
@@ -108,6 +175,7 @@ def forest_tables(plan: ForestPlan, units: pd.DataFrame, optima: pd.DataFrame | 
         if "task" in r:
             secs[{"policy": "exact"}.get(r["task"], r["task"])] += sec(r, "seconds") - sec(r, "seconds_simulate")
     rows, searches, starts = [], [], []
+    source = DataSource.from_dict(plan.source)
     for n in plan.ns:
         af = artificial_forest(n, layout=plan.layout)
         w, h = af.block_size
@@ -118,7 +186,7 @@ def forest_tables(plan: ForestPlan, units: pd.DataFrame, optima: pd.DataFrame | 
             opt = sorted((r for r in mine if r["task"] == "optimize"), key=lambda r: r["index"])
             row = {"layout": plan.layout, "n": n, "alpha": a, "beta": b, "block_m": f"{w:.2f} x {h:.2f}",
                    "density": af.density, "cells": af.grid.n_cells,
-                   "R_mean_cells": float(reward_map(af.forest, af.grid, RewardConfig(alpha=a, beta=b)).mean()),
+                   "R_mean_cells": float(make_world((plan.layout, n), source, RewardConfig(alpha=a, beta=b)).reward.mean()),
                    "studied": n in plan.study_n}
             row.update({f"R_{k}": r["exact"] for k, r in zip(names, pol)})
             row.update({f"R_{k}_damped": r["damped"] for k, r in zip(names, pol)})
@@ -204,8 +272,8 @@ def study_forests(plan: ForestPlan, *, seed: int = 0, out: str | Path | None = N
                 opt = sorted((r for r in recs if r["task"] == "optimize"
                               and (r["n"], r["alpha"], r["beta"]) == (n, a, b)), key=lambda r: r["index"])
                 todo.append(OptimumUnit(plan.layout, n, a, b, tuple(opt[_best_start(opt)]["theta"])))
-        optima = run_sweep(optimum_unit, todo, seed=seed, name="mothfit.forests.compare.optimum",
-                           params={k: params[k] for k in ("features", "standardization", "weights", "simulation")}
+        optima = run_sweep(optimum_unit, todo, seed=seed, name="mothfit.forests.optimum",
+                           params={k: params[k] for k in ("features", "standardization", "source", "simulation")}
                            | {"n_policies": len(plan.thetas)},
                            store=None if out is None else Path(out) / OPTIMUM_STORE, **sweep)
     tables = forest_tables(plan, units, optima)

@@ -14,7 +14,8 @@ and, once those are done, :class:`OptimumUnit`: the simulation of a forest's exa
 (it carries the optimum's theta). A unit is a few plain numbers: the worker builds the
 forest's state-space table itself (:func:`mothfit.sweep.worker_cache`, once per process and
 forest); the sweep's common parameters (:meth:`ForestPlan.params`) carry the policies'
-thetas, their features and standardization and the previous-action weights of Eq. (11).
+thetas, their features and standardization and the data source of the previous-action
+weights of Eq. (11) (:class:`mothfit.world.DataSource`: a worker reads no data).
 
 Seeds are those of :mod:`mothfit.forests.measure`, from the sweep's root seed (``seed.entropy``
 of the unit's SeedSequence): search ``j`` of forest ``n`` has the root seed
@@ -34,9 +35,9 @@ import numpy as np
 
 from ..core.errors import InputError
 from .measure import search_seeds, simulation_seed
-from ..world.layouts import artificial_forest
+from ..world.builder import DataSource, make_world
 from ..refine.optimize import OptimizeConfig
-from ..world.reward import RewardConfig, reward_map
+from ..world.reward import RewardConfig
 from ..evaluate.simulation import SimulationConfig
 from ..sweep import worker_cache
 from ..sweep.units import canonical
@@ -106,8 +107,9 @@ class ForestPlan:
     features : tuple of str
     standardization : dict
         ``Standardization.to_dict()`` of the policies' features.
-    weights : tuple of 19 float
-        The previous-action weights of Eq. (11) (the data set's action frequencies).
+    source : dict
+        The data set of the previous-action weights of Eq. (11)
+        (:meth:`mothfit.world.DataSource.to_dict`: its folder, fingerprint and weights).
     study_n : tuple of int
         The forests (of ``ns``) with searches, optimizer and simulation (on the 72-heading
         table when any of them is asked for); the others get exact and damped rewards only.
@@ -130,7 +132,7 @@ class ForestPlan:
     thetas: dict
     features: tuple
     standardization: dict
-    weights: tuple
+    source: dict
     study_n: tuple = None
     optimize_n: tuple = None
     rewards: tuple = ((1.0, 1.0),)
@@ -181,7 +183,7 @@ class ForestPlan:
         sim = self.simulation
         return {"features": list(self.features), "standardization": self.standardization,
                 "thetas": {k: [float(t) for t in v] for k, v in self.thetas.items()},
-                "weights": [float(w) for w in self.weights],
+                "source": dict(self.source),
                 "search": dict(zip(("runs", "steps", "top"), map(int, self.search))) if "ac" in self.best else None,
                 "variant": self.variant, "protocol": self.protocol,
                 "optimizer": self.optimizer.to_dict() if self.optimize_n else None,
@@ -189,23 +191,16 @@ class ForestPlan:
                                                         "burn_in": int(sim.burn_in), "start": sim.start}}
 
 
-def _forest(unit, features, standardization):
-    """The unit's forest and its compiled features: built once per worker process."""
+def _world(unit, features, standardization, source):
+    """The unit's world (its forest under its reward, the source's Eq. (11) weights) and the
+    policy's compiled features there: the table is built once per worker process and forest."""
+    world = make_world((unit.layout, int(unit.n)), DataSource.from_dict(source),
+                       RewardConfig(alpha=unit.alpha, beta=unit.beta))
     key = ("forest-features", unit.layout, int(unit.n), unit.headings, tuple(features), canonical(standardization))
-
-    def build():
-        from ..world.builder import eval_headings
-        from ..features import Standardization
-        from .compare import forest_features
-
-        af = artificial_forest(int(unit.n), layout=unit.layout)
-        std = Standardization.from_dict(standardization)
-        pf, _ = forest_features(af, features, std, headings=None if unit.headings == "all" else eval_headings())
-        return af, pf
-
     t0 = time.perf_counter()
-    af, pf = worker_cache(key, build)
-    return af, pf, time.perf_counter() - t0
+    pf = worker_cache(key, lambda: world.policy_features(features, standardization,
+                                                         headings=None if unit.headings == "all" else "eval"))
+    return world, pf, time.perf_counter() - t0
 
 
 def _simulation(pf, theta, R, weights, simulation, seed):
@@ -215,7 +210,7 @@ def _simulation(pf, theta, R, weights, simulation, seed):
     return simulate(pf, np.asarray(theta, float), R, weights, cfg, seed=int(seed))
 
 
-def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, standardization, thetas, weights,
+def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, standardization, thetas, source,
                 search=None, variant="natural", protocol="paper", optimizer=None, simulation=None) -> dict:
     """Run one :class:`ForestUnit` (the sweep's function; ``seed.entropy`` is the root seed).
 
@@ -234,9 +229,8 @@ def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, sta
     from ..refine.optimize import optimize_exact
 
     root = int(seed.entropy)
-    af, pf, t_table = _forest(unit, features, standardization)
-    R = reward_map(af.forest, af.grid, RewardConfig(alpha=unit.alpha, beta=unit.beta))
-    w = np.asarray(weights, float)
+    world, pf, t_table = _world(unit, features, standardization, source)
+    R, w = world.reward, world.weights
     names = list(thetas)
     t0 = time.perf_counter()
     out: dict[str, Any] = {}
@@ -269,14 +263,13 @@ def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, sta
     return out
 
 
-def optimum_unit(unit: OptimumUnit, seed: np.random.SeedSequence, *, features, standardization, weights,
+def optimum_unit(unit: OptimumUnit, seed: np.random.SeedSequence, *, features, standardization, source,
                  simulation, n_policies: int) -> dict:
     """Simulate one forest's exact optimum (seed ``simulation_seed(seed, n, n_policies)``)."""
     spec = ForestUnit("simulate", unit.layout, unit.n, unit.alpha, unit.beta, 0, "all", True)
-    af, pf, t_table = _forest(spec, features, standardization)
-    R = reward_map(af.forest, af.grid, RewardConfig(alpha=unit.alpha, beta=unit.beta))
+    world, pf, t_table = _world(spec, features, standardization, source)
     t0 = time.perf_counter()
-    sim = _simulation(pf, unit.theta, R, np.asarray(weights, float), simulation,
+    sim = _simulation(pf, unit.theta, world.reward, world.weights, simulation,
                       simulation_seed(int(seed.entropy), unit.n, n_policies))
     return {"sim_mean": sim.mean, "sim_ci95": sim.ci95, "seconds_table": t_table,
             "seconds_simulate": time.perf_counter() - t0}

@@ -7,9 +7,11 @@
 ``objective``        the exact optimizer's counted objective J and its fence test
 ``newton``           trust-region Newton steps on the barrier objective
 ``held_fence``       SQP steps holding the conditioning fence (the default end)
-``optimize``         :func:`optimize_exact`: L-BFGS-B, then the held fence
+``climb``            one start's stages (:class:`Climb`): L-BFGS-B, Newton steps, the held fence
+``optimize``         :func:`optimize_exact`: every start climbed, the best end point
 ``options``          the optimizer's command-line options
 ``exact_refine``     :func:`refine_exact`: the exact optimizer from several starts
+``job``              :func:`refine_theta_file`: the work of ``python -m mothfit.refine``
 ===================  ===========================================================
 
 ``python -m mothfit.refine`` is its command line (:mod:`mothfit.cli.refine`).
@@ -20,7 +22,9 @@ from .protocols import Protocol, PROTOCOLS, Selection, diverged_runs, select_run
 from .ac_refine import Refinement, refine_policy
 from .optimize import OptimizeConfig, StartResult, ExactOptimum, optimize_exact
 from .exact_refine import ExactRefinement, refine_exact
+from .job import RefineJob, RefineSource, RefineOutcome, load_source, refine_theta_file
 
 __all__ = ["ActorCriticConfig", "RunResult", "run_actor_critic", "run_many", "VARIANTS", "Protocol",
     "PROTOCOLS", "Selection", "diverged_runs", "select_runs", "Refinement", "refine_policy",
-    "OptimizeConfig", "StartResult", "ExactOptimum", "optimize_exact", "ExactRefinement", "refine_exact"]
+    "OptimizeConfig", "StartResult", "ExactOptimum", "optimize_exact", "ExactRefinement", "refine_exact", "RefineJob", "RefineSource", "RefineOutcome", "load_source",
+    "refine_theta_file"]

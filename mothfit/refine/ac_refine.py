@@ -3,11 +3,11 @@
 The library of ``python -m mothfit.refine`` (whose command line is :mod:`mothfit.cli.refine`).
 The pipeline (paper, "Refining the moth control policy"):
 
-1. :func:`check_theta`: the refiner can compute the theta's features (names it supports, in
+1. :func:`mothfit.fit.theta.check_theta`: the refiner can compute the theta's features (names it supports, in
    order) and the stored standardization is the one the feature library fits on that data
    set (when it is the data set the theta was fitted on); otherwise InputError;
-2. :func:`refine_policy`: from the data set's samples the action frequencies and occupancy
-   of Eq. (11); the state-space feature table of the forest at fog 6.6 (all 72 heading bins)
+2. :func:`refine_policy`: in the experimental forest's :class:`~mothfit.world.World` (the
+   action frequencies and occupancy of Eq. (11), the reward map), the state-space feature table of the forest at fog 6.6 (all 72 heading bins)
    and the reward map (Eqs. 9-10); the moth policy evaluated exactly on the reduced chain of
    Eq. (11) (its average reward of Eq. 3 starts the estimate, unless the configuration's
    ``a0`` says 0 or the damped value); ``runs`` independent runs of Algorithm 1 in the
@@ -33,39 +33,21 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
 import pandas as pd
 
 from ..core.errors import InputError
-from ..core.progress import progress
+from ..core.reporting import progress
 from .actor_critic import ActorCriticConfig, RunResult, run_many
-from ..world.builder import action_frequencies, empirical_occupancy
-from ..world.builder import FOG_EVAL
+from ..world.builder import World, world_and_table, world_recipe
 from ..evaluate.evaluation import Evaluation, evaluate_policy
-from ..policy.compiled import PolicyFeatures
 from .protocols import PROTOCOLS, Protocol, diverged_runs, select_runs
-from ..world.reward import RewardConfig, reward_map
+from ..world.reward import RewardConfig
 
-__all__ = ["data_inputs", "Refinement", "refine_policy", "world_recipe", "refine_world"]
-
-
-
-
-
-def data_inputs(ds, say: Callable[[str], None] | None = None):
-    """The data set's samples, the previous-action weights and the occupancy of Eq. (11)."""
-    from ..data.samples import samples_from_dataset
-
-    samples = samples_from_dataset(ds)
-    weights = action_frequencies(samples["action"].to_numpy())
-    occupancy = empirical_occupancy(samples["cell_x"].to_numpy(), samples["cell_y"].to_numpy(), ds.grid)
-    if say is not None:
-        say(f"data {ds.data_dir} ({len(ds.forest)} trees, grid {ds.grid.n_x} x {ds.grid.n_y}, "
-            f"{len(samples)} samples)")
-    return samples, weights, occupancy
+__all__ = ["Refinement", "refine_policy", "runs_recipe", "runs_world"]
 
 
 @dataclass(frozen=True)
@@ -156,51 +138,40 @@ class Refinement:
         return rows
 
 
-def world_recipe(ds, features: Sequence[str], standardization, reward_config: RewardConfig) -> dict:
-    """How a worker rebuilds the runs' world of ``ds`` (:func:`refine_world`): plain values only."""
-    return {"builder": "mothfit.refine.ac_refine:refine_world",
-            "args": {"data_dir": str(ds.data_dir), "fingerprint": str(ds.fingerprint),
-                     "grid": {**ds.grid.to_dict(), "cell_size": float(ds.grid.cell_size)},
-                     "features": [str(n) for n in features], "standardization": standardization.to_dict(),
-                     "reward": {f.name: getattr(reward_config, f.name) for f in fields(reward_config)}}}
+def runs_recipe(world: World, features: Sequence[str], standardization) -> dict:
+    """How a worker of another process rebuilds the runs' compiled features and reward
+    (:func:`runs_world`): the world's recipe and the policy's features, plain values only."""
+    return {"builder": "mothfit.refine.ac_refine:runs_world",
+            "args": {"world": world_recipe(world)["args"], "features": [str(n) for n in features],
+                     "standardization": standardization.to_dict()}}
 
 
-def refine_world(data_dir: str, fingerprint: str, grid: dict, features, standardization: dict, reward: dict):
-    """The compiled features (fog 6.6, 72 headings) and reward map of a data set's forest, as
-    :func:`refine_policy` builds them: what a worker of ``--backend loky|dask`` builds itself.
+def runs_world(world: dict, features, standardization: dict):
+    """The compiled features (fog 6.6, 72 headings) and reward map of :func:`runs_recipe`'s world,
+    as :func:`refine_policy` builds them here: what a worker of ``--backend loky|dask`` builds.
 
     Raises
     ------
     InputError
         The folder holds another data set than the one the sweep was made with.
     """
-    from ..data.dataset import load_dataset
-    from ..features import Standardization, state_space_table
-    from ..mdp.grid import Grid
-
-    ds = load_dataset(data_dir)
-    if ds.fingerprint != fingerprint:
-        raise InputError(f"{data_dir}: holds the data set {ds.fingerprint} here, not {fingerprint}: give every "
-                         "worker the same data at the same path")
-    g = Grid(**grid)
-    table = state_space_table(ds.forest, g, fog=FOG_EVAL)
-    pf = PolicyFeatures.compile(table, tuple(features), Standardization.from_dict(standardization))
-    return pf, reward_map(ds.forest, g, RewardConfig(**reward))
+    w, table = world_and_table(**world)
+    return w.policy_features(features, standardization, table=table), w.reward
 
 
-def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: int, top: int,
-                  config: ActorCriticConfig = ActorCriticConfig(),
-                  reward_config: RewardConfig = RewardConfig(), seed: int = 0, n_jobs: int = -1,
+def refine_policy(world: World, features: Sequence[str], theta0, standardization, runs: int, top: int,
+                  config: ActorCriticConfig = ActorCriticConfig(), seed: int = 0, n_jobs: int = -1,
                   max_memory: int | str | None = None,
                   log: Callable[[str], None] | None = None,
                   protocol: str | Protocol = "paper", *, backend: str = "threads", scheduler=None,
                   store=None, resume: bool = False) -> Refinement:
-    """Refine ``theta0`` by the actor-critic in the forest of ``ds`` and evaluate both exactly.
+    """Refine ``theta0`` by the actor-critic in ``world`` and evaluate both exactly.
 
     Parameters
     ----------
-    ds : Dataset
-        ``mothfit.data.dataset.load_dataset(...)``: its forest, grid and samples.
+    world : World
+        The experimental forest (:func:`mothfit.world.make_world`): its trees, grid, reward,
+        the weights and occupancy of Eq. (11).
     features : sequence of str
         Feature names of theta (:class:`PolicyFeatures` must support them).
     theta0 : array_like of shape (p,)
@@ -213,7 +184,6 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
     config : ActorCriticConfig
         Its ``variant`` chooses the algorithm; its ``a0`` the start of the estimate (the moth
         policy's exact value, its damped value, or 0).
-    reward_config : RewardConfig
     seed, n_jobs : int
         Root seed and threads of the runs.
     max_memory : int or str, optional
@@ -225,7 +195,7 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
     backend, scheduler : str
         Where the runs go (:func:`mothfit.refine.actor_critic.run_many`): ``threads`` (default) share
         the table built here; ``loky`` / ``dask`` workers build it themselves
-        (:func:`world_recipe`, :func:`refine_world`).
+        (:func:`runs_recipe`, :func:`runs_world`).
     store, resume
         The runs' results store (a folder) and whether to continue the sweep it holds
         (:func:`mothfit.sweep.run_sweep`).
@@ -242,8 +212,6 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
         Some runs diverged (they are excluded); or the chosen run falls short of the moth
         policy's exact reward (under ``"paper"`` the moth theta is then kept).
     """
-    from ..features import state_space_table
-
     for name, v in (("runs", runs), ("top", top)):
         if not (isinstance(v, (int, np.integer)) and v >= 1):
             raise InputError(f"The '{name}' parameter of refine_policy must be an int >= 1. Got {v!r} instead.")
@@ -255,14 +223,14 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
     say = log if log is not None else (lambda msg: None)
     features = tuple(str(n) for n in features)
     theta0 = np.asarray(theta0, dtype=float).ravel()
-    samples, weights, occupancy = data_inputs(ds, say)
+    g, weights, occupancy, R = world.grid, world.weights, world.occupancy, world.reward
+    say(f"data {world.data_dir} ({len(world.trees)} trees, grid {g.n_x} x {g.n_y}, {world.source.n_samples} samples)")
     t0 = time.perf_counter()
     say("building the state-space feature table (fog 6.6, 72 headings) ...")
-    table = state_space_table(ds.forest, ds.grid, fog=FOG_EVAL, max_memory=max_memory)
+    table = world.table(max_memory=max_memory)
     t_table = time.perf_counter() - t0
     say(f"table {table.nbytes / 2**30:.2f} GiB in {t_table:.1f} s")
-    pf = PolicyFeatures.compile(table, features, standardization)
-    R = reward_map(ds.forest, ds.grid, reward_config)
+    pf = world.policy_features(features, standardization, table=table)
     ev0 = evaluate_policy(pf, theta0, R, weights, start=occupancy)
     say(f"moth policy: exact {ev0.exact:.6f}, damped {ev0.damped:.6f} "
         f"({sum(ev0.seconds.values()):.1f} s)")
@@ -272,7 +240,7 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
     results = run_many(pf, theta0, R, a0, runs, config, seed=seed, n_jobs=n_jobs,
                        progress_desc="refine: actor-critic runs" if log is not None else None,
                        max_memory=max_memory, backend=backend, scheduler=scheduler, store=store, resume=resume,
-                       recipe=world_recipe(ds, features, standardization, reward_config))
+                       recipe=runs_recipe(world, features, standardization))
     t_runs = time.perf_counter() - t0
     protocol = replace(PROTOCOLS[protocol] if isinstance(protocol, str) else protocol, runs=runs)  # as used
     evaluates = protocol.evaluate
@@ -304,6 +272,8 @@ def refine_policy(ds, features: Sequence[str], theta0, standardization, runs: in
                       f"estimate) falls short of the moth policy's exact reward ({ev1.exact:.6f} < moth "
                       f"{ev0.exact:.6f}); it is kept, as the protocol evaluates nothing", RuntimeWarning,
                       stacklevel=2)
-    return Refinement(features, theta0, ev0, ev1, tuple(results), sel.top, best, R,
-                      config, reward_config, int(seed), len(samples), int(table.nbytes),
-                      {"table": t_table, "runs": t_runs}, sel.n_diverged, kept, sel.protocol)
+    return Refinement(features=features, theta0=theta0, moth=ev0, refined=ev1, runs=tuple(results), top=sel.top,
+                      best=best, reward=R, config=config, reward_config=world.reward_config, seed=int(seed),
+                      n_samples=world.source.n_samples, table_nbytes=int(table.nbytes),
+                      seconds={"table": t_table, "runs": t_runs}, n_diverged=sel.n_diverged, kept=kept,
+                      protocol=sel.protocol)

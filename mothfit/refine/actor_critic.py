@@ -411,7 +411,7 @@ def run_many(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float, n_runs: 
         ``threads`` (default): this process's threads share ``pf`` (the numba steps release
         the GIL). ``loky`` (more than one worker) and ``dask`` run in other processes, which
         build ``pf`` and ``reward`` from ``recipe`` (``{"builder": "module:function", "args":
-        {...}}`` returning ``(pf, reward)``, e.g. :func:`mothfit.refine.ac_refine.refine_world`'s).
+        {...}}`` returning ``(pf, reward)``, e.g. :func:`mothfit.refine.ac_refine.runs_world`'s).
     scheduler, store, resume
         Of :func:`mothfit.sweep.run_sweep` (``store``: a folder for the finished runs; a
         store needs ``recipe``, which names the runs' world in its manifest).

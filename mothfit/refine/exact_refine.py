@@ -6,10 +6,10 @@ the exact Eq. (11) average reward J(theta) = R . pi(theta) with its exact gradie
 (``mothfit.evaluate.gradient``) by L-BFGS-B, inside the conditioning fence
 (:func:`mothfit.refine.optimize.optimize_exact`):
 
-1. the data set's weights and occupancy of Eq. (11) (:func:`mothfit.refine.ac_refine.data_inputs`); the
-   state-space table of the forest at fog 6.6 over the 8 evaluation headings only
-   (``mothfit.world.builder.eval_headings``: all the reduced chain reads, 9x smaller than the 72 of
-   the actor-critic's table); the reward map (Eqs. 9-10);
+1. in the experimental forest's :class:`~mothfit.world.World` (the weights and occupancy of
+   Eq. (11), the reward map of Eqs. 9-10), the state-space table at fog 6.6 over the 8
+   evaluation headings only (``mothfit.world.builder.eval_headings``: all the reduced chain
+   reads, 9x smaller than the 72 of the actor-critic's table);
 2. the moth policy assessed (exact value and gradient in one pass, damped iteration:
    :func:`mothfit.evaluate.evaluation.assess`);
 3. L-BFGS-B from K starts: the moth theta, then K - 1 perturbations of it
@@ -32,15 +32,12 @@ import numpy as np
 import pandas as pd
 
 from ..core.errors import InputError
-from ..world.builder import eval_headings
-from ..world.builder import FOG_EVAL
+from ..world.builder import World
 from ..evaluate.evaluation import PolicyAssessment, assess
 from ..evaluate.gradient import average_reward_gradient
 from .newton import certificate_floor
 from .optimize import ExactOptimum, OptimizeConfig, StartResult, describe_rejections, optimize_exact, perturbed_starts
-from ..policy.compiled import PolicyFeatures
-from .ac_refine import data_inputs
-from ..world.reward import RewardConfig, reward_map
+from ..world.reward import RewardConfig
 
 __all__ = ["ExactRefinement", "ac_run_starts", "refine_exact", "join_trace"]
 
@@ -175,17 +172,17 @@ class ExactRefinement:
         return rows
 
 
-def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: int = 1,
+def refine_exact(world: World, features: Sequence[str], theta0, standardization, starts: int = 1,
                  ac_starts: Sequence[tuple[str, np.ndarray]] | None = None,
-                 config: OptimizeConfig = OptimizeConfig(), reward_config: RewardConfig = RewardConfig(),
-                 seed: int = 0, max_memory: int | str | None = None,
+                 config: OptimizeConfig = OptimizeConfig(), seed: int = 0, max_memory: int | str | None = None,
                  log: Callable[[str], None] | None = None) -> ExactRefinement:
     """Maximize the exact Eq. (11) reward from ``theta0`` (and K - 1 more starts) by L-BFGS-B.
 
     Parameters
     ----------
-    ds : Dataset
-        ``mothfit.data.dataset.load_dataset(...)``: its forest, grid and samples.
+    world : World
+        The experimental forest (:func:`mothfit.world.make_world`): its trees, grid, reward,
+        the weights and occupancy of Eq. (11).
     features : sequence of str
     theta0 : array_like of shape (p,)
         The moth policy: the first start, and the policy the result must beat to be kept.
@@ -197,7 +194,6 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
         The extra K - 1 starts (:func:`ac_run_starts`); default K - 1 perturbations of
         ``theta0`` (:func:`mothfit.refine.optimize.perturbed_starts` with ``seed``).
     config : OptimizeConfig
-    reward_config : RewardConfig
     seed : int
     max_memory : int or str, optional
         Limit on the feature table (default the memory available).
@@ -210,8 +206,6 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
         The best end point falls short of the moth policy's exact reward (the moth theta is
         kept; possible only when the box clips the moth theta).
     """
-    from ..features import state_space_table
-
     if not (isinstance(starts, (int, np.integer)) and starts >= 1):
         raise InputError(f"The 'starts' parameter of refine_exact must be an int >= 1. Got {starts!r} instead.")
     say = log if log is not None else (lambda msg: None)
@@ -223,14 +217,14 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
         extra = [(str(lab), np.asarray(t, dtype=float).ravel()) for lab, t in list(ac_starts)[:starts - 1]]
     else:
         extra = [(f"perturbed {i + 1}", t) for i, t in enumerate(perturbed_starts(theta0, starts - 1, seed))]
-    samples, weights, occupancy = data_inputs(ds, say)
+    g, weights, occupancy, R = world.grid, world.weights, world.occupancy, world.reward
+    say(f"data {world.data_dir} ({len(world.trees)} trees, grid {g.n_x} x {g.n_y}, {world.source.n_samples} samples)")
     t0 = time.perf_counter()
     say("building the state-space feature table (fog 6.6, the 8 headings of Eq. 11) ...")
-    table = state_space_table(ds.forest, ds.grid, fog=FOG_EVAL, headings=eval_headings(), max_memory=max_memory)
+    table = world.table(headings="eval", max_memory=max_memory)
     t_table = time.perf_counter() - t0
     say(f"table {table.nbytes / 2**30:.2f} GiB in {t_table:.1f} s")
-    pf = PolicyFeatures.compile(table, features, standardization)
-    R = reward_map(ds.forest, ds.grid, reward_config)
+    pf = world.policy_features(features, standardization, table=table)
     a0 = assess(pf, theta0, R, weights, occupancy)
     say(f"moth policy: exact {a0.evaluation.exact:.6f}, damped {a0.evaluation.damped:.6f}, "
         f"|gradient| {np.max(np.abs(a0.gradient)):.3e}")
@@ -261,6 +255,8 @@ def refine_exact(ds, features: Sequence[str], theta0, standardization, starts: i
         warnings.warn(f"no exact optimum reaches the moth policy's exact reward (best start {best.start}: "
                       f"{a1.evaluation.exact:.6f} < moth {a0.evaluation.exact:.6f}); the moth theta is kept",
                       RuntimeWarning, stacklevel=2)
-    return ExactRefinement(features, theta0, a0, a1, optimum, tuple(lab for lab, _ in labelled), R,
-                           reward_config, int(seed), len(samples), int(table.nbytes),
-                           {"table": t_table, "optimize": t_opt, "certificate_floor": t_floor}, kept, tuple(floors))
+    return ExactRefinement(features=features, theta0=theta0, moth=a0, refined=a1, optimum=optimum,
+                           origins=tuple(lab for lab, _ in labelled), reward=R, reward_config=world.reward_config,
+                           seed=int(seed), n_samples=world.source.n_samples, table_nbytes=int(table.nbytes),
+                           seconds={"table": t_table, "optimize": t_opt, "certificate_floor": t_floor}, kept=kept,
+                           floors=tuple(floors))

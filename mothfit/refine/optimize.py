@@ -33,22 +33,22 @@ When L-BFGS-B slows (gains below ``restart_tol``) or its line search fails, it s
 with an empty memory; or, with ``newton_switch`` set, projected trust-region Newton steps
 (:func:`mothfit.refine.newton.newton_stage`) take over for that stage and the later ones; they also
 finish a last stage where a fresh L-BFGS-B cannot move (its unit first step is too long there).
+
+Each start is climbed by :class:`mothfit.refine.climb.Climb`, a driver of those named stages.
 """
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy.optimize import minimize
 
 from ..core.errors import InputError
-from ..evaluate.gradient import average_reward_gradient
-from .held_fence import HOLD_MARGIN, fence_certificate, held_fence_stage
-from .newton import barrier_value, kkt_residual, newton_stage, projected_gradient_norm
-from .objective import Objective
+from ..evaluate.gradient import MAX_CONDITION
+from .climb import REJECTED_VALUE, Climb, StartResult, barrier_schedule, describe_rejections
+from .held_fence import HOLD_MARGIN
+from .newton import kkt_residual, projected_gradient_norm
 from ..policy.compiled import PolicyFeatures
 
 __all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "FENCES", "DEFAULT_FENCE", "BARRIER_MU0", "BARRIER_MU_MIN",
@@ -59,15 +59,6 @@ __all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "FENCES", "DEFAUL
 
 #: Default box |theta_j| <= 100 of the exact optimizer (the paper's refined weights reach 66.5).
 DEFAULT_BOUND: float = 100.0
-#: Largest conditioning ``ExactGradient.condition`` (steps for the chain to forget its start)
-#: at which J is trusted: rounding of the chain's entries (1e-16) moves J by up to about
-#: condition x 1e-16, here 1e-6, what a line search comparing values needs (the experimental
-#: forest's moth policy: about 10^4; an unguarded optimizer climbed to 2.5e16, where J jumped
-#: from 0.62 to 0.01 as theta moved by 1e-3).
-MAX_CONDITION: float = 1e10
-#: The value L-BFGS-B is given at a rejected point: below every reward (R >= -0.1), with a
-#: zero gradient, so that its line search steps back.
-REJECTED_VALUE: float = -1.0
 #: How the conditioning fence is kept: a log barrier; the barrier's first stage, then the
 #: fence held as a constraint; or rejection of the points beyond it.
 FENCES: tuple = ("barrier", "hold", "reject")
@@ -188,76 +179,6 @@ class OptimizeConfig:
 
 
 @dataclass(frozen=True)
-class StartResult:
-    """One start of the optimizer.
-
-    Attributes
-    ----------
-    start : int
-    theta0, theta : ndarray of shape (p,)
-        Start and end point.
-    value0, value : float
-        J at both.
-    trace_value, trace_pg, trace_seconds : ndarray
-        J, the certificate (:func:`kkt_residual`: the projected gradient norm unless the
-        barrier holds J back) and the seconds since the start's first evaluation, at the
-        start and after every iteration.
-    n_iter, n_eval : int
-        Iterations (L-BFGS-B's and Newton steps) and evaluations of (J, gradient).
-    seconds : float
-    converged : bool
-        The certificate reached ``pgtol`` (in the barrier's last stage).
-    message : str
-        The last stage's message (scipy's, or "Newton: ..." from ``mothfit.refine.newton``).
-    n_rejected : int
-        Evaluations rejected: their chain's conditioning beyond the fence
-        (``OptimizeConfig.max_condition``), or an untrusted stationary solve.
-    n_untrusted : int
-        Those of them rejected for an untrusted solve (``mothfit.evaluate.stationary.stationary_solve``).
-    n_newton : int
-        Of the iterations, projected Newton steps (or the held fence's SQP steps).
-    n_restarts : int
-        Times L-BFGS-B was started again with a fresh memory (``OptimizeConfig.restart_tol``).
-    condition : float
-        The conditioning of the end point's chain.
-    multiplier : float
-        lambda, the fence's multiplier at the end point (0 without the barrier).
-    mu : float
-        The complementarity gap: with the barrier its last weight, lambda x (log kappa_max -
-        log kappa); with the fence held, lambda x (the slack to the held fence), or 0.
-    pin : int
-        The cell of the end point's largest pi: the cell a later stationary solve of its chain
-        should fix (``mothfit.evaluate.stationary.stationary_solve``).
-    """
-
-    start: int
-    theta0: np.ndarray
-    theta: np.ndarray
-    value0: float
-    value: float
-    trace_value: np.ndarray = field(repr=False)
-    trace_pg: np.ndarray = field(repr=False)
-    n_iter: int
-    n_eval: int
-    seconds: float
-    converged: bool
-    message: str
-    n_rejected: int = 0
-    condition: float = float("nan")
-    multiplier: float = 0.0
-    mu: float = 0.0
-    pin: int = 0
-    trace_seconds: np.ndarray = field(default=None, repr=False)
-    n_untrusted: int = 0
-    n_newton: int = 0
-    n_restarts: int = 0
-
-    @property
-    def pg_norm(self) -> float:
-        return float(self.trace_pg[-1])
-
-
-@dataclass(frozen=True)
 class ExactOptimum:
     """All starts and the best end point."""
 
@@ -277,128 +198,8 @@ def perturbed_starts(theta0, k: int, seed: int = 0, scale: float = 0.5) -> list[
             for _ in range(int(k))]
 
 
-def _one_start(pf, theta0, reward, weights, config, start, kernel, progress=None) -> StartResult:
-    """One start: L-BFGS-B on J (``fence="reject"`` or no fence), or on the barrier stages."""
-    theta0 = np.asarray(theta0, dtype=float).copy()
-    if config.bound is not None:
-        theta0 = np.clip(theta0, -config.bound, config.bound)
-    limit = np.inf if config.max_condition is None else float(config.max_condition)
-    obj = Objective(average_reward_gradient, pf, reward, weights, kernel, limit)
-    eg0 = obj(theta0)
-    if not eg0.trusted:
-        raise InputError(f"start {start}: the stationary solve of this theta's reduced chain failed "
-                         f"(||pi T - pi||_1 = {eg0.residual:.1e}): its J is not determined")
-    if not eg0.condition <= limit:
-        raise InputError(f"start {start}: the reduced chain of this theta is ill-conditioned (condition "
-                         f"{eg0.condition:.1e} > max_condition {limit:.0e}): its J is not determined")
-    barrier = config.max_condition is not None and config.fence in ("barrier", "hold")
-    hold = barrier and config.fence == "hold"  # the barrier's first stage, then the fence held
-    log_limit = float(np.log(limit)) if barrier else np.inf
-    state = {"mu": 0.0, "held": False}
-
-    def margin(eg):  # s = log kappa_max - log kappa, > 0 inside the fence (kappa 0: R constant)
-        return log_limit - np.log(max(eg.condition, 1.0))
-
-    def multiplier(eg, theta=None) -> float:
-        if state["held"]:  # the least-squares multiplier of the held fence
-            return fence_certificate(theta, eg, log_limit - config.hold_margin, config.bound)[1]
-        return state["mu"] / margin(eg) if barrier and state["mu"] > 0 else 0.0
-
-    def certificate(theta, eg) -> float:
-        return kkt_residual(theta, eg.gradient, multiplier(eg, theta), eg.log_condition_gradient, config.bound)
-
-    def fun(theta):
-        eg = obj(theta)
-        if not obj.determined(eg):  # step back
-            return -(REJECTED_VALUE + state["mu"] * np.log(1e-300)), np.zeros(theta.size)
-        value, grad = barrier_value(eg, state["mu"], log_limit)  # J alone without the barrier
-        return -value, -grad
-
-    trace_v, trace_pg, trace_t = [eg0.value], [certificate(theta0, eg0)], [0.0]
-    t0 = time.perf_counter()
-    n_iter, stage, n_newton, n_restarts = [0], [0], [0], [0]
-
-    def callback(xk):
-        eg = obj(np.asarray(xk))
-        n_iter[0] += 1
-        n_newton[0] += bool(state.get("newton"))
-        trace_v.append(eg.value)
-        trace_pg.append(certificate(xk, eg))
-        trace_t.append(time.perf_counter() - t0)
-        if progress is not None:
-            tag = f"stage {stage[0] + 1}, mu {state['mu']:.0e}, " if barrier and not state["held"] else ""
-            tag += "held-fence step" if state["held"] else "Newton step" if state.get("newton") else "iteration"
-            progress(f"{tag} {n_iter[0]}: J {eg.value:.6f}, {'KKT residual' if barrier else 'projected gradient'} "
-                     f"{trace_pg[-1]:.2e}, condition {eg.condition:.1e}, {obj.n_eval} evaluations "
-                     f"({describe_rejections(obj.n_rejected, obj.n_untrusted)}), {trace_t[-1]:.0f} s")
-
-    bounds = None if config.bound is None else [(-config.bound, config.bound)] * theta0.size
-    mus = [config.barrier_mu0] if hold else barrier_schedule(config) if barrier else [0.0]
-    theta, message, curvature = theta0, "", [None]
-
-    def budget():  # iterations and evaluations left
-        return (int(config.max_iter) - n_iter[0],
-                np.inf if config.max_eval is None else int(config.max_eval) - obj.n_eval)
-
-    for stage[0], mu in enumerate(mus):
-        left, evals = budget()
-        if left < 1 or evals < 1:
-            break
-        state["mu"] = float(mu)
-        last = stage[0] == len(mus) - 1 and not hold  # earlier stages only need to be near their own optimum
-        gtol = float(config.pgtol) if last else max(float(config.pgtol), 1e-2 * mu)
-        ftol = config.newton_switch or config.restart_tol or 0.0
-        while not state.get("newton") and left >= 1 and evals >= 1:
-            res = minimize(fun, theta, jac=True, method="L-BFGS-B", bounds=bounds, callback=callback,
-                           options={"maxiter": left, "maxfun": int(min(evals, 10**9)), "gtol": gtol,
-                                    "ftol": ftol, "maxcor": int(config.memory)})
-            theta, message = np.asarray(res.x, dtype=float), str(res.message)
-            # slowed down (ftol) or stuck (line search), not at the stage's tolerance nor out of budget
-            stalled = res.status != 1 and certificate(theta, obj(theta)) > gtol
-            if config.newton_switch is not None or hold or not (ftol and stalled) or (res.nit <= 1 and not last):
-                state["newton"] = stalled and (config.newton_switch is not None or last) and not hold  # Newton finishes
-                break  # handed over, done, or (a fresh start that could not move) on to the next stage
-            n_restarts[0] += 1  # again with an empty memory; in the last stage, stuck: without ftol
-            ftol = ftol if res.nit > 1 else 0.0
-            left, evals = budget()
-        if state.get("newton"):
-            left, evals = budget()
-            nr = newton_stage(obj, theta, state["mu"], log_limit, config.bound, gtol, left, evals, curvature[0],
-                              callback=callback)
-            theta, message, curvature[0] = nr.theta, nr.message, nr.curvature
-    left, evals, held = *budget(), None
-    if hold and left >= 1 and evals >= 1:  # the fence held: SQP steps to a KKT point
-        state["held"], state["newton"] = True, True
-        held = held_fence_stage(obj, theta, log_limit, config.bound, float(config.pgtol), left, evals,
-                                config.hold_margin, callback=callback)
-        theta, message = held.theta, held.message
-    seconds = time.perf_counter() - t0
-    eg = obj(theta)
-    pg = certificate(theta, eg)
-    if held is not None:  # certified with the slack too; the gap lambda c
-        converged, gap = held.converged, held.multiplier * max(held.slack, 0.0)
-    else:  # the barrier's last stage reached (with fence="hold": its first stage, not held)
-        converged, gap = state["mu"] == mus[-1] and not hold and pg <= config.pgtol, float(state["mu"])
-    if trace_pg[-1] != pg or trace_v[-1] != eg.value:
-        trace_v.append(eg.value)
-        trace_pg.append(pg)
-        trace_t.append(seconds)
-    return StartResult(int(start), theta0, theta, float(eg0.value), float(eg.value), np.array(trace_v),
-                       np.array(trace_pg), int(n_iter[0]), int(obj.n_eval), seconds, bool(converged), message,
-                       int(obj.n_rejected), float(eg.condition), float(multiplier(eg, theta)), gap,
-                       int(np.argmax(eg.pi)), np.array(trace_t), int(obj.n_untrusted), int(n_newton[0]),
-                       int(n_restarts[0]))
 
 
-def describe_rejections(n_rejected: int, n_untrusted: int) -> str:
-    """'k rejected' and, when some were, why: beyond the fence or an untrusted solve."""
-    return f"{n_rejected} rejected: {n_rejected - n_untrusted} fence, {n_untrusted} solve" if n_rejected else "0 rejected"
-
-
-def barrier_schedule(config: OptimizeConfig) -> list[float]:
-    """The barrier weights mu_0, mu_0 / 10, ..., down to ``config.barrier_mu_min``."""
-    n = int(np.floor(np.log10(config.barrier_mu0 / config.barrier_mu_min) + 1e-9)) + 1
-    return [config.barrier_mu0 / 10.0 ** k for k in range(max(n - 1, 0))] + [float(config.barrier_mu_min)]
 
 
 def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, weights,
@@ -437,7 +238,7 @@ def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, wei
             raise InputError("optimize_exact: a start holds non-finite values")
     out = []
     for i, s in enumerate(starts):
-        r = _one_start(pf, s, reward, weights, config, i, kernel, progress)
+        r = Climb(pf, s, reward, weights, config, i, kernel, progress).run()
         out.append(r)
         if log is not None:
             log(f"start {i + 1}/{len(starts)}: J {r.value0:.6f} -> {r.value:.6f}, certificate "

@@ -26,13 +26,13 @@ import os
 import socket
 import sys
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from ..core.errors import InputError
 from ..core.files import prepare_output_dir, write_json
 from .units import canonical
 
-__all__ = ["SweepStore", "MANIFEST", "RESULTS", "FORMAT"]
+__all__ = ["SweepStore", "MANIFEST", "RESULTS", "FORMAT", "refuse_held_sweep", "fresh_store"]
 
 MANIFEST = "sweep.json"
 RESULTS = "sweep.jsonl"
@@ -308,3 +308,31 @@ def manifest_of(name: str, params: Mapping | None, seed: int, seed_key: str,
 
     return {"name": name, "params": plain(dict(params or {})), "seed": int(seed), "seed_key": seed_key,
             "n_units": len(units), "units": [plain(u) for u in units]}
+
+
+def refuse_held_sweep(folder: str | Path, resume: bool, option: str = "--out") -> None:
+    """Refuse a folder whose store holds finished units, unless ``resume``.
+
+    The store (:class:`mothfit.sweep.SweepStore`) refuses it too, with the same words, but
+    only once the sweep starts; a command calls this first, before it reads any data.
+    """
+    folder = Path(folder)
+    if resume or not (folder / MANIFEST).is_file():
+        return
+    done, _, _ = read_results(folder / RESULTS)
+    if done:
+        raise InputError(f"{option} {folder} already holds a sweep ({len(done)} units done); pass --resume "
+                         "to continue it, or choose another folder")
+
+
+def fresh_store(folder: str | Path, resume: bool, log: Callable[[str], None], what: str = "units") -> None:
+    """Without ``resume``, remove the store of an earlier run from ``folder`` (saying so if it
+    held finished units): the command starts over, as it replaces its other outputs."""
+    folder = Path(folder)
+    if resume:
+        return
+    done, _, _ = read_results(folder / RESULTS)
+    if done:
+        log(f"{folder} held {len(done)} finished {what} of an earlier run; starting over (--resume continues one)")
+    for name in (RESULTS, MANIFEST):
+        (folder / name).unlink(missing_ok=True)

@@ -1,4 +1,4 @@
-"""Progress of long work: periodic lines on stderr (:func:`progress`), no dependency."""
+"""Reporting long work: periodic progress lines on stderr (:func:`progress`), no dependency."""
 
 from __future__ import annotations
 
