@@ -36,7 +36,6 @@ from typing import Callable
 
 import numpy as np
 import pandas as pd
-
 from _benchdoc import read_section, write_section
 
 ROOT = Path(__file__).resolve().parent.parent

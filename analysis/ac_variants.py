@@ -41,6 +41,7 @@ sys.path.insert(0, str(ROOT / "tests"))  # forest_cases: the small periodic fore
 
 import _benchdoc  # noqa: E402
 import _reprodoc  # noqa: E402
+
 from mothfit.refine.actor_critic import ActorCriticConfig, RunResult, run_actor_critic, run_many
 from mothfit.refine.protocols import select_runs
 
@@ -83,11 +84,12 @@ def frozen_directions(pf, theta, R, seeds: int, K: np.ndarray, n_jobs: int) -> d
 # ------------------------------------------------------------------------ small forests
 def small_forests(args, K) -> dict:
     from forest_cases import MOTH, STD, periodic_forest, varied_forest
-    from mothfit.world.builder import action_frequencies
-    from mothfit.features import DEFAULT_FEATURES, state_space_table
-    from mothfit.evaluate.mdp_chain import full_chain_average_reward
+
     from mothfit.evaluate.gradient import average_reward_gradient
+    from mothfit.evaluate.mdp_chain import full_chain_average_reward
+    from mothfit.features import DEFAULT_FEATURES, state_space_table
     from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.world.builder import action_frequencies
     from mothfit.world.reward import RewardConfig, reward_map
 
     res = {}
@@ -192,15 +194,14 @@ def _published_runs(pf, theta, R, args, path: Path) -> list:
 
 def experimental(args, K, out: Path) -> dict:
     from mothfit.data.dataset import load_dataset
-    from mothfit.world.builder import FOG_EVAL
     from mothfit.evaluate.evaluation import evaluate_policy
-    from mothfit.features import Standardization, state_space_table
     from mothfit.evaluate.gradient import average_reward_gradient
-    from mothfit.policy.compiled import PolicyFeatures
-    from mothfit.world.builder import make_world
-    from mothfit.world.reward import RewardConfig, reward_map
     from mothfit.evaluate.simulation import SimulationConfig, simulate
+    from mothfit.features import Standardization, state_space_table
     from mothfit.fit.theta import load_theta
+    from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.world.builder import FOG_EVAL, make_world
+    from mothfit.world.reward import RewardConfig, reward_map
 
     res: dict = {"seconds": {}}
     tf = load_theta(args.theta)

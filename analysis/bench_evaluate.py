@@ -37,19 +37,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
 import mothfit.policy.kms as kms
-from mothfit.refine.actor_critic import _move_cdf
-from mothfit.evaluate.chain import _neighbours, reduced_chain
-from mothfit.fit.design import load_design
-from mothfit.evaluate.evaluation import evaluate_policy
-from mothfit.features import DEFAULT_FEATURES, Standardization
 from mothfit.data.dataset import real_data_dir
+from mothfit.evaluate.chain import _neighbours, reduced_chain
+from mothfit.evaluate.evaluation import evaluate_policy
 from mothfit.evaluate.gradient import average_reward_gradient, chain_and_derivative, derivative_along
-from mothfit.mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
-from mothfit.refine.optimize import RESTART_TOL, OptimizeConfig, describe_rejections, optimize_exact
-from mothfit.policy.compiled import PolicyFeatures, history_terms
 from mothfit.evaluate.simulation import SimulationConfig, _state_scores, simulate
 from mothfit.evaluate.stationary import lu_backend, stationary_solve
+from mothfit.features import DEFAULT_FEATURES, Standardization
+from mothfit.fit.design import load_design
 from mothfit.fit.theta import load_theta
+from mothfit.mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
+from mothfit.policy.compiled import PolicyFeatures, history_terms
+from mothfit.refine.actor_critic import _move_cdf
+from mothfit.refine.optimize import RESTART_TOL, OptimizeConfig, describe_rejections, optimize_exact
 from mothfit.world.builder import make_world
 
 TABLE1_MOTH = np.array([0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546])

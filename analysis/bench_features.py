@@ -36,8 +36,8 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 from _benchdoc import machine, update_section  # noqa: E402
 
 from mothfit.data.dataset import load_dataset, real_data_dir
-from mothfit.features import DEFAULT_FEATURES, FEATURE_NAMES, sample_features, state_space_table
 from mothfit.data.samples import samples_from_dataset
+from mothfit.features import DEFAULT_FEATURES, FEATURE_NAMES, sample_features, state_space_table
 
 SAMPLE_TARGET_S = 10.0
 TABLE_TARGET_S = 300.0

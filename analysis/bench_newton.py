@@ -32,8 +32,8 @@ from _benchdoc import machine, update_section  # noqa: E402
 
 from mothfit.data.dataset import real_data_dir
 from mothfit.fit.design import load_design
-from mothfit.refine.optimize import NEWTON_SWITCH, OptimizeConfig, describe_rejections, optimize_exact
 from mothfit.policy.compiled import PolicyFeatures
+from mothfit.refine.optimize import NEWTON_SWITCH, OptimizeConfig, describe_rejections, optimize_exact
 from mothfit.world.builder import make_world
 
 STUDY = Path(__file__).resolve().parents[1] / "docs" / "figures" / "study_policies.json"

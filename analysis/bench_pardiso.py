@@ -29,14 +29,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
+from mothfit.data.dataset import real_data_dir
 from mothfit.evaluate import pardiso
 from mothfit.evaluate.chain import reduced_chain
-from mothfit.data.dataset import real_data_dir
-from mothfit.fit.design import load_design
-from mothfit.features import DEFAULT_FEATURES
 from mothfit.evaluate.gradient import average_reward_gradient
-from mothfit.policy.compiled import PolicyFeatures
 from mothfit.evaluate.stationary import stationary_solve
+from mothfit.features import DEFAULT_FEATURES
+from mothfit.fit.design import load_design
+from mothfit.policy.compiled import PolicyFeatures
 from mothfit.world.builder import make_world
 
 TABLE1_MOTH = np.array([0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546])

@@ -26,17 +26,17 @@ from scipy.special import softmax
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import machine, update_section  # noqa: E402
 
-from mothfit.refine.actor_critic import ActorCriticConfig, _move_cdf, run_actor_critic
-from mothfit.world.builder import action_frequencies, empirical_occupancy, eval_headings
 from mothfit.data.dataset import load_dataset, real_data_dir
-from mothfit.fit.design import load_design
+from mothfit.data.samples import samples_from_dataset
 from mothfit.evaluate.evaluation import evaluate_policy
 from mothfit.features import DEFAULT_FEATURES, Standardization, state_space_table
+from mothfit.fit.design import load_design
+from mothfit.fit.theta import load_theta
 from mothfit.mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
 from mothfit.policy.compiled import PolicyFeatures
+from mothfit.refine.actor_critic import ActorCriticConfig, _move_cdf, run_actor_critic
+from mothfit.world.builder import action_frequencies, empirical_occupancy, eval_headings
 from mothfit.world.reward import reward_map
-from mothfit.data.samples import samples_from_dataset
-from mothfit.fit.theta import load_theta
 
 TABLE1_MOTH = np.array([0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546])
 

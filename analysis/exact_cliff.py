@@ -22,10 +22,10 @@ import argparse
 import sys
 from pathlib import Path
 
+import _reprodoc
 import numpy as np
 import scipy.sparse as sp
 
-import _reprodoc
 from mothfit.core.files import write_json
 from mothfit.data.dataset import real_data_dir
 
@@ -34,16 +34,14 @@ OUT = ROOT / "docs" / "figures" / "exact_cliff.json"
 
 
 def main(argv=None) -> int:
-    from mothfit.world.builder import eval_headings
     from mothfit.data.dataset import load_dataset
-    from mothfit.world.builder import FOG_EVAL
-    from mothfit.features import Standardization, state_space_table
     from mothfit.evaluate.gradient import average_reward_gradient
-    from mothfit.refine.optimize import MAX_CONDITION
-    from mothfit.policy.compiled import PolicyFeatures
-    from mothfit.world.builder import make_world
-    from mothfit.world.reward import RewardConfig, reward_map
+    from mothfit.features import Standardization, state_space_table
     from mothfit.fit.theta import load_theta
+    from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.refine.optimize import MAX_CONDITION
+    from mothfit.world.builder import FOG_EVAL, eval_headings, make_world
+    from mothfit.world.reward import RewardConfig, reward_map
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=None, help="the experimental data (default the published data)")

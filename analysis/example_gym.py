@@ -32,14 +32,13 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 import gymnasium as gym
+import numpy as np
 
 import mothfit.env  # noqa: F401  (registers mothfit/Forest-v0)
 from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset
-from mothfit.fit.design import load_design
 from mothfit.evaluate.simulation import Z_95
+from mothfit.fit.design import load_design
 from mothfit.fit.theta import ThetaFile, load_theta, save_theta
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -59,31 +59,29 @@ import sys
 import time
 from pathlib import Path
 
+import _reprodoc
 import numpy as np
 import pandas as pd
 
-import _reprodoc
 from mothfit.core import plotting
 from mothfit.core.errors import run_cli
 from mothfit.core.files import write_json, write_table
-from mothfit.refine.actor_critic import VARIANTS
-from mothfit.sweep import add_backend_options, sweep_config
-from mothfit.forests.units import parse_range
-from mothfit.forests.units import SEARCH_RUNS, SEARCH_TOP
-from mothfit.world.builder import DataSource
 from mothfit.data.dataset import real_data_dir
+from mothfit.evaluate.simulation import parse_budget
 from mothfit.features import Standardization
+from mothfit.fit.theta import load_theta
 from mothfit.forests.measure import STUDY_SIMULATION, ratio_ci95
 from mothfit.forests.study import study_forests
-from mothfit.forests.units import ForestPlan
-from mothfit.world.layouts import artificial_forest
+from mothfit.forests.units import SEARCH_RUNS, SEARCH_TOP, ForestPlan, parse_range
 from mothfit.mdp.grid import FOG_SIM
-from mothfit.refine.options import fence_config, fence_options
+from mothfit.refine.actor_critic import VARIANTS
 from mothfit.refine.optimize import OptimizeConfig
+from mothfit.refine.options import fence_config, fence_options
 from mothfit.refine.protocols import PROTOCOLS
+from mothfit.sweep import add_backend_options, sweep_config
+from mothfit.world.builder import DataSource
+from mothfit.world.layouts import artificial_forest
 from mothfit.world.reward import RewardConfig
-from mothfit.evaluate.simulation import parse_budget
-from mothfit.fit.theta import load_theta
 
 ROOT = Path(__file__).resolve().parent.parent
 ALPHAS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)

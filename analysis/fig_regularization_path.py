@@ -25,15 +25,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import _reprodoc
 import numpy as np
 import pandas as pd
 
-import _reprodoc
 from mothfit.core import plotting
 from mothfit.core.files import write_json, write_table
+from mothfit.data.dataset import real_data_dir
 from mothfit.fit.audit import BOOTSTRAP_PERCENTILES
 from mothfit.fit.cv import cross_validate
-from mothfit.data.dataset import real_data_dir
 from mothfit.fit.design import load_design
 from mothfit.fit.path import PAPER_GRID, fit_lambda
 from mothfit.fit.theta import load_theta

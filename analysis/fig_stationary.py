@@ -17,9 +17,9 @@ import argparse
 import json
 from pathlib import Path
 
+import _reprodoc
 import numpy as np
 
-import _reprodoc
 from mothfit.core import plotting
 from mothfit.core.files import write_json
 from mothfit.data.dataset import load_dataset, real_data_dir

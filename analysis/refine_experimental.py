@@ -29,9 +29,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import _reprodoc
 import numpy as np
 
-import _reprodoc
 from mothfit.core.files import write_json
 from mothfit.data.dataset import real_data_dir
 
@@ -46,8 +46,8 @@ _KNOWN = {"moth", "refined", "improvement_exact", "features", "top_runs", "stati
 
 def _table1_theta(data: Path, path: Path) -> Path:
     from mothfit.data.dataset import load_dataset
-    from mothfit.fit.design import load_design
     from mothfit.features import DEFAULT_FEATURES
+    from mothfit.fit.design import load_design
     from mothfit.fit.theta import ThetaFile, save_theta
 
     ds = load_dataset(data)

@@ -28,11 +28,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import _reprodoc
 import numpy as np
 import pandas as pd
-
-import _reprodoc
 from fig_stationary import concentration
+
 from mothfit.core import plotting
 from mothfit.core.files import write_json
 from mothfit.data.dataset import real_data_dir
@@ -50,8 +50,8 @@ DRAWN = ("moth", "ac", "exact")
 def _paper_theta(data: Path, key: str, path: Path) -> Path:
     """Table 1's ``key`` ("moth" or "refined") weights on the standardization fitted on ``data``."""
     from mothfit.data.dataset import load_dataset
-    from mothfit.fit.design import load_design
     from mothfit.features import DEFAULT_FEATURES
+    from mothfit.fit.design import load_design
     from mothfit.fit.theta import ThetaFile, save_theta
 
     assert tuple(DEFAULT_FEATURES) == tuple(PAPER["features"])

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import argparse
 import pickle
-import tempfile
 import sys
+import tempfile
 from functools import partial
 from pathlib import Path
 
@@ -44,20 +44,20 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=None, help="the data folder the recipes name (default the synthetic one)")
     args = ap.parse_args(argv)
-    from mothfit.refine.actor_critic import ACRun, ActorCriticConfig, ac_run
+    from mothfit.data.dataset import DEFAULT_DATA_DIR
+    from mothfit.evaluate.agents import AgentChunk, simulate_chunk
+    from mothfit.evaluate.simulation import SimulationConfig
+    from mothfit.features import DEFAULT_FEATURES, table_nbytes
     from mothfit.fit.audit import Replicate, _boot_unit
     from mothfit.fit.cv import Fold, _fold_unit
-    from mothfit.data.dataset import DEFAULT_DATA_DIR
     from mothfit.fit.design import load_design
-    from mothfit.features import DEFAULT_FEATURES, table_nbytes
-    from mothfit.forests.units import ForestPlan, ForestUnit, OptimumUnit, forest_unit, optimum_unit
-    from mothfit.world.layouts import artificial_forest
     from mothfit.fit.path import PAPER_GRID
+    from mothfit.forests.units import ForestPlan, ForestUnit, OptimumUnit, forest_unit, optimum_unit
     from mothfit.refine.ac_refine import runs_recipe
-    from mothfit.evaluate.simulation import SimulationConfig
+    from mothfit.refine.actor_critic import ACRun, ActorCriticConfig, ac_run
     from mothfit.sweep.shared import digest
-    from mothfit.evaluate.agents import AgentChunk, simulate_chunk
     from mothfit.world.builder import make_world, world_recipe
+    from mothfit.world.layouts import artificial_forest
 
     data = Path(args.data) if args.data else DEFAULT_DATA_DIR
     world = make_world("experimental", data)

@@ -43,8 +43,8 @@ from .core.errors import InputError
 from .data.dataset import DEFAULT_DATA_DIR
 from .mdp.grid import N_ACTIONS, N_HEADINGS
 from .mdp.kernel import MOVE_DX, MOVE_DY, MOVES, transition_kernel
-from .world.reward import RewardConfig
 from .world.builder import World, make_world
+from .world.reward import RewardConfig
 
 __all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "ForestEnv"]
 

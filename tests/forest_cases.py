@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 
 from mothfit.features import DEFAULT_FEATURES, Standardization
-from mothfit.world.layouts import tile_trees
 from mothfit.mdp.grid import Grid
+from mothfit.world.layouts import tile_trees
 
 #: The paper's Table 1 moth weights, on the test standardization STD.
 MOTH = np.array([0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546])
@@ -41,9 +41,9 @@ def small_case():
     """The exact optimizer's test problem: the 7 x 5 periodic forest with a 3 cm tree (reward 0
     to 0.93), its policy features over the evaluation headings, its reward map and a symmetric
     set of action frequencies (seeded): ``(pf, reward, weights)``."""
-    from mothfit.world.builder import eval_headings
     from mothfit.features import state_space_table
     from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.world.builder import eval_headings
     from mothfit.world.reward import RewardConfig, reward_map
 
     grid, trees, _ = periodic_forest(7, 5, (0.4, 0.3, 0.03))

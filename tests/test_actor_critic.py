@@ -10,17 +10,16 @@ optic flow, 0.457 steering toward it.
 
 import numpy as np
 import pytest
+from forest_cases import AWAY, MOTH, STD, TOWARD, varied_forest
 
 from mothfit.core.errors import InputError
-from mothfit.refine.actor_critic import ActorCriticConfig, run_actor_critic, run_many, run_nbytes
-from mothfit.world.builder import action_frequencies
 from mothfit.evaluate.evaluation import evaluate_policy
 from mothfit.evaluate.mdp_chain import full_chain_average_reward
-from mothfit.policy.compiled import PolicyFeatures
 from mothfit.features import DEFAULT_FEATURES, state_space_table
+from mothfit.policy.compiled import PolicyFeatures
+from mothfit.refine.actor_critic import ActorCriticConfig, run_actor_critic, run_many, run_nbytes
+from mothfit.world.builder import action_frequencies
 from mothfit.world.reward import RewardConfig, reward_map
-
-from forest_cases import AWAY, MOTH, STD, TOWARD, varied_forest
 
 
 @pytest.fixture(scope="module")

@@ -19,19 +19,18 @@ import hashlib
 
 import numpy as np
 import pytest
+from forest_cases import MOTH, STD, TOWARD, periodic_forest, varied_forest
 
 from mothfit.core.errors import InputError
-from mothfit.refine.actor_critic import ActorCriticConfig, RunResult, run_actor_critic, run_draws, run_many
-from mothfit.world.builder import action_frequencies
-from mothfit.features import DEFAULT_FEATURES, state_space_table
-from mothfit.evaluate.mdp_chain import full_chain_average_reward
 from mothfit.evaluate.gradient import average_reward_gradient
+from mothfit.evaluate.mdp_chain import full_chain_average_reward
+from mothfit.features import DEFAULT_FEATURES, state_space_table
 from mothfit.mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
 from mothfit.policy.compiled import PolicyFeatures
+from mothfit.refine.actor_critic import ActorCriticConfig, RunResult, run_actor_critic, run_draws, run_many
 from mothfit.refine.protocols import PROTOCOLS, select_runs
+from mothfit.world.builder import action_frequencies
 from mothfit.world.reward import RewardConfig, reward_map
-
-from forest_cases import MOTH, STD, TOWARD, periodic_forest, varied_forest
 
 
 def _world(grid, forest, base):

@@ -6,8 +6,8 @@ import pytest
 from mothfit.core.errors import InputError
 from mothfit.fit.datafit import ConditionalLogit
 from mothfit.fit.penalty import L1
-from mothfit.policy.boltzmann import log_policy
 from mothfit.fit.synthetic import make_logit_problem
+from mothfit.policy.boltzmann import log_policy
 
 THETA = np.array([0.0, -0.1, 0.12, 0.76, -1.13, 0.75])
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mothfit.core.errors import InputError
-from mothfit.fit.design import load_design
 from mothfit.features import DEFAULT_FEATURES, Standardization
+from mothfit.fit.design import load_design
 
 
 @pytest.mark.realdata

@@ -13,20 +13,19 @@ import tracemalloc
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from forest_cases import AWAY, MOTH, STD, TOWARD, varied_forest
 
 from mothfit.core.errors import InputError
-from mothfit.world.builder import action_frequencies, eval_headings
 from mothfit.evaluate.chain import reduced_chain
 from mothfit.evaluate.evaluation import evaluate_policy
 from mothfit.evaluate.mdp_chain import full_chain, full_chain_average_reward, full_chain_nbytes
-from mothfit.policy.compiled import PolicyFeatures
 from mothfit.evaluate.stationary import damped_iteration, stationary_distribution
 from mothfit.features import DEFAULT_FEATURES, state_space_table
 from mothfit.mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
 from mothfit.policy.boltzmann import policy
+from mothfit.policy.compiled import PolicyFeatures
+from mothfit.world.builder import action_frequencies, eval_headings
 from mothfit.world.reward import RewardConfig, reward_map
-
-from forest_cases import AWAY, MOTH, STD, TOWARD, varied_forest
 
 #: The policies compared, in the order of their average reward in both worlds.
 POLICIES = {"away": AWAY, "zero": np.zeros(6), "moth": MOTH, "toward": TOWARD}

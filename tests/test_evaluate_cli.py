@@ -16,12 +16,12 @@ import pytest
 
 from mothfit.cli.evaluate import main
 from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset
-from mothfit.fit.design import load_design
 from mothfit.evaluate.evaluation import assess, evaluate_policy
-from mothfit.features import Standardization
-from mothfit.policy.compiled import PolicyFeatures
 from mothfit.evaluate.simulation import SimulationConfig
+from mothfit.features import Standardization
+from mothfit.fit.design import load_design
 from mothfit.fit.theta import ThetaFile, save_theta
+from mothfit.policy.compiled import PolicyFeatures
 from mothfit.world.builder import make_world
 
 MOTH = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)

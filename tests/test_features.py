@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 
+import feature_oracle as oracle
 import numpy as np
 import pandas as pd
 import pytest
 
-import feature_oracle as oracle
 from mothfit import features as fe
 from mothfit.core.errors import InputError
 from mothfit.mdp.grid import Grid
@@ -295,8 +295,8 @@ def test_table_memory_checked_first(small_forest):
 
 # --------------------------------------------------------------------------- audit CLI
 def test_cli_out_and_audit(tmp_path, capsys):
-    from mothfit.core.errors import run_cli
     from mothfit.cli.features import main
+    from mothfit.core.errors import run_cli
     from mothfit.fit.design import load_design
 
     out = tmp_path / "feats.csv"
@@ -320,8 +320,8 @@ def test_cli_out_and_audit(tmp_path, capsys):
 
 
 def test_cli_checks_outputs_before_loading_data(tmp_path, capsys, monkeypatch):
-    from mothfit.core.errors import run_cli
     from mothfit.cli import features as cli
+    from mothfit.core.errors import run_cli
 
     def no_data(*args, **kwargs):
         raise AssertionError("data loaded before the outputs were checked")

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from mothfit.core.errors import InputError
-from mothfit.world.layouts import artificial_forest, block_density
 from mothfit.mdp.grid import FOG_SIM
+from mothfit.world.layouts import artificial_forest, block_density
 
 
 @pytest.mark.parametrize("n", [2, 4, 20])
@@ -79,9 +79,9 @@ def _compare(af, seed, monkeypatch, alter=None, **kw):
     """compare_in_forest of moth, away and toward with 8 runs of 2000 steps, top 3; returns
     it and the runs it made (``alter`` may change them on their way back; ``kw`` go to
     compare_in_forest)."""
-    import mothfit.refine.actor_critic as ac
     from forest_cases import AWAY, MOTH, STD, TOWARD
 
+    import mothfit.refine.actor_critic as ac
     from mothfit.features import DEFAULT_FEATURES
     from mothfit.forests.compare import compare_in_forest
 
@@ -143,9 +143,9 @@ def test_compare_in_forest_published_variant_code_protocol(forest1, monkeypatch)
     policy no candidate: at seed 1 that run is worse than the moth policy and still kept), and
     only that run is evaluated among the runs; the search's result says which variant and
     protocol."""
-    import mothfit.evaluate.evaluation as evaluate
     from forest_cases import MOTH
 
+    import mothfit.evaluate.evaluation as evaluate
     from mothfit.forests.compare import search_best
 
     af, pf, R = forest1
@@ -202,11 +202,11 @@ def test_exact_best_beats_the_search_and_the_moth_policy(forest1):
     from forest_cases import MOTH, STD, TOWARD
 
     from mothfit.evaluate.evaluation import evaluate_policy
-    from mothfit.features import DEFAULT_FEATURES
-    from mothfit.forests.measure import ratio_ci95, search_seeds, study_forest
-    from mothfit.forests.compare import compare_in_forest
-    from mothfit.refine.optimize import OptimizeConfig
     from mothfit.evaluate.simulation import SimulationConfig
+    from mothfit.features import DEFAULT_FEATURES
+    from mothfit.forests.compare import compare_in_forest
+    from mothfit.forests.measure import ratio_ci95, search_seeds, study_forest
+    from mothfit.refine.optimize import OptimizeConfig
 
     af, pf, R = forest1
     sim = SimulationConfig(agents=16, steps=300, burn_in=10, start="uniform")

@@ -10,19 +10,24 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from forest_cases import MOTH, STD, small_case
 
-from mothfit.world.builder import eval_headings
 from mothfit.evaluate.chain import reduced_chain
 from mothfit.evaluate.evaluation import evaluate_policy
-from mothfit.features import DEFAULT_FEATURES, state_space_table
-from mothfit.world.layouts import tile_trees
 from mothfit.evaluate.gradient import average_reward_gradient, chain_and_derivative
+from mothfit.features import DEFAULT_FEATURES, state_space_table
 from mothfit.mdp.grid import Grid
-from mothfit.refine.optimize import OptimizeConfig, kkt_residual, optimize_exact, perturbed_starts, projected_gradient_norm
 from mothfit.policy.compiled import PolicyFeatures
+from mothfit.refine.optimize import (
+    OptimizeConfig,
+    kkt_residual,
+    optimize_exact,
+    perturbed_starts,
+    projected_gradient_norm,
+)
+from mothfit.world.builder import eval_headings
+from mothfit.world.layouts import tile_trees
 from mothfit.world.reward import RewardConfig, reward_map
-
-from forest_cases import MOTH, STD, small_case
 
 #: Step of the central differences, and the agreement asked of the gradient.
 FD_STEP, FD_RTOL = 1e-5, 1e-5

@@ -16,12 +16,12 @@ from argparse import Namespace
 
 import pytest
 
-from mothfit.data import cache
 from mothfit.core.errors import InputError, run_cli
+from mothfit.data import cache
 from mothfit.data.dataset import DEFAULT_DATA_DIR, _loaded, load_dataset
 from mothfit.fit.design import load_design
-from mothfit.mdp.grid import CELL_SIDE, Grid, GridSpec, grid_options
 from mothfit.fit.theta import ThetaFile, check_grid, grid_record, load_theta, save_theta
+from mothfit.mdp.grid import CELL_SIDE, Grid, GridSpec, grid_options
 
 MOTH = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
 

@@ -13,12 +13,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from forest_cases import MOTH, small_case
 from scipy.optimize import minimize
 
 from mothfit.refine.held_fence import HOLD_MARGIN, HOLD_TOL, fence_certificate, fence_multiplier, held_fence_stage
 from mothfit.refine.optimize import OptimizeConfig, optimize_exact
-
-from forest_cases import MOTH, small_case
 
 
 @pytest.fixture(scope="module")

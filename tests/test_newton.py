@@ -13,13 +13,12 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from forest_cases import MOTH, small_case
 from scipy.optimize import minimize
 
 from mothfit.evaluate.gradient import average_reward_gradient
 from mothfit.refine.newton import Curvature, barrier_value, certificate_floor, newton_stage, trust_region_step
 from mothfit.refine.optimize import OptimizeConfig, optimize_exact, perturbed_starts
-
-from forest_cases import MOTH, small_case
 
 
 class _Function:

@@ -12,12 +12,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
-
-from mothfit.evaluate import pardiso
-from mothfit.core.errors import InputError
-from mothfit.evaluate.stationary import PARDISO_MIN_CELLS, lu_backend, stationary_solve
-
 from test_stationary import drift_chain, torus_chain
+
+from mothfit.core.errors import InputError
+from mothfit.evaluate import pardiso
+from mothfit.evaluate.stationary import PARDISO_MIN_CELLS, lu_backend, stationary_solve
 
 needs_mkl = pytest.mark.skipif(not pardiso.available(), reason="the optional extra [pardiso] (MKL) is not installed")
 
@@ -134,8 +133,8 @@ def test_threads_sharing_one_analysis_get_their_own_solutions():
 
 def test_a_bad_lu_choice_is_refused_before_any_work(monkeypatch, tmp_path, capsys):
     """``MOTHFIT_LU`` is checked with the other options: one line, exit 2, no output folder."""
-    from mothfit.core.errors import run_cli
     from mothfit.cli.evaluate import main
+    from mothfit.core.errors import run_cli
 
     monkeypatch.setenv("MOTHFIT_LU", "umfpack")
     out = tmp_path / "o"

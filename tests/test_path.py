@@ -9,9 +9,16 @@ import pytest
 
 import mothfit.cli.path as mpath
 import mothfit.fit.estimation as estimate_module
-from mothfit.mdp.grid import Grid
 from mothfit.core.errors import InputError, run_cli
-from mothfit.fit.audit import OBJECTIVE_RTOL, THETA_TOL_BFGS, THETA_TOL_EXACT, SingularInformationWarning, bootstrap, solver_agreement, standard_errors
+from mothfit.fit.audit import (
+    OBJECTIVE_RTOL,
+    THETA_TOL_BFGS,
+    THETA_TOL_EXACT,
+    SingularInformationWarning,
+    bootstrap,
+    solver_agreement,
+    standard_errors,
+)
 from mothfit.fit.cv import cross_validate, make_folds
 from mothfit.fit.datafit import ConditionalLogit
 from mothfit.fit.path import PAPER_GRID, fit_lambda, fit_path, parse_lambdas
@@ -19,6 +26,7 @@ from mothfit.fit.penalty import L1
 from mothfit.fit.solvers import BFGS, ProxNewton
 from mothfit.fit.synthetic import make_logit_problem
 from mothfit.fit.theta import load_theta
+from mothfit.mdp.grid import Grid
 
 THETA = np.array([0.0, -0.1, 0.12, 0.76, -1.13, 0.75])
 SHORT_GRID = np.logspace(-4, 0, 8)

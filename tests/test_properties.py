@@ -18,13 +18,13 @@ import pandas as pd
 from hypothesis import given
 from hypothesis import strategies as st
 
+from mothfit.features import DEFAULT_FEATURES, FEATURE_NAMES, Standardization
 from mothfit.features import visibility as vis
 from mothfit.fit.datafit import ConditionalLogit
-from mothfit.features import DEFAULT_FEATURES, FEATURE_NAMES, Standardization
+from mothfit.fit.theta import ThetaFile, load_theta, save_theta
 from mothfit.mdp.grid import N_ACTIONS, N_HEADINGS
 from mothfit.mdp.kernel import transition_kernel
 from mothfit.policy.boltzmann import policy
-from mothfit.fit.theta import ThetaFile, load_theta, save_theta
 
 E, N, W, S = range(4)
 seeds = st.integers(0, 2**32 - 1)

@@ -5,11 +5,11 @@ import json
 import numpy as np
 from scipy.stats import chi2
 
+from mothfit.data.dataset import DEFAULT_DATA_DIR
 from mothfit.fit.audit import standard_errors
 from mothfit.fit.datafit import ConditionalLogit
 from mothfit.fit.design import load_design
 from mothfit.fit.path import fit_lambda
-from mothfit.data.dataset import DEFAULT_DATA_DIR
 
 
 def _truth(names):

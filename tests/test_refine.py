@@ -10,10 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mothfit.core.errors import InputError, run_cli
-from mothfit.data.dataset import load_dataset
 from mothfit.cli.refine import main
-from mothfit.data.dataset import DEFAULT_DATA_DIR
+from mothfit.core.errors import InputError, run_cli
+from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset
 from mothfit.fit.theta import ThetaFile, load_theta
 from mothfit.world.builder import make_world
 
@@ -26,12 +25,11 @@ ARGS = ["--runs", "6", "--steps", "3000", "--top", "3", "--seed", "4"]
 def world(theta_file):
     """The synthetic forest evaluated here as the command does, but independently of it:
     weights and occupancy from the samples, the table at fog 6.6, the default reward."""
-    from mothfit.world.builder import action_frequencies, empirical_occupancy
-    from mothfit.world.builder import FOG_EVAL
+    from mothfit.data.samples import samples_from_dataset
     from mothfit.features import Standardization, state_space_table
     from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.world.builder import FOG_EVAL, action_frequencies, empirical_occupancy
     from mothfit.world.reward import RewardConfig, reward_map
-    from mothfit.data.samples import samples_from_dataset
 
     path, tf = theta_file
     ds = load_dataset(DEFAULT_DATA_DIR)
@@ -286,9 +284,9 @@ def test_out_under_a_file_refused_before_the_data_is_read(theta_file, tmp_path, 
 
 def test_refine_policy_is_the_work_of_the_command_line(theta_file, world, monkeypatch):
     """The library function behind the CLI: its result holds what the CLI writes."""
-    from mothfit.refine.actor_critic import ActorCriticConfig
     from mothfit.features import Standardization
     from mothfit.refine.ac_refine import Refinement, refine_policy
+    from mothfit.refine.actor_critic import ActorCriticConfig
 
     path, tf = theta_file
     _reuse_table(monkeypatch, world)
@@ -324,9 +322,9 @@ def test_refine_policy_warns_and_counts_diverged_runs(theta_file, world, monkeyp
     every run diverged there is nothing to keep and it refuses."""
     import mothfit.refine.ac_refine as refine
     from mothfit.core.errors import InputError
-    from mothfit.refine.actor_critic import ActorCriticConfig
     from mothfit.features import Standardization
     from mothfit.refine.ac_refine import refine_policy
+    from mothfit.refine.actor_critic import ActorCriticConfig
 
     path, tf = theta_file
     _reuse_table(monkeypatch, world)
@@ -444,9 +442,9 @@ def test_refine_policy_code_protocol_keeps_a_run_below_the_moth_policy(theta_fil
     """The code protocol evaluates nothing in the choice, not even against the moth policy: when
     the run of largest final estimate is worse than the moth policy it is still kept (with a
     RuntimeWarning), where the paper protocol keeps the moth theta."""
-    from mothfit.refine.actor_critic import ActorCriticConfig, RunResult
     from mothfit.features import Standardization
     from mothfit.refine.ac_refine import refine_policy
+    from mothfit.refine.actor_critic import ActorCriticConfig, RunResult
 
     path, tf = theta_file
     _reuse_table(monkeypatch, world)

@@ -17,12 +17,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mothfit.core.errors import InputError, run_cli
 from mothfit.cli.refine import main
-from mothfit.data.dataset import load_dataset
-from mothfit.refine.held_fence import HOLD_TOL
-from mothfit.data.dataset import DEFAULT_DATA_DIR
+from mothfit.core.errors import InputError, run_cli
+from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset
 from mothfit.fit.theta import load_theta
+from mothfit.refine.held_fence import HOLD_TOL
 
 MOTH = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
 #: The climb the main test runs: two starts in the box |theta_j| <= 2.
@@ -33,11 +32,11 @@ EXACT = ["--method", "exact", "--starts", "2", "--bound", "2", "--max-iter", "60
 def world(theta_file):
     """The synthetic forest as the command sees it, built here independently: weights and
     occupancy from the samples, the table of the 8 evaluation headings at fog 6.6."""
-    from mothfit.world.builder import action_frequencies, empirical_occupancy, eval_headings
+    from mothfit.data.samples import samples_from_dataset
     from mothfit.features import Standardization, state_space_table
     from mothfit.policy.compiled import PolicyFeatures
+    from mothfit.world.builder import action_frequencies, empirical_occupancy, eval_headings
     from mothfit.world.reward import RewardConfig, reward_map
-    from mothfit.data.samples import samples_from_dataset
 
     _, tf = theta_file
     ds = load_dataset(DEFAULT_DATA_DIR)
@@ -281,8 +280,8 @@ def test_exact_options_refused_with_the_actor_critic(theta_file, tmp_path, capsy
 
 
 def test_fence_options_give_the_optimizer_config():
-    from mothfit.refine.options import fence_config
     from mothfit.refine.optimize import MAX_CONDITION, OptimizeConfig
+    from mothfit.refine.options import fence_config
 
     assert fence_config(None, None) == {"fence": "hold", "max_condition": MAX_CONDITION}  # the default
     assert fence_config("barrier", None) == {"fence": "barrier", "max_condition": MAX_CONDITION}

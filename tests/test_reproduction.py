@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import json
 import re
-import tempfile
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np

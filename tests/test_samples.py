@@ -4,9 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mothfit.mdp.grid import Grid, heading_bin
 from mothfit.cli.samples import main
 from mothfit.data.samples import SAMPLE_COLUMNS, SampleConfig, make_samples, samples_from_dataset
+from mothfit.mdp.grid import Grid, heading_bin
 
 # Action histogram of the 38,214 samples of the 6 available moths (published conventions),
 # measured with this module; actions 0..18.

@@ -10,16 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from forest_cases import MOTH, STD, periodic_forest
 
 import mothfit.evaluate.simulation as simmod
 from mothfit.core.errors import InputError
-from mothfit.features import DEFAULT_FEATURES, state_space_table
 from mothfit.evaluate.mdp_chain import full_chain_average_reward
+from mothfit.evaluate.simulation import SimulationConfig, parse_budget, simulate
+from mothfit.features import DEFAULT_FEATURES, state_space_table
 from mothfit.policy.compiled import PolicyFeatures
 from mothfit.world.reward import RewardConfig, reward_map
-from mothfit.evaluate.simulation import SimulationConfig, parse_budget, simulate
-
-from forest_cases import MOTH, STD, periodic_forest
 
 #: A policy whose full-chain reward (0.4626) lies 0.009 below the moth policy's (0.4716)
 #: here: 30 times the 95 % interval of the budget below.

@@ -8,7 +8,17 @@ import pytest
 from mothfit.core.errors import InputError
 from mothfit.fit.datafit import ConditionalLogit
 from mothfit.fit.penalty import L1
-from mothfit.fit.solvers import BFGS, Clarabel, ClarabelError, ConvergenceWarning, ProxNewton, SolverResult, certify, make_solver, solve
+from mothfit.fit.solvers import (
+    BFGS,
+    Clarabel,
+    ClarabelError,
+    ConvergenceWarning,
+    ProxNewton,
+    SolverResult,
+    certify,
+    make_solver,
+    solve,
+)
 from mothfit.fit.solvers.bfgs import DEFAULT_GAP_TOL
 from mothfit.fit.synthetic import make_logit_problem
 

@@ -23,7 +23,20 @@ import pandas as pd
 import pytest
 
 from mothfit.core.errors import InputError, run_cli
-from mothfit.sweep import SweepConfig, SweepStore, add_backend_options, clear_worker_cache, read_sweep, run_sweep, sweep_config, unit_key, unit_nbytes, unit_seed, worker_cache, worker_cache_info
+from mothfit.sweep import (
+    SweepConfig,
+    SweepStore,
+    add_backend_options,
+    clear_worker_cache,
+    read_sweep,
+    run_sweep,
+    sweep_config,
+    unit_key,
+    unit_nbytes,
+    unit_seed,
+    worker_cache,
+    worker_cache_info,
+)
 from mothfit.sweep.store import RESULTS
 
 

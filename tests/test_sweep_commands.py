@@ -16,8 +16,8 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-
 from forest_cases import MOTH, STD, TOWARD, varied_forest
+
 from mothfit.core.errors import InputError, run_cli
 from mothfit.features import DEFAULT_FEATURES
 
@@ -74,9 +74,9 @@ def test_actor_critic_runs_on_a_local_cluster_equal_loky_and_threads(client):
 
 
 def _plan(**kw):
+    from mothfit.evaluate.simulation import SimulationConfig
     from mothfit.forests.units import ForestPlan
     from mothfit.refine.optimize import OptimizeConfig
-    from mothfit.evaluate.simulation import SimulationConfig
 
     base = dict(layout="code", ns=(1, 2), thetas={"moth": tuple(MOTH), "AC": tuple(TOWARD)},
                 features=tuple(DEFAULT_FEATURES), standardization=STD.to_dict(),
@@ -100,13 +100,13 @@ def test_a_forest_study_on_a_local_cluster_equals_loky(client, tmp_path):
 
 
 def test_bootstrap_cv_and_simulation_chunks_agree_across_backends(client):
+    from mothfit.data.dataset import DEFAULT_DATA_DIR
+    from mothfit.evaluate.agents import simulate_policies
+    from mothfit.evaluate.simulation import SimulationConfig
     from mothfit.fit.audit import bootstrap
     from mothfit.fit.cv import cross_validate
-    from mothfit.data.dataset import DEFAULT_DATA_DIR
-    from mothfit.evaluate.simulation import SimulationConfig
     from mothfit.fit.synthetic import make_logit_problem
     from mothfit.world.builder import make_world, world_recipe
-    from mothfit.evaluate.agents import simulate_policies
 
     p = make_logit_problem(300, MOTH, seed=1, groups=6)
     boots = [bootstrap(p.F, p.y, groups=p.trial, lam=0.01, n_boot=5, seed=2, n_jobs=2, backend=b,

@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from mothfit.fit import synthetic as sy
 from mothfit.cli.synthetic import main as synthetic_main
 from mothfit.data.dataset import load_dataset
-from mothfit.fit.design import load_design
-from mothfit.features import states_features
 from mothfit.data.samples import SampleConfig, samples_from_dataset
+from mothfit.features import states_features
+from mothfit.fit import synthetic as sy
+from mothfit.fit.design import load_design
 
 
 @pytest.fixture(scope="module")

@@ -12,11 +12,19 @@ import pandas as pd
 import pytest
 
 from mothfit.core.errors import InputError
-from mothfit.data.dataset import DEFAULT_DATA_DIR, ROW_COLUMNS, convert, data_format, fingerprint, load_dataset, load_raw
-from mothfit.fit.design import load_design
-from mothfit.fit.path import fit_lambda
+from mothfit.data.dataset import (
+    DEFAULT_DATA_DIR,
+    ROW_COLUMNS,
+    convert,
+    data_format,
+    fingerprint,
+    load_dataset,
+    load_raw,
+)
 from mothfit.data.samples import samples_from_dataset
 from mothfit.data.tables import content_fingerprint
+from mothfit.fit.design import load_design
+from mothfit.fit.path import fit_lambda
 
 HAS_PYARROW = importlib.util.find_spec("pyarrow") is not None
 FORMATS = ["csv", pytest.param("parquet", marks=pytest.mark.skipif(not HAS_PYARROW, reason="pyarrow not installed"))]

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import math
 
+import feature_oracle as oracle
 import numpy as np
 import pandas as pd
 import pytest
 
-import feature_oracle as oracle
-from mothfit.features import visibility as vis
-from mothfit.features import visibility_kernels as vk
 from mothfit.core.errors import InputError
 from mothfit.features import state_features, states_features
+from mothfit.features import visibility as vis
+from mothfit.features import visibility_kernels as vk
 from mothfit.mdp.grid import Grid
 
 # one cell centred on the origin; the neighbours' centres lie off the grid at +-0.2 m

@@ -9,8 +9,14 @@ import pytest
 from mothfit.core.errors import InputError
 from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset
 from mothfit.data.samples import samples_from_dataset
-from mothfit.world.builder import (DataSource, action_frequencies, empirical_occupancy, make_world, world_and_table,
-                                   world_recipe)
+from mothfit.world.builder import (
+    DataSource,
+    action_frequencies,
+    empirical_occupancy,
+    make_world,
+    world_and_table,
+    world_recipe,
+)
 from mothfit.world.reward import RewardConfig, reward_map
 
 

@@ -20,7 +20,6 @@ import warnings
 from contextlib import contextmanager
 from typing import Callable, Iterator
 
-
 from ..core.errors import InputError
 from ..sweep import SweepConfig, add_backend_options, sweep_config
 from ..sweep.store import fresh_store, refuse_held_sweep

@@ -19,12 +19,12 @@ import argparse
 from pathlib import Path
 from typing import Sequence
 
-from ..core.files import prepare_output_dir
 from ..core.errors import run_cli
+from ..core.files import prepare_output_dir
 from ..data.cache import add_cache_option, apply_cache_option, cache_dir
 from ..data.dataset import DEFAULT_DATA_DIR, convert, load_dataset, load_raw
-from ..mdp.grid import add_grid_options, grid_options
 from ..data.tables import TABLE_FORMATS
+from ..mdp.grid import add_grid_options, grid_options
 
 __all__ = ["main", "run"]
 

@@ -25,9 +25,9 @@ from ..core import plotting
 from ..core.errors import InputError, run_cli
 from ..core.files import atomic_path, prepare_output_dir, prepare_output_file, write_table
 from ..data.cache import add_cache_option, apply_cache_option
-from ..fit.design import load_design
 from ..features import FEATURE_NAMES, check_names
 from ..features.audit import audit_table, long_table
+from ..fit.design import load_design
 from ..mdp.grid import N_ACTIONS, add_grid_options, grid_options
 
 __all__ = ["main", "run"]

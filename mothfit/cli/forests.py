@@ -42,22 +42,19 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-
 from ..core.errors import InputError, run_cli
 from ..core.files import prepare_output_dir
-from ..refine.actor_critic import VARIANTS
 from ..data.cache import add_cache_option, apply_cache_option
+from ..evaluate.simulation import parse_budget
 from ..forests.measure import STUDY_SIMULATION
 from ..forests.study import check_study, plan_from_files, study_forests
-from ..forests.units import BEST
+from ..forests.units import BEST, SEARCH_RUNS, SEARCH_TOP, parse_range
+from ..refine.actor_critic import VARIANTS
 from ..refine.optimize import OptimizeConfig
+from ..refine.options import fence_config, fence_options
 from ..refine.protocols import PROTOCOLS
 from ..world.reward import RewardConfig
-from ..evaluate.simulation import parse_budget
 from ._options import backend_config, backend_options, refuse_held_sweep
-from ..refine.options import fence_config, fence_options
-from ..forests.units import parse_range
-from ..forests.units import SEARCH_RUNS, SEARCH_TOP
 
 __all__ = ["main", "run", "policy_names"]
 

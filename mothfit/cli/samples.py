@@ -12,12 +12,12 @@ import argparse
 from pathlib import Path
 from typing import Sequence
 
-from ..core.files import prepare_output_file, write_table
 from ..core.errors import run_cli
+from ..core.files import prepare_output_file, write_table
 from ..data.cache import add_cache_option, apply_cache_option
 from ..data.dataset import DEFAULT_DATA_DIR, load_dataset
-from ..mdp.grid import add_grid_options, grid_options
 from ..data.samples import SampleConfig, samples_from_dataset
+from ..mdp.grid import add_grid_options, grid_options
 
 __all__ = ["main", "run"]
 

@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Sequence
 
-from ..core.files import prepare_output_dir
 from ..core.errors import run_cli
+from ..core.files import prepare_output_dir
 from ..data.dataset import DEFAULT_DATA_DIR
 from ..fit.synthetic import SEED, write_dataset
 

@@ -13,9 +13,16 @@ It imports nothing else of mothfit: every other package stands on it.
 """
 
 from .errors import InputError, run_cli
-from .files import (atomic_path, write_table, read_table, write_json, json_default, prepare_output_dir,
-    prepare_output_file)
-from .memory import parse_size, format_size, available_memory, check_memory, add_max_memory_option
+from .files import (
+    atomic_path,
+    json_default,
+    prepare_output_dir,
+    prepare_output_file,
+    read_table,
+    write_json,
+    write_table,
+)
+from .memory import add_max_memory_option, available_memory, check_memory, format_size, parse_size
 from .reporting import progress
 
 __all__ = ["InputError", "run_cli", "atomic_path", "write_table", "read_table", "write_json", "json_default",

@@ -12,11 +12,20 @@
 mothfit.samples`` writes the samples (:mod:`mothfit.cli`).
 """
 
-from .dataset import (ROW_COLUMNS, Dataset, load_dataset, load_raw, RawData, data_format, convert,
-    fingerprint, real_data_dir)
+from .dataset import (
+    ROW_COLUMNS,
+    Dataset,
+    RawData,
+    convert,
+    data_format,
+    fingerprint,
+    load_dataset,
+    load_raw,
+    real_data_dir,
+)
 from .mat import TRIAL_FIELDS, load_forest, load_moth, moth_files
 from .samples import SAMPLE_COLUMNS, SampleConfig, make_samples, samples_from_dataset
-from .tables import TABLE_FORMATS, read_tables, read_trajectories, read_obstacles, write_tables
+from .tables import TABLE_FORMATS, read_obstacles, read_tables, read_trajectories, write_tables
 
 __all__ = ["ROW_COLUMNS", "Dataset", "load_dataset", "load_raw", "RawData", "data_format", "convert",
     "fingerprint", "real_data_dir", "TRIAL_FIELDS", "load_forest", "load_moth", "moth_files",

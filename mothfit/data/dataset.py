@@ -45,11 +45,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import cache
-from .mat import MOTH_FILE, moth_files, parse_mat
 from ..core.errors import InputError
 from ..mdp.grid import Grid, GridSpec
-from .tables import ROW_COLUMNS, TABLE_FORMATS, content_fingerprint, read_tables, table_files, tables_fingerprint, write_tables
+from . import cache
+from .mat import MOTH_FILE, moth_files, parse_mat
+from .tables import (
+    ROW_COLUMNS,
+    TABLE_FORMATS,
+    content_fingerprint,
+    read_tables,
+    table_files,
+    tables_fingerprint,
+    write_tables,
+)
 
 __all__ = [
     "ROW_COLUMNS",

@@ -40,8 +40,8 @@ import numpy as np
 import pandas as pd
 
 from ..core.errors import InputError
-from .dataset import Dataset
 from ..mdp.grid import Grid, action_of_control, heading_bin
+from .dataset import Dataset
 
 __all__ = ["SAMPLE_COLUMNS", "SampleConfig", "make_samples", "samples_from_dataset"]
 

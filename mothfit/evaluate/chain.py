@@ -30,11 +30,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..core.errors import InputError
-from ..mdp.grid import Grid, N_ACTIONS
+from ..mdp.grid import N_ACTIONS, Grid
 from ..mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
-from ..policy.kms import kms_product, history_ratio
-from ..policy.compiled import PolicyFeatures, history_terms
-from ..policy.compiled import heading_base, policy_row
+from ..policy.compiled import PolicyFeatures, heading_base, history_terms, policy_row
+from ..policy.kms import history_ratio, kms_product
 from ..world.builder import eval_headings
 
 __all__ = ["move_probabilities", "chain_matrix", "reduced_chain"]

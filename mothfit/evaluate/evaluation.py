@@ -25,9 +25,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..core.errors import InputError
+from ..policy.compiled import PolicyFeatures
 from .chain import reduced_chain
 from .gradient import average_reward_gradient
-from ..policy.compiled import PolicyFeatures
 from .simulation import Simulation, SimulationConfig, simulate
 from .stationary import UNIFORM_MIX, damped_iteration, stationary_distribution
 

@@ -33,10 +33,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..core.errors import InputError
+from ..policy.compiled import PolicyFeatures, history_terms, score_terms
+from ..policy.kms import KMS_SPAN, history_ratio
 from .chain import _neighbours, _pass_inputs, chain_matrix, move_probabilities
 from .gradient_kernels import _derivative_along, _derivative_along_kms
-from ..policy.kms import KMS_SPAN, history_ratio
-from ..policy.compiled import PolicyFeatures, history_terms, score_terms
 from .stationary import stationary_solve
 
 __all__ = ["KMS_SPAN", "MAX_CONDITION", "ExactGradient", "derivative_along", "chain_and_derivative", "average_reward_gradient",

@@ -27,9 +27,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..policy.compiled import policy_row
-from ..policy.kms import kms_product, kms_moments
-from ..policy.compiled import linear_base
+from ..policy.compiled import linear_base, policy_row
+from ..policy.kms import kms_moments, kms_product
 
 __all__: list[str] = []
 

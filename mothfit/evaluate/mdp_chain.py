@@ -27,10 +27,10 @@ from threadpoolctl import threadpool_limits
 
 from ..core.errors import InputError
 from ..core.memory import check_memory
-from .chain import _neighbours
 from ..mdp.grid import N_ACTIONS, N_HEADINGS
 from ..mdp.kernel import transition_kernel
 from ..policy.compiled import PolicyFeatures
+from .chain import _neighbours
 
 __all__ = ["full_chain", "full_chain_average_reward", "full_chain_nbytes"]
 

@@ -48,12 +48,10 @@ import numpy as np
 
 from ..core.errors import InputError
 from ..core.memory import check_memory
-from .prefetch import prefetch
-from ..policy.compiled import draw
-from ..policy.compiled import heading_base
 from ..mdp.grid import N_ACTIONS, N_HEADINGS
 from ..mdp.kernel import transition_kernel
-from ..policy.compiled import PolicyFeatures, history_terms
+from ..policy.compiled import PolicyFeatures, draw, heading_base, history_terms
+from .prefetch import prefetch
 
 __all__ = [
     "AGENT_BLOCK", "DEFAULT_AGENTS", "DEFAULT_STEPS", "DEFAULT_BURN_IN", "EXACT_SCORE_RANGE", "Z_95",

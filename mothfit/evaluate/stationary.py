@@ -35,8 +35,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from . import pardiso
 from ..core.errors import InputError
+from . import pardiso
 
 __all__ = [
     "DAMPING",

@@ -57,7 +57,18 @@ The command line ``python -m mothfit.features`` (the audit and the raw feature t
 from .assembly import EQ4_EPS, sample_features, state_features, states_features
 from .audit import audit_table, long_table
 from .energy import ENERGY_GAUSS_WIDTH, ENERGY_LOGISTIC_SLOPE, energy_profiles
-from .registry import DEFAULT_FEATURES, FEATURE_NAMES, FEATURE_SETS, FEATURES, OSD_FAMILY, OSD_SHIFT, STRAIGHT_ACTION, FeatureSpec, check_names, resolve_feature_names
+from .registry import (
+    DEFAULT_FEATURES,
+    FEATURE_NAMES,
+    FEATURE_SETS,
+    FEATURES,
+    OSD_FAMILY,
+    OSD_SHIFT,
+    STRAIGHT_ACTION,
+    FeatureSpec,
+    check_names,
+    resolve_feature_names,
+)
 from .standardization import Standardization
 from .table import StateSpaceTable, state_space_table, table_nbytes
 

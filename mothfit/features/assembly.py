@@ -19,13 +19,21 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from . import visibility as vis
-from . import visibility_kernels as vk
 from ..core.errors import InputError
 from ..mdp.grid import FOG_SIM, N_ACTIONS, N_HEADINGS, Grid
 from ..mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
+from . import visibility as vis
+from . import visibility_kernels as vk
 from .energy import _energy_cached
-from .registry import _NEEDS_NEXT, _NEEDS_OF, _NEEDS_PAPER, _PAPER_THRESHOLD_OF, _THRESHOLD_OF, STRAIGHT_ACTION, check_names
+from .registry import (
+    _NEEDS_NEXT,
+    _NEEDS_OF,
+    _NEEDS_PAPER,
+    _PAPER_THRESHOLD_OF,
+    _THRESHOLD_OF,
+    STRAIGHT_ACTION,
+    check_names,
+)
 
 __all__ = ["EQ4_EPS", "states_features", "state_features", "sample_features"]
 

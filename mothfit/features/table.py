@@ -15,11 +15,11 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from . import visibility as vis
-from . import visibility_kernels as vk
 from ..core.errors import InputError
 from ..core.memory import check_memory
 from ..mdp.grid import FOG_SIM, N_ACTIONS, N_HEADINGS, Grid
+from . import visibility as vis
+from . import visibility_kernels as vk
 from .assembly import _assemble, _entries, _int_array
 from .registry import _NEEDS_PAPER, check_names
 

@@ -14,20 +14,58 @@
 =============  =================================================================
 """
 
-from .design import Design, load_design
+from .audit import (
+    BOOTSTRAP_PERCENTILES,
+    OBJECTIVE_RTOL,
+    THETA_TOL_BFGS,
+    THETA_TOL_EXACT,
+    BootstrapResult,
+    Replicate,
+    SingularInformationWarning,
+    bootstrap,
+    design_arrays,
+    refit_all_solvers,
+    solver_agreement,
+    standard_errors,
+)
+from .cv import DEFAULT_CV, CVResult, Fold, cross_validate, fold_arrays, make_folds, recipe_design
 from .datafit import ConditionalLogit
+from .design import Design, load_design
+from .estimation import BOOT_STORE, CV_STORE, Estimate, EstimateConfig, estimate
+from .path import (
+    DEFAULT_OUT,
+    FAST_TOL,
+    PAPER_GRID,
+    PAPER_GRID_HI,
+    PAPER_GRID_LO,
+    PAPER_GRID_N,
+    PathResult,
+    fit_lambda,
+    fit_path,
+    parse_lambdas,
+)
 from .penalty import L1
-from .path import (PAPER_GRID_LO, PAPER_GRID_HI, PAPER_GRID_N, PAPER_GRID, DEFAULT_OUT, FAST_TOL, PathResult,
-    fit_lambda, fit_path, parse_lambdas)
-from .cv import DEFAULT_CV, CVResult, Fold, make_folds, cross_validate, fold_arrays, recipe_design
-from .audit import (THETA_TOL_EXACT, THETA_TOL_BFGS, OBJECTIVE_RTOL, BOOTSTRAP_PERCENTILES,
-    SingularInformationWarning, BootstrapResult, Replicate, standard_errors, bootstrap, design_arrays,
-    refit_all_solvers, solver_agreement)
-from .theta import (SCHEMA_VERSION, STD_RTOL, ThetaFile, load_theta, save_theta, grid_record, check_grid,
-    check_theta, recorded_data_dir)
-from .synthetic import (DEFAULT_DATA_DIR, SEED, LogitProblem, make_logit_problem, THETA_TRUE,
-    SyntheticConfig, generate, write_dataset)
-from .estimation import CV_STORE, BOOT_STORE, EstimateConfig, Estimate, estimate
+from .synthetic import (
+    DEFAULT_DATA_DIR,
+    SEED,
+    THETA_TRUE,
+    LogitProblem,
+    SyntheticConfig,
+    generate,
+    make_logit_problem,
+    write_dataset,
+)
+from .theta import (
+    SCHEMA_VERSION,
+    STD_RTOL,
+    ThetaFile,
+    check_grid,
+    check_theta,
+    grid_record,
+    load_theta,
+    recorded_data_dir,
+    save_theta,
+)
 
 __all__ = ["Design", "load_design", "ConditionalLogit", "L1", "PAPER_GRID_LO", "PAPER_GRID_HI",
     "PAPER_GRID_N", "PAPER_GRID", "DEFAULT_OUT", "FAST_TOL", "PathResult", "fit_lambda", "fit_path",

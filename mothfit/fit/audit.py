@@ -20,7 +20,7 @@ import numpy as np
 
 from ..core.errors import InputError
 from .datafit import ConditionalLogit
-from .path import FAST_TOL, check_lambdas, as_datafit
+from .path import FAST_TOL, as_datafit, check_lambdas
 from .penalty import L1
 from .solvers import make_solver
 

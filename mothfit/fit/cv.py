@@ -17,7 +17,7 @@ import numpy as np
 
 from ..core.errors import InputError
 from .datafit import ConditionalLogit
-from .path import FAST_TOL, PathResult, check_lambdas, as_datafit, fit_path
+from .path import FAST_TOL, PathResult, as_datafit, check_lambdas, fit_path
 from .penalty import L1
 from .solvers import SolverResult, make_solver
 
@@ -141,8 +141,8 @@ def _fold_unit(unit: Fold, seed, *, lambdas, solver, source, data=None) -> dict:
 
 def recipe_design(data_dir, features, grid=None):
     """The design and datafit of a data folder for a worker's recipe (``grid``: ``GridSpec.to_dict()``)."""
-    from .design import load_design
     from ..mdp.grid import GridSpec
+    from .design import load_design
 
     spec = None if grid is None else GridSpec(grid["cell_size"], None if grid["extent"] is None
                                               else tuple(grid["extent"]))

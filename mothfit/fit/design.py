@@ -20,9 +20,9 @@ import pandas as pd
 
 from ..core.errors import InputError
 from ..data.dataset import DEFAULT_DATA_DIR, load_dataset
+from ..data.samples import SampleConfig, samples_from_dataset
 from ..features import Standardization, check_names, sample_features
 from ..mdp.grid import Grid, GridSpec
-from ..data.samples import SampleConfig, samples_from_dataset
 
 __all__ = ["Design", "load_design"]
 

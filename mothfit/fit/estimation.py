@@ -32,8 +32,14 @@ from .. import __version__
 from ..core.errors import InputError
 from ..core.files import write_table
 from ..mdp.grid import GridSpec
-from .audit import (BOOTSTRAP_PERCENTILES, BootstrapResult, bootstrap, refit_all_solvers, solver_agreement,
-                    standard_errors)
+from .audit import (
+    BOOTSTRAP_PERCENTILES,
+    BootstrapResult,
+    bootstrap,
+    refit_all_solvers,
+    solver_agreement,
+    standard_errors,
+)
 from .cv import DEFAULT_CV, CVResult, cross_validate
 from .design import Design, load_design
 from .path import PAPER_GRID_N, as_datafit

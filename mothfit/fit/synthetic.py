@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import io
 import json
+from dataclasses import dataclass
 from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import scipy.io
@@ -38,7 +40,6 @@ from ..data.dataset import DEFAULT_DATA_DIR
 from ..features import Standardization, check_names, states_features
 from ..mdp.grid import ACTION_CENTRES, DT, N_ACTIONS, N_HEADINGS, Grid, heading_centre
 from ..mdp.kernel import step_agents, transition_kernel
-from dataclasses import dataclass
 from ..policy.boltzmann import policy
 
 __all__ = [

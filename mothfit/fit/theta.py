@@ -279,8 +279,7 @@ def recorded_data_dir(tf: ThetaFile, src: Path) -> Path:
         raise InputError(f"{src}: field 'data' names no data set; pass --data DIR")
     if Path(recorded).is_dir():
         return Path(recorded)
-    from ..data.dataset import fingerprint
-    from ..data.dataset import DEFAULT_DATA_DIR
+    from ..data.dataset import DEFAULT_DATA_DIR, fingerprint
 
     if tf.data.get("fingerprint") == fingerprint(DEFAULT_DATA_DIR):
         return DEFAULT_DATA_DIR

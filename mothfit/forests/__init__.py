@@ -11,11 +11,20 @@ The forests themselves are :mod:`mothfit.world.layouts`; ``python -m mothfit.for
 command line (:mod:`mothfit.cli.forests`).
 """
 
-from .compare import ForestComparison, SearchResult, search_best, compare_in_forest
+from .compare import ForestComparison, SearchResult, compare_in_forest, search_best
 from .measure import STUDY_SIMULATION, ForestStudy, study_forest
-from .units import (BEST, SEARCH_RUNS, SEARCH_TOP, ForestUnit, OptimumUnit, ForestPlan, forest_unit,
-    optimum_unit, parse_range)
-from .study import TABLES, OPTIMUM_STORE, ForestTables, forest_tables, study_forests, check_study
+from .study import OPTIMUM_STORE, TABLES, ForestTables, check_study, forest_tables, study_forests
+from .units import (
+    BEST,
+    SEARCH_RUNS,
+    SEARCH_TOP,
+    ForestPlan,
+    ForestUnit,
+    OptimumUnit,
+    forest_unit,
+    optimum_unit,
+    parse_range,
+)
 
 __all__ = ["ForestComparison", "SearchResult", "search_best", "compare_in_forest",
     "STUDY_SIMULATION", "ForestStudy", "study_forest", "BEST", "SEARCH_RUNS", "SEARCH_TOP", "ForestUnit",

@@ -93,8 +93,8 @@ def search_best(pf, reward: np.ndarray, weights, theta0, value0: float, best_of:
     estimate or theta) are excluded and counted, with a RuntimeWarning; if all diverged, the
     start policy is kept.
     """
-    from ..refine.actor_critic import ActorCriticConfig, run_many
     from ..evaluate.evaluation import evaluate_policy
+    from ..refine.actor_critic import ActorCriticConfig, run_many
     from ..refine.protocols import PROTOCOLS, diverged_runs, select_runs
 
     if protocol not in PROTOCOLS:

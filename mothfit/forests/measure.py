@@ -32,10 +32,10 @@ from typing import Callable
 
 import numpy as np
 
+from ..evaluate.simulation import Simulation, SimulationConfig, simulate
+from ..refine.optimize import ExactOptimum, OptimizeConfig, optimize_exact
 from ..world.builder import World, parse_forest
 from .compare import SearchResult, search_best
-from ..refine.optimize import ExactOptimum, OptimizeConfig, optimize_exact
-from ..evaluate.simulation import Simulation, SimulationConfig, simulate
 
 __all__ = ["STUDY_SIMULATION", "ForestStudy", "search_seeds", "simulation_seed", "ratio_ci95", "study_policies",
            "study_forest"]

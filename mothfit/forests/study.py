@@ -34,12 +34,12 @@ import pandas as pd
 from .. import __version__
 from ..core.errors import InputError
 from ..core.files import write_json, write_table
+from ..sweep import check_sweep, run_sweep
+from ..world.builder import DataSource, make_world
+from ..world.layouts import artificial_forest
+from ..world.reward import RewardConfig
 from .measure import ratio_ci95
 from .units import ForestPlan, OptimumUnit, forest_unit, optimum_unit
-from ..world.layouts import artificial_forest
-from ..world.builder import DataSource, make_world
-from ..world.reward import RewardConfig
-from ..sweep import check_sweep, run_sweep
 
 __all__ = ["TABLES", "OPTIMUM_STORE", "ForestTables", "forest_tables", "plan_from_files", "study_forests", "check_study"]
 

@@ -34,13 +34,13 @@ from typing import Any
 import numpy as np
 
 from ..core.errors import InputError
-from .measure import search_seeds, simulation_seed
-from ..world.builder import DataSource, make_world
-from ..refine.optimize import OptimizeConfig
-from ..world.reward import RewardConfig
 from ..evaluate.simulation import SimulationConfig
+from ..refine.optimize import OptimizeConfig
 from ..sweep import worker_cache
 from ..sweep.units import canonical
+from ..world.builder import DataSource, make_world
+from ..world.reward import RewardConfig
+from .measure import search_seeds, simulation_seed
 
 __all__ = ["BEST", "SEARCH_RUNS", "SEARCH_TOP", "ForestUnit", "OptimumUnit", "ForestPlan", "forest_unit",
            "optimum_unit", "parse_range"]
@@ -225,8 +225,8 @@ def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, sta
     import numba
 
     from ..evaluate.evaluation import evaluate_policy
-    from .compare import search_best
     from ..refine.optimize import optimize_exact
+    from .compare import search_best
 
     root = int(seed.entropy)
     world, pf, t_table = _world(unit, features, standardization, source)

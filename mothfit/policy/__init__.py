@@ -9,10 +9,23 @@ a row of mu (:func:`policy_row`), a draw from a cumulative row (:func:`draw`). `
 holds History's sums over actions by the r^|u - u'| recursions.
 """
 
-from .boltzmann import scores, log_policy, policy, compatible_features
-from .compiled import (KIND_OSD, KIND_OSD_THRESHOLD, KIND_OF, KIND_HISTORY, KIND_ENERGY, PolicyFeatures,
-    raw_feature, history_terms, score_terms, linear_base, policy_row, heading_base, draw)
-from .kms import KMS_SPAN, history_ratio, kms_product, kms_moments
+from .boltzmann import compatible_features, log_policy, policy, scores
+from .compiled import (
+    KIND_ENERGY,
+    KIND_HISTORY,
+    KIND_OF,
+    KIND_OSD,
+    KIND_OSD_THRESHOLD,
+    PolicyFeatures,
+    draw,
+    heading_base,
+    history_terms,
+    linear_base,
+    policy_row,
+    raw_feature,
+    score_terms,
+)
+from .kms import KMS_SPAN, history_ratio, kms_moments, kms_product
 
 __all__ = ["scores", "log_policy", "policy", "compatible_features", "KIND_OSD", "KIND_OSD_THRESHOLD",
     "KIND_OF", "KIND_HISTORY", "KIND_ENERGY", "PolicyFeatures", "raw_feature", "history_terms",

@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from ..core.errors import InputError
-from ..mdp.grid import Grid, N_ACTIONS, N_HEADINGS
+from ..mdp.grid import N_ACTIONS, N_HEADINGS, Grid
 
 __all__ = [
     "KIND_OSD",

@@ -17,12 +17,12 @@
 ``python -m mothfit.refine`` is its command line (:mod:`mothfit.cli.refine`).
 """
 
-from .actor_critic import ActorCriticConfig, RunResult, run_actor_critic, run_many, VARIANTS
-from .protocols import Protocol, PROTOCOLS, Selection, diverged_runs, select_runs
 from .ac_refine import Refinement, refine_policy
-from .optimize import OptimizeConfig, StartResult, ExactOptimum, optimize_exact
+from .actor_critic import VARIANTS, ActorCriticConfig, RunResult, run_actor_critic, run_many
 from .exact_refine import ExactRefinement, refine_exact
-from .job import RefineJob, RefineSource, RefineOutcome, load_source, refine_theta_file
+from .job import RefineJob, RefineOutcome, RefineSource, load_source, refine_theta_file
+from .optimize import ExactOptimum, OptimizeConfig, StartResult, optimize_exact
+from .protocols import PROTOCOLS, Protocol, Selection, diverged_runs, select_runs
 
 __all__ = ["ActorCriticConfig", "RunResult", "run_actor_critic", "run_many", "VARIANTS", "Protocol",
     "PROTOCOLS", "Selection", "diverged_runs", "select_runs", "Refinement", "refine_policy",

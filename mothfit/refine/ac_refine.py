@@ -41,11 +41,11 @@ import pandas as pd
 
 from ..core.errors import InputError
 from ..core.reporting import progress
-from .actor_critic import ActorCriticConfig, RunResult, run_many
-from ..world.builder import World, world_and_table, world_recipe
 from ..evaluate.evaluation import Evaluation, evaluate_policy
-from .protocols import PROTOCOLS, Protocol, diverged_runs, select_runs
+from ..world.builder import World, world_and_table, world_recipe
 from ..world.reward import RewardConfig
+from .actor_critic import ActorCriticConfig, RunResult, run_many
+from .protocols import PROTOCOLS, Protocol, diverged_runs, select_runs
 
 __all__ = ["Refinement", "refine_policy", "runs_recipe", "runs_world"]
 

@@ -58,10 +58,10 @@ from joblib import effective_n_jobs
 
 from ..core.errors import InputError
 from ..core.memory import check_memory
-from .actor_critic_kernels import run_natural, run_published
 from ..mdp.grid import N_ACTIONS, N_HEADINGS
 from ..mdp.kernel import MOVE_DX, MOVE_DY, transition_kernel
 from ..policy.compiled import PolicyFeatures
+from .actor_critic_kernels import run_natural, run_published
 
 __all__ = [
     "RHO", "C_ACTOR", "ETA_FIRST", "D_BOUND", "STEPS_EXPERIMENTAL", "STEPS_ARTIFICIAL",

@@ -34,8 +34,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..policy.compiled import raw_feature
-from ..policy.compiled import draw
+from ..policy.compiled import draw, raw_feature
 
 __all__ = ["run_natural", "run_published"]
 

@@ -32,12 +32,12 @@ import numpy as np
 import pandas as pd
 
 from ..core.errors import InputError
-from ..world.builder import World
 from ..evaluate.evaluation import PolicyAssessment, assess
 from ..evaluate.gradient import average_reward_gradient
+from ..world.builder import World
+from ..world.reward import RewardConfig
 from .newton import certificate_floor
 from .optimize import ExactOptimum, OptimizeConfig, StartResult, describe_rejections, optimize_exact, perturbed_starts
-from ..world.reward import RewardConfig
 
 __all__ = ["ExactRefinement", "ac_run_starts", "refine_exact", "join_trace"]
 

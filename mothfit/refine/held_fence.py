@@ -42,7 +42,21 @@ from typing import Callable
 import numpy as np
 from scipy.linalg import null_space
 
-from .newton import ETA, KEEP_RATIO, MAX_REFUSALS, RADIUS0, TRUSTED, NewtonResult, _curvature, box_trial, kkt_residual, radius_after, to_the_bounds, trust_region_step, value_resolution
+from .newton import (
+    ETA,
+    KEEP_RATIO,
+    MAX_REFUSALS,
+    RADIUS0,
+    TRUSTED,
+    NewtonResult,
+    _curvature,
+    box_trial,
+    kkt_residual,
+    radius_after,
+    to_the_bounds,
+    trust_region_step,
+    value_resolution,
+)
 
 __all__ = ["HOLD_MARGIN", "HOLD_TOL", "NU_FLOOR", "NORMAL_SHARE", "HeldFenceResult", "fence_multiplier",
            "fence_certificate", "held_fence_stage"]

@@ -37,9 +37,9 @@ from ..features import Standardization, table_nbytes
 from ..fit.theta import ThetaFile, check_grid, check_theta, grid_record, load_theta, recorded_data_dir, save_theta
 from ..mdp.grid import N_HEADINGS, GridSpec
 from ..policy.compiled import PolicyFeatures
+from ..sweep.store import fresh_store
 from ..world.builder import FOG_EVAL, World, make_world
 from ..world.reward import RewardConfig
-from ..sweep.store import fresh_store
 from .actor_critic import ActorCriticConfig, run_nbytes
 from .optimize import OptimizeConfig
 from .protocols import diverged_runs

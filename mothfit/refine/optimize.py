@@ -46,10 +46,10 @@ import numpy as np
 
 from ..core.errors import InputError
 from ..evaluate.gradient import MAX_CONDITION
+from ..policy.compiled import PolicyFeatures
 from .climb import REJECTED_VALUE, Climb, StartResult, barrier_schedule, describe_rejections
 from .held_fence import HOLD_MARGIN
 from .newton import kkt_residual, projected_gradient_norm
-from ..policy.compiled import PolicyFeatures
 
 __all__ = ["DEFAULT_BOUND", "MAX_CONDITION", "REJECTED_VALUE", "FENCES", "DEFAULT_FENCE", "BARRIER_MU0", "BARRIER_MU_MIN",
            "NEWTON_SWITCH", "RESTART_TOL",

@@ -40,7 +40,7 @@ from functools import cached_property
 import numpy as np
 
 from ..core.errors import InputError
-from ..mdp.grid import Grid, HEADING_BIN_DEG
+from ..mdp.grid import HEADING_BIN_DEG, Grid
 
 __all__ = [
     "PEAK",
