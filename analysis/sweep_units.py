@@ -7,8 +7,9 @@ For each sweep a command runs (``mothfit.forests``, ``mothfit.refine``, ``mothfi
 function and the common parameters as the command does for a worker of another process
 (``--backend loky`` or ``dask``: the world as a recipe or a mapped file, never the table),
 and measures the pickle of the whole task (:func:`mothfit.sweep.unit_nbytes`: the function by
-reference, the unit, its SeedSequence, the parameters) and of a representative result as the
-runner sends it back. The data folder (default the embedded synthetic one) only enters the
+reference, the unit, its SeedSequence, the parameters; for the fits' units, which carry the
+design, as joblib's loky backend pickles them: F as a reference to its memory-mapped dump) and
+of a representative result as the runner sends it back. The data folder (default the embedded synthetic one) only enters the
 recipes as its path and fingerprint. Writes the section ``sweep-commands`` of docs/cluster.md.
 """
 
@@ -27,12 +28,29 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _benchdoc import write_section  # noqa: E402
 
 from mothfit.core.memory import format_size
-from mothfit.sweep import unit_nbytes
+from mothfit.sweep import unit_nbytes, unit_seed
 from mothfit.sweep.backends import result_dict
 
 CLUSTER_DOC = Path(__file__).resolve().parent.parent / "docs" / "cluster.md"
 THETA = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)
 REFINED = (1.259, 38.8491, -8.6711, 66.5153, -9.2061, 15.7742)
+
+
+def loky_task_nbytes(unit, fn, params) -> int:
+    """Bytes of the whole task as joblib's loky backend pickles it for a worker: arrays over 1 MB
+    (``max_nbytes``) as a reference to their memory-mapped dump, smaller ones in full."""
+    from joblib._memmapping_reducer import TemporaryResourcesManager, get_memmapping_reducers
+    from joblib.externals.loky.backend.reduction import dumps
+
+    task = (fn, unit, 0, unit_seed(0, unit), dict(params))
+    with tempfile.TemporaryDirectory(prefix="sweep-units-") as tmp:
+        manager = TemporaryResourcesManager(tmp)
+        reducers, _ = get_memmapping_reducers(temp_folder_resolver=manager.resolve_temp_folder_name,
+                                              max_nbytes=1e6, mmap_mode="r", unlink_on_gc_collect=False)
+        try:
+            return len(dumps(task, reducers=reducers))
+        finally:
+            manager._clean_temporary_resources(force=True)
 
 
 def back(result: dict) -> int:
@@ -97,16 +115,20 @@ def main(argv=None) -> int:
                  "published data), built by each worker from the recipe"))
 
     arrays = {"F": design.F, "y": design.y, "group_index": np.unique(design.trial, return_inverse=True)[1]}
-    files = ("files", str(Path(tempfile.gettempdir()) / "mothfit-shared-abcdefgh"), digest(arrays), tuple(arrays))
+    source = ("arrays", arrays)  # what mothfit.sweep.shared.share gives loky: joblib maps F in the workers
     b_params = {"lam": 0.005, "theta0": list(THETA), "n_groups": int(arrays["group_index"].max() + 1),
                 "data": digest(arrays)}
+    small = ", ".join(f"{k} {format_size(a.nbytes)}" for k, a in arrays.items() if a.nbytes <= 1e6)
     rows.append(("`mothfit.path --bootstrap`", "one replicate (its index)", unit_nbytes(Replicate(3)),
-                 unit_nbytes(Replicate(3), partial(_boot_unit, source=files), b_params), back({"theta": np.zeros(p)}),
-                 f"the design F ({format_size(design.F.nbytes)} here), mapped from a file once per worker"))
+                 loky_task_nbytes(Replicate(3), partial(_boot_unit, source=source), b_params),
+                 back({"theta": np.zeros(p)}),
+                 f"the design F ({format_size(design.F.nbytes)} here), dumped once per sweep by joblib and "
+                 f"mapped by the workers ({small or 'nothing'} pickled with each task)"))
     c_params = {"lambdas": list(PAPER_GRID[::-1]), "solver": "fast", "data": digest(arrays)}
     L = PAPER_GRID.size
+    fold_arrays = {"F": design.F, "y": design.y, "fold": np.zeros(design.y.size, dtype=np.int64)}
     rows.append(("`mothfit.path --cv`", "one fold (its index)", unit_nbytes(Fold(1)),
-                 unit_nbytes(Fold(1), partial(_fold_unit, source=files), c_params),
+                 loky_task_nbytes(Fold(1), partial(_fold_unit, source=("arrays", fold_arrays)), c_params),
                  back({"train_nll": np.zeros(L), "val_nll": np.zeros(L), "coefs": np.zeros((p, L))}), "the same design"))
 
     sim = SimulationConfig()
@@ -124,8 +146,9 @@ def main(argv=None) -> int:
     body = (f"""Measured by `analysis/sweep_units.py` (`mothfit.sweep.unit_nbytes`; the recipes name a data folder
 by a path of {len(str(Path(data).resolve()))} characters and its fingerprint). "Task": everything a worker
 receives for the unit (the unit function by reference, the unit, its `SeedSequence`, the sweep's common
-parameters: thetas, features and standardization, settings, the recipe of the world); "back": the result as
-the runner returns it (with the unit's position, time and worker).
+parameters: thetas, features and standardization, settings, the recipe of the world; for the fits, the
+design as joblib's loky backend pickles it, its arrays over 1 MB as references to their memory-mapped dump);
+"back": the result as the runner returns it (with the unit's position, time and worker).
 
 | command | one unit is | unit | task | back | what the worker builds or maps instead |
 | --- | --- | ---: | ---: | ---: | --- |

@@ -97,6 +97,21 @@ def built_here(unit: Unit, seed) -> dict:
     return {"built": info["builds"] - before, "pid": info["pid"]}
 
 
+def marked(unit: Unit, seed, folder: str) -> dict:
+    """Leaves a file named by the unit when it starts, then takes 0.3 s."""
+    (Path(folder) / str(unit.n)).write_text("")
+    time.sleep(0.3)
+    return draw(unit, seed)
+
+
+def shared_seen(unit: Unit, seed, *, source) -> dict:
+    """What a worker gets from a shared source: memory-mapped or not, and the digest of its bytes."""
+    from mothfit.sweep.shared import digest, load_shared
+
+    a = load_shared(source)
+    return {"memmap": isinstance(a["F"], np.memmap), "digest": digest(a), "first": float(a["F"].flat[unit.n])}
+
+
 UNITS = [Unit(n, 0.5 + n / 7) for n in range(12)]
 THETA = (0.0, -0.0817, 0.1234, 0.7644, -1.1349, 0.7546)  # moth theta of Table 1
 
@@ -316,3 +331,69 @@ def test_a_local_dask_cluster_of_two_workers_runs_a_forest_sweep_as_loky_does():
     loky = run_sweep(forest_reward, units, seed=3, backend="loky", n_jobs=2, progress=False)
     pd.testing.assert_frame_equal(forest, loky, check_exact=True)
     assert built.groupby("pid")["built"].sum().max() <= 1  # each worker built it at most once
+
+
+@pytest.mark.parametrize("backend", ["threads", "loky", "dask"])
+def test_results_stream_and_closing_early_cancels_the_pending_units(backend, tmp_path):
+    from mothfit.sweep.backends import execute
+
+    kw = {"n_jobs": 2}
+    if backend == "dask":
+        distributed = pytest.importorskip("distributed")
+        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+        kw = {"scheduler": distributed.Client(cluster)}
+    units = [Unit(n, 1.0) for n in range(20)]
+    try:
+        gen = execute([(marked, u, i, unit_seed(7, u), {"folder": str(tmp_path)}) for i, u in enumerate(units)],
+                      backend=backend, **kw)
+        got = [next(gen), next(gen)]
+        assert len(list(tmp_path.iterdir())) < len(units)  # the first results came before the last units ran
+        gen.close()
+        time.sleep(1.5)
+        # the two results taken and at most one running unit per worker: nothing queued went on
+        assert len(list(tmp_path.iterdir())) <= 4
+        assert all(draw(units[i], unit_seed(7, units[i])) == r for i, r, _, _ in got)
+    finally:
+        if backend == "dask":
+            kw["scheduler"].close()
+            cluster.close()
+
+
+@pytest.mark.parametrize("backend", ["loky", "dask"])
+def test_workers_map_the_shared_arrays_with_the_same_bits(backend):
+    """loky: joblib's memory-mapping of the arrays riding in the unit function; dask without a
+    recipe: our .npy files. Either way each worker maps F (not a pickled copy) and sees its bits."""
+    from functools import partial
+
+    from mothfit.sweep.shared import digest, share
+
+    rng = np.random.default_rng(0)
+    arrays = {"F": rng.standard_normal((3000, 19, 6)), "y": rng.integers(0, 19, 3000)}  # F 2.7 MB
+    kw = {"n_jobs": 2}
+    if backend == "dask":
+        distributed = pytest.importorskip("distributed")
+        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+        kw = {"scheduler": distributed.Client(cluster)}
+    try:
+        with share(arrays, backend=backend, n_units=4, **{k: v for k, v in kw.items() if k == "n_jobs"}) as source:
+            assert source[0] == ("arrays" if backend == "loky" else "files")
+            table = run_sweep(partial(shared_seen, source=source), UNITS[:4], seed=0, backend=backend,
+                              progress=False, **kw)
+    finally:
+        if backend == "dask":
+            kw["scheduler"].close()
+            cluster.close()
+    assert table["memmap"].all()  # mapped in the workers: not pickled with each task
+    assert (table["digest"] == digest(arrays)).all()
+    assert table["first"].tolist() == arrays["F"].flat[:4].tolist()
+
+
+def test_a_dask_scheduler_without_workers_is_one_line(monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    import mothfit.sweep.backends as backends
+
+    monkeypatch.setattr(backends, "WAIT_FOR_WORKERS", 2)
+    with distributed.LocalCluster(n_workers=0, dashboard_address=":0") as cluster, distributed.Client(cluster) as c:
+        with pytest.raises(InputError, match="no dask worker joined") as err:
+            run_sweep(draw, UNITS[:2], seed=0, backend="dask", scheduler=c, progress=False)
+    assert "\n" not in str(err.value)

@@ -23,7 +23,10 @@ parameters; a function of one unit and its seed returns one row of plain numbers
 Modules: :mod:`~mothfit.sweep.units` (parameters, keys, seeds, pickled size),
 :mod:`~mothfit.sweep.worker` (the per-process memo of heavy data),
 :mod:`~mothfit.sweep.store` (the resumable results store),
-:mod:`~mothfit.sweep.backends` (serial, threads, loky, dask),
+:mod:`~mothfit.sweep.backends` (serial and threads in this process; loky and dask through
+one ``joblib.Parallel`` under ``joblib.parallel_config``),
+:mod:`~mothfit.sweep.shared` (big arrays all units read: joblib's memory-mapping on loky, a
+recipe or ``.npy`` files on dask),
 :mod:`~mothfit.sweep.options` (``--backend``, ``--scheduler``, ``--resume``),
 :mod:`~mothfit.sweep.runner` (:func:`run_sweep`, :func:`read_sweep`).
 See ``docs/cluster.md`` for running a sweep on a Dask cluster.

@@ -2,14 +2,23 @@
 
 :func:`execute` takes the pending tasks (a function, a unit, its position, its seed and the
 common parameters) and yields what :func:`run_task` returns for each, in the order the units
-finish. Every backend calls the same :func:`run_task` on the same pickled arguments, so a
-unit's result does not depend on the backend, the number of workers or the order.
+finish. ``serial`` runs them here; ``loky`` and ``dask`` run them through one
+``joblib.Parallel(return_as="generator_unordered")`` under ``joblib.parallel_config(backend=
+"loky" | "dask")``; ``threads`` on a :class:`~concurrent.futures.ThreadPoolExecutor` of this
+process, every task submitted at once (joblib's ``"threading"`` backend gave the same bits but
+cost more per unit: ``docs/benchmarks.md``, section ``sweep-joblib``). Every backend calls the
+same :func:`run_task` on the same arguments, so a unit's result does not depend on the
+backend, the number of workers or the order.
 
 ``"dask"`` needs the optional extra ``distributed`` (``pip install 'mothfit[distributed]'``),
 imported only when asked for. Its ``scheduler`` is the address of a running
 ``dask.distributed`` scheduler (``tcp://host:8786``), ``"local:N"`` (a ``LocalCluster`` of N
 single-threaded worker processes, started for the sweep and closed after it), a
-``distributed.Client`` of the caller, or None (the caller's current client).
+``distributed.Client`` of the caller, or None (the caller's current client). The sweep
+submits its tasks through a client of its own on that scheduler (:func:`dask_client`), closed
+after it: joblib's dask backend keeps up to ``2 * n_jobs`` tasks submitted ahead, and closing
+the client releases those a sweep stopped early leaves queued. joblib groups units shorter
+than 0.2 s into batches of several units (its auto-batching), one dask task each.
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ from __future__ import annotations
 import json
 import os
 import time
+import warnings
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
@@ -27,13 +37,19 @@ from ..core.errors import InputError
 from .store import worker_name
 from .units import plain, unit_key
 
-__all__ = ["BACKENDS", "EXTRA_HINT", "run_task", "result_dict", "execute", "import_distributed",
+__all__ = ["BACKENDS", "EXTRA_HINT", "JOBLIB_BACKENDS", "run_task", "result_dict", "execute", "import_distributed",
            "dask_client", "parse_local", "resolve_n_jobs"]
 
 #: Backends of :func:`~mothfit.sweep.run_sweep` (``"serial"``: in this process, one by one).
 BACKENDS = ("loky", "threads", "dask", "serial")
 #: How to install what ``--backend dask`` needs.
 EXTRA_HINT = "pip install 'mothfit[distributed]'"
+#: The joblib backend of each of ours that runs through joblib (``joblib.parallel_config(backend=...)``).
+JOBLIB_BACKENDS = {"loky": "loky", "dask": "dask"}
+#: Seconds a dask sweep waits for the scheduler's first worker (then a one-line error).
+WAIT_FOR_WORKERS = 60
+#: Tasks joblib hands to the workers ahead of the results (joblib's default).
+PRE_DISPATCH = "2 * n_jobs"
 
 #: One task: (fn, unit, index, seed, params).
 Task = tuple[Callable, Any, int, np.random.SeedSequence, Mapping[str, Any]]
@@ -117,50 +133,55 @@ def parse_local(scheduler: str) -> int | None:
 
 @contextmanager
 def dask_client(scheduler: Any = None) -> Iterator[Any]:
-    """A ``distributed.Client`` for ``scheduler`` (see the module's docstring).
+    """A ``distributed.Client`` of the sweep's own on ``scheduler`` (see the module's docstring).
 
-    A LocalCluster started here, and a client connected here, are closed on exit; a client
-    of the caller is left open.
+    It is closed on exit, which releases every task it submitted: a sweep stopped early
+    leaves none queued on the cluster. A LocalCluster started here (``local:N``) is closed
+    too; a client of the caller (or the current one, for None) only names the scheduler (and
+    its security) and is left open.
     """
     distributed = import_distributed()
     if scheduler is None:
         try:
-            yield distributed.get_client()
+            scheduler = distributed.get_client()
         except ValueError:
             raise InputError("--backend dask needs --scheduler ADDRESS (a running dask scheduler, e.g. "
                              "tcp://host:8786) or --scheduler local:N") from None
-        return
-    if not isinstance(scheduler, str):  # the caller's Client
-        yield scheduler
-        return
-    n = parse_local(scheduler)
+    n = parse_local(scheduler) if isinstance(scheduler, str) else None
+    cluster = None
     if n is not None:
         # dashboard on a free port: another user's cluster may hold the default 8787
         cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                            dashboard_address=":0")
-        client = distributed.Client(cluster)
+        address, security = cluster, None
+    elif isinstance(scheduler, str):
+        address, security = scheduler, None
+    else:  # the caller's Client
+        address, security = scheduler.scheduler.address, scheduler.security
+    try:
+        try:
+            client = distributed.Client(address, security=security, timeout="20s", set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"--scheduler {scheduler}: cannot reach a dask scheduler there ({exc})".replace("\n", " ")) from None
         try:
             yield client
         finally:
             client.close()
-            cluster.close()
-        return
-    try:
-        client = distributed.Client(scheduler, timeout="20s")
-    except (OSError, TimeoutError) as exc:
-        raise InputError(f"--scheduler {scheduler}: cannot reach a dask scheduler there ({exc})".replace("\n", " ")) from None
-    try:
-        yield client
     finally:
-        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def execute(tasks: Sequence[Task], backend: str = "loky", n_jobs: int | None = None,
             scheduler: Any = None) -> Iterator[tuple[int, dict, float, str]]:
     """Run ``tasks`` on ``backend`` and yield :func:`run_task`'s output of each as it finishes.
 
-    Closing the generator early (an exception in a unit, a KeyboardInterrupt) cancels the
-    tasks not yet started.
+    ``serial`` runs them here one by one, ``threads`` on a thread pool of this process;
+    ``loky`` and ``dask`` through one :class:`joblib.Parallel` (``return_as=
+    "generator_unordered"``) under ``joblib.parallel_config(backend=...)``
+    (:data:`JOBLIB_BACKENDS`), the dask one on the client of :func:`dask_client`. Closing the
+    generator early (an exception in a unit, a KeyboardInterrupt) cancels the tasks not yet
+    started.
     """
     if backend not in BACKENDS:
         raise InputError(f"--backend must be one of {', '.join(BACKENDS[:3])}. Got {backend!r} instead.")
@@ -171,13 +192,15 @@ def execute(tasks: Sequence[Task], backend: str = "loky", n_jobs: int | None = N
             yield run_task(*task)
     elif backend == "threads":
         yield from _threads(tasks, resolve_n_jobs(n_jobs, len(tasks)))
-    elif backend == "loky":
-        yield from _loky(tasks, resolve_n_jobs(n_jobs, len(tasks)))
+    elif backend == "dask":
+        with dask_client(scheduler) as client:
+            yield from _joblib(tasks, "dask", None, client=client, wait_for_workers_timeout=WAIT_FOR_WORKERS)
     else:
-        yield from _dask(tasks, scheduler)
+        yield from _joblib(tasks, JOBLIB_BACKENDS[backend], resolve_n_jobs(n_jobs, len(tasks)))
 
 
 def _threads(tasks: Sequence[Task], n: int):
+    """The tasks on ``n`` threads of this process, every one submitted at once, as they finish."""
     from concurrent.futures import ThreadPoolExecutor, as_completed
 
     pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="mothfit-sweep")
@@ -189,31 +212,28 @@ def _threads(tasks: Sequence[Task], n: int):
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _loky(tasks: Sequence[Task], n: int):
+def _joblib(tasks: Sequence[Task], backend: str, n_jobs: int | None, **backend_params):
+    """The tasks through one ``joblib.Parallel`` on joblib's ``backend``, as they finish."""
     import joblib
 
-    if n == 1:  # joblib would run them here anyway; skip its machinery
-        for task in tasks:
-            yield run_task(*task)
-        return
     version = tuple(int(p) for p in joblib.__version__.split(".")[:2] if p.isdigit())
     order = "generator_unordered" if version >= (1, 4) else "generator"
-    par = joblib.Parallel(n_jobs=n, backend="loky", return_as=order)
-    gen = par(joblib.delayed(run_task)(*task) for task in tasks)
     try:
-        yield from gen
+        # the config is read when the call starts: leave it before the first yield, so that
+        # it does not reach the caller's code between two results
+        with joblib.parallel_config(backend=backend, n_jobs=n_jobs, **backend_params):
+            par = joblib.Parallel(return_as=order, pre_dispatch=PRE_DISPATCH)
+            gen = par(joblib.delayed(run_task)(*task) for task in tasks)
+    except TimeoutError:
+        if backend != "dask":
+            raise
+        raise InputError(f"--backend dask: no dask worker joined the scheduler within {WAIT_FOR_WORKERS} s "
+                         "(start them with: dask worker ADDRESS)") from None
+    try:
+        for out in gen:  # not ``yield from``: that would close gen before the filter below
+            yield out
     finally:
-        gen.close()
-
-
-def _dask(tasks: Sequence[Task], scheduler: Any):
-    distributed = import_distributed()
-    with dask_client(scheduler) as client:
-        futures = client.map(run_task, *zip(*tasks), pure=False)
-        try:
-            # batches: every result that has arrived, at once (less overhead than one by one)
-            for batch in distributed.as_completed(futures, with_results=True).batches():
-                for _, out in batch:
-                    yield out
-        finally:
-            client.cancel(futures)
+        with warnings.catch_warnings():  # closed on purpose: joblib's note on the cancelled tasks is noise
+            warnings.filterwarnings("ignore", message=r".*(tasks which were still being processed|"
+                                    r"been successfully executed)", category=UserWarning)
+            gen.close()

@@ -4,16 +4,21 @@ A unit ships a few numbers; the arrays all units share (the design ``F`` of a fi
 labels) reach the unit function through a *source* that :func:`share` makes and
 :func:`load_shared` reads where the unit runs:
 
-* the units run in this process (``serial``, ``threads``, ``loky`` with one worker): the
-  arrays themselves, nothing is copied;
-* ``loky`` with several workers (and ``dask`` without a recipe, e.g. a LocalCluster): the
-  arrays are saved once to ``.npy`` files in a temporary folder that each worker maps
-  read-only (``numpy.load(mmap_mode="r")``), once per process; the folder is removed after
-  the sweep;
+* ``serial``, ``threads`` and ``loky``: the arrays themselves (``("arrays", {...})``). In this
+  process nothing is copied; to loky's worker processes joblib's memory-mapping hands them
+  over: each array over ``max_nbytes`` (1 MB) is dumped once per sweep (one
+  ``joblib.Parallel`` call) to a temporary file, in ``/dev/shm`` when it has room, and every
+  task carries a reference that the worker maps read-only; smaller arrays are pickled with
+  each task. joblib removes the files after the sweep;
 * ``dask`` with a recipe (``{"builder": "module:function", "args": {...}}``): each worker
   builds the arrays itself (:func:`mothfit.sweep.worker.call_recipe`, once per process), e.g.
   from a data folder at the same path on every machine, and checks them against the
-  client's (:func:`digest`).
+  client's (:func:`digest`);
+* ``dask`` without a recipe (workers that see the client's disk, e.g. a LocalCluster): the
+  arrays are saved once to ``.npy`` files in a temporary folder that each worker maps
+  read-only (``numpy.load(mmap_mode="r")``), once per process; the folder is removed after
+  the sweep. joblib's dask backend would pickle arrays riding in the unit function into
+  every task (``docs/benchmarks.md``, section ``sweep-joblib``).
 
 The source rides in the unit function (``functools.partial(fn, source=...)``), not in the
 sweep's parameters: :func:`digest` names the arrays in the manifest instead, so that a
@@ -54,7 +59,7 @@ def digest(arrays: Mapping[str, np.ndarray]) -> str:
 
 
 @contextmanager
-def share(arrays: Mapping[str, np.ndarray], *, backend: str, n_jobs: int | None, n_units: int,
+def share(arrays: Mapping[str, np.ndarray], *, backend: str, n_jobs: int | None = None, n_units: int = 1,
           recipe: Mapping[str, Any] | None = None) -> Iterator[tuple]:
     """The source of ``arrays`` for the units of one sweep (see the module's docstring).
 
@@ -62,14 +67,15 @@ def share(arrays: Mapping[str, np.ndarray], *, backend: str, n_jobs: int | None,
     ----------
     arrays : mapping of str to ndarray
     backend, n_jobs, n_units
-        Where the sweep's units run (as given to :func:`~mothfit.sweep.run_sweep`).
+        Where the sweep's units run (as given to :func:`~mothfit.sweep.run_sweep`); only the
+        backend chooses the source (on loky joblib decides what to map).
     recipe : mapping, optional
         For ``dask``: how a worker builds the same arrays (a dict of them) itself.
     """
-    if in_process(backend, n_jobs, n_units):
-        yield ("here", dict(arrays))
+    if backend != "dask":
+        yield ("arrays", dict(arrays))
         return
-    if backend == "dask" and recipe is not None:
+    if recipe is not None:
         yield ("recipe", dict(recipe), digest(arrays))
         return
     folder = Path(tempfile.mkdtemp(prefix="mothfit-shared-"))
@@ -84,7 +90,7 @@ def share(arrays: Mapping[str, np.ndarray], *, backend: str, n_jobs: int | None,
 def load_shared(source: tuple) -> dict[str, np.ndarray]:
     """The arrays of a :func:`share` source, where the unit runs (mapped or built once per process)."""
     kind = source[0]
-    if kind == "here":
+    if kind == "arrays":
         return source[1]
     if kind == "recipe":
         _, recipe, key = source
