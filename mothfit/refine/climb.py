@@ -111,17 +111,22 @@ class StartResult:
 class Climb:
     """One start of the exact optimizer, stage by stage (the module docstring).
 
-    It holds what the stages share: the counted objective (:class:`~mothfit.refine.objective.Objective`),
-    the barrier's weight mu, whether Newton steps or the held fence have taken over, the traces
-    and the counters. :meth:`run` is the driver.
+    It holds what the stages share: the counted objective
+    (:class:`~mothfit.refine.objective.Objective` of the exact average reward, or ``objective``:
+    another quantity with the same interface, its fence at ``config.max_condition``), the
+    barrier's weight mu, whether Newton steps or the held fence have taken over, the traces and
+    the counters. :meth:`run` is the driver.
     """
 
-    def __init__(self, pf, theta0, reward, weights, config, start: int, kernel=None, progress=None):
+    def __init__(self, pf, theta0, reward, weights, config, start: int, kernel=None, progress=None,
+                 objective: Objective | None = None):
         theta0 = np.asarray(theta0, dtype=float).copy()
         self.theta0 = theta0 if config.bound is None else np.clip(theta0, -config.bound, config.bound)
         self.config, self.start, self.progress = config, int(start), progress
         limit = np.inf if config.max_condition is None else float(config.max_condition)
-        self.obj = Objective(average_reward_gradient, pf, reward, weights, kernel, limit)
+        # the counted objective: the exact Eq. (11) average reward's, unless the caller brings its own
+        self.obj = (Objective(average_reward_gradient, pf, reward, weights, kernel, limit)
+                    if objective is None else objective)
         self.eg0 = eg0 = self.obj(self.theta0)
         if not eg0.trusted:
             raise InputError(f"start {start}: the stationary solve of this theta's reduced chain failed "
