@@ -4,9 +4,12 @@
   step by step, a plain numpy transcription of ``reference-conventions.md`` section 8 written
   here from the spec (the same uniforms, :func:`mothfit.refine.actor_critic.run_draws`), and its
   actor does not move at k = 1, 2, 3;
-* ``"natural"`` is the algorithm every refinement used before the variants had names: its
-  results are pinned bit for bit (digests of theta, a, the trace, r, A, b and n_singular,
-  recorded with the code of commit d466b25 before the split into two variants);
+* ``"natural"`` is the algorithm every refinement used before the variants had names: a
+  seeded run equals, for 300 steps, a plain numpy transcription of its update written here
+  from ``mothfit.refine.actor_critic``'s docstring (theta and r to a tolerance the run's
+  sensitivity to one ulp justifies, ``TRANSCRIPTION_RTOL``; the same uniforms), and within one
+  process a seed fixes a run to the last bit on one thread, two or serially, recorded or not
+  (its critic's direction, the natural gradient: ``tests/test_natural_critic.py``);
 * with the actor frozen, the natural critic's r points along the exact gradient of the
   average reward (mean cosine > 0.5 over runs) and the published one's direction has no
   mean (its mean cosine is closer to 0 than to the natural one's);
@@ -14,8 +17,6 @@
 
 The world is ``forest_cases.varied_forest(5, 3)`` (1 m cells, reward 0 to 1, one tree).
 """
-
-import hashlib
 
 import numpy as np
 import pytest
@@ -48,37 +49,45 @@ def periodic_world():
     return _world(*periodic_forest(5, 4, (0.4, 0.3, 0.03)))
 
 
+# ------------------------------------------------------------------ plain transcriptions
+def _draw(cum, x):
+    """Inversion: the i with cum[i-1] <= x < cum[i]."""
+    return min(int(np.searchsorted(cum, x, side="right")), cum.size - 1)
+
+
+def _act(pf, theta, cx, cy, h, up, x):
+    """u ~ mu(. | x; theta) by the uniform x, and psi(x, u) (Eq. 8, standardized scale)."""
+    F = pf.raw([cx], [cy], [h], [up])[0] / pf.scale
+    s = F @ theta
+    mu = np.exp(s - s.max())
+    mu /= mu.sum()
+    cum = np.cumsum(mu)
+    u = _draw(cum, x * cum[-1])
+    return u, F[u] - mu @ F
+
+
+def _move_cdf():
+    P = transition_kernel().reshape(72, 19, 4 * 72)
+    return np.cumsum(P, axis=2) / P.sum(axis=2, keepdims=True)
+
+
 # ------------------------------------------------------------------ the published variant
 def section8_transcription(pf, R, theta0, cfg, draws, steps):
     """Section 8's update, written plainly: theta and alpha after each step 1..steps."""
     cx, cy, h, U = draws
     n_x, n_y = R.shape
-    P = transition_kernel().reshape(72, 19, 4 * 72)
-    move_cdf = np.cumsum(P, axis=2) / P.sum(axis=2, keepdims=True)
-
-    def draw(cum, x):  # inversion: the i with cum[i-1] <= x < cum[i]
-        return min(int(np.searchsorted(cum, x, side="right")), cum.size - 1)
-
-    def act(theta, cx, cy, h, up, x):  # u ~ mu(. | x; theta) and psi(x, u)
-        F = pf.raw([cx], [cy], [h], [up])[0] / pf.scale
-        s = F @ theta
-        mu = np.exp(s - s.max())
-        mu /= mu.sum()
-        cum = np.cumsum(mu)
-        u = draw(cum, x * cum[-1])
-        return u, F[u] - mu @ F
-
+    move_cdf = _move_cdf()
     p = theta0.size
     theta = np.array(theta0, dtype=float)
-    u, psi = act(theta, cx, cy, h, cfg.start_prev_action, U[0])
+    u, psi = _act(pf, theta, cx, cy, h, cfg.start_prev_action, U[0])
     z, b, A, r, alpha = np.zeros(p), np.zeros(p), np.eye(p), np.zeros(p), 0.0  # r_0 = 0, alpha_0 = 0
     thetas, alphas = [], []
     for k in range(1, steps + 1):
         # from x_k (u_k drawn, psi_k) move with the kernel, collect g_k, draw u_{k+1}, psi_{k+1}
-        d, h = divmod(draw(move_cdf[h, u], U[2 * k - 1]), 72)
+        d, h = divmod(_draw(move_cdf[h, u], U[2 * k - 1]), 72)
         cx, cy, up = (cx + MOVE_DX[d]) % n_x, (cy + MOVE_DY[d]) % n_y, u
         g = R[cx, cy]
-        u, psi_next = act(theta, cx, cy, h, up, U[2 * k])
+        u, psi_next = _act(pf, theta, cx, cy, h, up, U[2 * k])
         zeta = 1.0 / (k + 1)
         eta = cfg.eta_first if k <= 1 else cfg.c / (k * np.log(k))
         # all from the values held before this step's updates
@@ -146,78 +155,117 @@ def test_frozen_variants_share_the_draws(world):
 
 
 # ------------------------------------------------------------------ the natural variant
-PINNED = (
-    ('varied', {'steps': 3000}, 0.367, MOTH, 11, (
-        ('0x1.7d9c6316d7e94p-2', '4619e56344ed9a0103a5903ac7e42193'),
-        ('0x1.9d1df2e86cb82p-2', '4209a16f712b147594540199ea59446c'),
-        ('0x1.75ae394f25818p-2', '81d14b13c335b2e134b89e945d891732'),
-        ('0x1.54c660945a92fp-2', '8d2f276c1a1c85cd77575ea26d5d38d6'),
-    )),
-    ('varied', {'steps': 3000, 'actor': 'paper'}, 0.367, MOTH, 2, (
-        ('0x1.6522e88030394p-2', '857fff5adb5b2f21198a6d61c7e53d57'),
-        ('0x1.6080b0888bea5p-2', 'b982d6dafcc8463f0fd50372309e49ac'),
-    )),
-    ('varied', {'steps': 5000, 'c': 0.0, 'eta_first': 0.0}, 0.3, MOTH, 5, (
-        ('0x1.767f7a23b98a4p-2', '1843f1b6d9765ab4b36377a9ffe8c208'),
-        ('0x1.78a96dda2cc03p-2', 'c24481019783ce4458d2b60d3431f1f5'),
-    )),
-    ('varied', {'steps': 2000, 'record_every': 50}, 0.0, TOWARD, 3, (
-        ('0x1.8a4c055daf009p-2', 'd2d8937b427911e223e70a7941a22d80'),
-        ('0x1.7bbf291bef984p-2', '14b6bd14a983762929684dfa87f43686'),
-    )),
-    ('varied', {'steps': 20000}, 0.367, MOTH, 1, (
-        ('0x1.7272554968c77p-2', '5e161d331b1cc3fc960e3e2cdb054bc0'),
-        ('0x1.c234f95608b56p-2', '63027b8ca93ecec5720371101e1c5005'),
-    )),
-    ('periodic', {'steps': 3000}, 0.367, MOTH, 11, (
-        ('0x1.d59a191349198p-2', 'af4c7cba0abed2a4e1cc75f24bcd1c3d'),
-        ('0x1.e0a9b9d967348p-2', 'b7bafbc7e028d9e4f2a47a6dffe6d752'),
-        ('0x1.e9e04edc0dcc2p-2', '7841b578b317964c3e8717d4fea776db'),
-        ('0x1.e6989ef7cd676p-2', '8e70cba7c36661beeb52e2bdbb1d5d5c'),
-    )),
-    ('periodic', {'steps': 3000, 'actor': 'paper'}, 0.367, MOTH, 2, (
-        ('0x1.e5b09ef408892p-2', '291a535b629e46a21a1e6775c913b905'),
-        ('0x1.eb5e395af7144p-2', '6421e34b4e5fbcc841e549cfeafd3c68'),
-    )),
-    ('periodic', {'steps': 5000, 'c': 0.0, 'eta_first': 0.0}, 0.3, MOTH, 5, (
-        ('0x1.e62d726c600adp-2', '94d79d5bcc2f1fc0aff059f7926b0851'),
-        ('0x1.e1ad038ccb77ep-2', '8708047b7492d65019a29918b35c6d8b'),
-    )),
-    ('periodic', {'steps': 2000, 'record_every': 50}, 0.0, TOWARD, 3, (
-        ('0x1.e5a4d2ebfeccap-2', '8a3b2cfb27e2ecd6a57f6c40406c5823'),
-        ('0x1.e426f46f2d767p-2', 'c43c496b98da95be8092d5b85c6ceae1'),
-    )),
-    ('periodic', {'steps': 20000}, 0.367, MOTH, 1, (
-        ('0x1.e4e9deac4e9b9p-2', '6395d2e452f12669319985010145dc9b'),
-        ('0x1.ddd563e28bd24p-2', '18abe2178a14167e031b2fce40d4abef'),
-    )),
+def natural_transcription(pf, R, theta0, a0, cfg, draws, steps):
+    """The natural variant's update (``mothfit.refine.actor_critic``'s docstring), written
+    plainly: theta, r and a after each step 1..steps."""
+    cx, cy, h, U = draws
+    n_x, n_y = R.shape
+    move_cdf = _move_cdf()
+    p = theta0.size
+    theta = np.array(theta0, dtype=float)
+    u, psi = _act(pf, theta, cx, cy, h, cfg.start_prev_action, U[0])
+    z, b, A, a = np.zeros(p), np.zeros(p), np.eye(p), cfg.start_estimate(a0)
+    thetas, rs, estimates = [], [], []
+    for k in range(1, steps + 1):
+        # from x_k (u_k drawn, psi_k) move with the kernel, collect g_k, draw u_{k+1} under theta_k
+        d, h = divmod(_draw(move_cdf[h, u], U[2 * k - 1]), 72)
+        cx, cy, up = (cx + MOVE_DX[d]) % n_x, (cy + MOVE_DY[d]) % n_y, u
+        g = R[cx, cy]
+        u, psi_next = _act(pf, theta, cx, cy, h, up, U[2 * k])
+        # the critic: the trace takes psi_k before it enters b and A; r from the new A and b
+        zeta = 1.0 / (k + 1)
+        z = cfg.rho * z + psi
+        b = b + zeta * ((g - a) * z - b)
+        A = A + zeta * (np.outer(z, psi_next - psi) - A)
+        a = a + zeta * (g - a)
+        r = -np.linalg.solve(A, b)
+        # the actor, with the new r
+        eta = cfg.eta_first if k <= 1 else cfg.c / (k * np.log(k))
+        nr = np.linalg.norm(r)
+        gamma = 1.0 if nr <= cfg.D else cfg.D / nr
+        step = (psi_next @ psi_next) * r if cfg.actor == "code" else (psi_next @ r) * psi_next
+        theta = theta + eta * gamma * step
+        psi = psi_next
+        thetas.append(theta)
+        rs.append(r)
+        estimates.append(a)
+    return np.array(thetas), np.array(rs), np.array(estimates)
+
+
+#: The natural runs checked: live (actor rule code), the paper's rule, the actor frozen, a
+#: start at a0 = 0 away from the moth policy; (config, theta0, a0).
+NATURAL_RUNS = (
+    ({}, MOTH, 0.367),
+    ({"actor": "paper"}, MOTH, 0.367),
+    ({"c": 0.0, "eta_first": 0.0}, MOTH, 0.3),
+    ({"record_every": 50}, TOWARD, 0.0),
 )
+#: Relative tolerance, per step in the max norm, of the natural loop against its transcription.
+#: The two make the same operations in other orders (numpy's sums and LAPACK's solve; the
+#: loop's sums and elimination): a few roundings of eps = 2.2e-16 per step.  The run feeds theta
+#: back into its critic, so a rounding at one step reaches the later thetas and r amplified by
+#: the run's sensitivity, measured by nudging theta0 by one ulp: theta moves by at most 6e5 eps
+#: and r by 3e6 eps in 300 steps (the varied forest, live, seed 3, run 7; 3e4 eps or less in
+#: every other run below; cond(A) stays below 1e3).  300 steps x eps x 3e6 = 2e-7 bounds the
+#: accumulated difference; 1e-6 leaves a factor 5 (measured: 1e-10 for theta, 4e-10 for r).
+#: Another update, or one other action drawn (another psi in A, b and the actor's step),
+#: differs by orders of magnitude more.
+TRANSCRIPTION_RTOL = 1e-6
+#: a_k averages k rewards in [0, 1] by the same operations in both: at most 2 roundings of
+#: eps / 2 = 1.1e-16 per step, 7e-14 after 300 steps; one other reward collected moves it by
+#: 2e-7 or more (the closest rewards of the two maps are 6e-5 apart, zeta_k >= 1/301).
+ESTIMATE_ATOL = 1e-12
 
 
-def _digest(r):
-    h = hashlib.sha256()
-    for a in (r.theta, np.array([r.estimate]), r.trace, r.critic, r.A, r.b, np.array([r.n_singular], float)):
-        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
-    return h.hexdigest()[:32]
+@pytest.mark.parametrize("forest", ["varied", "periodic"])
+@pytest.mark.parametrize("case", range(len(NATURAL_RUNS)), ids=["live", "paper", "frozen", "toward-from-0"])
+def test_natural_variant_is_its_update_step_for_step(world, periodic_world, forest, case):
+    """A seeded natural run equals, for 300 steps, the plain numpy transcription of its update
+    (the same uniforms, :func:`run_draws`): theta and r after every step to
+    ``TRANSCRIPTION_RTOL``, a to ``ESTIMATE_ATOL`` (the same moves and actions)."""
+    pf, R = world if forest == "varied" else periodic_world
+    cfg, theta0, a0 = NATURAL_RUNS[case]
+    steps = 300
+    config = ActorCriticConfig(steps=steps, **cfg)
+    assert config.variant == "natural" and config.a0 == "exact"
+    for seed, run in ((3, 7), (11, 2)):
+        res = run_actor_critic(pf, theta0, R, a0, config, seed=seed, run=run, record_at=np.arange(1, steps + 1))
+        thetas, rs, estimates = natural_transcription(pf, R, theta0, a0, config, run_draws(R.shape, steps, seed, run),
+                                                      steps)
+        np.testing.assert_allclose(res.record_estimate, estimates, rtol=0, atol=ESTIMATE_ATOL)
+        for got, want in ((res.record_theta, thetas), (res.record_critic, rs)):
+            err = np.abs(got - want).max(axis=1) / np.abs(want).max(axis=1)
+            assert err.max() < TRANSCRIPTION_RTOL, (seed, run, int(err.argmax()) + 1, err.max())
+        assert res.n_singular == 0 and res.estimate == res.record_estimate[-1]
+        np.testing.assert_array_equal(res.theta, res.record_theta[-1])
+        moved = np.linalg.norm(res.theta - theta0)
+        assert (moved == 0.0) if config.c == 0.0 else (moved > 0.1)
 
 
-def test_natural_variant_runs_unchanged_bit_for_bit(world, periodic_world):
-    """Every pinned run (live, paper rule, frozen, a0 = 0, 20000 steps; two forests) is
-    reproduced to the last bit by the default variant, with and without recording."""
-    worlds = {"varied": world, "periodic": periodic_world}
-    for w, cfg, a0, theta0, seed, pins in PINNED:
-        pf, R = worlds[w]
-        config = ActorCriticConfig(**cfg)
-        assert config.variant == "natural" and config.a0 == "exact"
-        runs = run_many(pf, theta0, R, a0, len(pins), config, seed=seed, n_jobs=1)
-        got = [(float(r.estimate).hex(), _digest(r)) for r in runs]
-        assert got == [tuple(p) for p in pins], (w, cfg)
-    pf, R = world
-    rec = run_actor_critic(pf, MOTH, R, 0.367, ActorCriticConfig(steps=3000), seed=11, run=2,
-                           record_at=[1, 10, 3000])
-    assert _digest(rec) == PINNED[0][5][2][1]
-    np.testing.assert_array_equal(rec.record_theta[-1], rec.theta)
-    np.testing.assert_array_equal(rec.record_critic[-1], rec.critic)
+def _fields(r):
+    """Every output of a run, as bytes."""
+    return [np.asarray(x, dtype=float).tobytes()
+            for x in (r.theta, r.estimate, r.trace, r.critic, r.A, r.b, r.n_singular, r.a0)]
+
+
+def test_natural_runs_repeat_bit_for_bit(world, periodic_world):
+    """In one process a seed fixes a natural run to the last bit (theta, a, the trace, r, A, b,
+    n_singular, a0), whatever makes it: ``run_many`` on one thread, on two or serially, and
+    ``run_actor_critic`` with or without recording, whose last record is the final state."""
+    for pf, R in (world, periodic_world):
+        for cfg, theta0, a0 in NATURAL_RUNS:
+            config = ActorCriticConfig(steps=3000, **cfg)
+            one = run_many(pf, theta0, R, a0, 3, config, seed=11, n_jobs=1)
+            for kw in ({"n_jobs": 2}, {"backend": "serial"}):
+                other = run_many(pf, theta0, R, a0, 3, config, seed=11, **kw)
+                assert [_fields(r) for r in other] == [_fields(r) for r in one], (cfg, kw)
+            alone = run_actor_critic(pf, theta0, R, a0, config, seed=11, run=2)
+            rec = run_actor_critic(pf, theta0, R, a0, config, seed=11, run=2, record_at=[1, 10, 3000])
+            assert _fields(alone) == _fields(one[2]) and _fields(rec) == _fields(alone), cfg
+            assert _fields(one[0]) != _fields(one[1])
+            np.testing.assert_array_equal(rec.record_theta[-1], rec.theta)
+            np.testing.assert_array_equal(rec.record_critic[-1], rec.critic)
+            assert rec.record_estimate[-1] == rec.estimate
 
 
 def test_a0_option(world):
@@ -270,7 +318,8 @@ def test_natural_critic_follows_the_exact_gradient_and_the_published_one_does_no
     # the MDP itself (the full chain the runs sample): J rises along the natural mean direction
     u = mean_dir["natural"] / np.linalg.norm(mean_dir["natural"])
     h = 1e-3
-    dJ = (full_chain_average_reward(pf, MOTH + h * u, R)[0] - full_chain_average_reward(pf, MOTH - h * u, R)[0]) / (2 * h)
+    dJ = (full_chain_average_reward(pf, MOTH + h * u, R)[0]
+          - full_chain_average_reward(pf, MOTH - h * u, R)[0]) / (2 * h)
     assert dJ > 0.5 * np.linalg.norm(g)
 
 

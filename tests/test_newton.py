@@ -137,18 +137,57 @@ def test_hand_over_ends_where_lbfgsb_alone_ends(small, fence):
         assert np.all(np.abs(both.theta) <= 20.0)
 
 
+def _step_rounding(g: np.ndarray, w: np.ndarray, floored: np.ndarray) -> np.ndarray:
+    """How far rounding can move each component of the Newton step ``d_i = g_i / |w~_i|`` of a
+    diagonal H = diag(w) (exact eigenvectors e_k) when it is computed in a rotated basis.
+
+    Forming Q' H Q and Q' g and the eigendecomposition (backward stable) solve exactly a problem
+    perturbed by E (|E| <= eta_H = 2 p eps |H|: p rounding errors in each of the two products,
+    and eigh's own backward error of the same order) and by eta_g = 2 p eps |g| in g. To first
+    order (Wilkinson) the eigenvector v_k turns towards v_i by eps_ik = v_i' E v_k / (w_k - w_i)
+    (antisymmetric), which moves d_i by sum_{k != i} eps_ik g_k (1/|w~_k| - 1/|w~_i|): the
+    component along v_i of v_k's step, less the part of g_k newly read along v_i. An eigenvalue
+    kept moves by at most eta_H, d_i by |d_i| eta_H / |w~_i|; a floored one is -e_i = -|v_i|'
+    err |v_i|, which moves only to second order in eps_ik. The error of g read along v_i adds
+    eta_g / |w~_i|. The gap w_2 - w_3 ~ 1e-6 makes eps_32 ~ eta_H / 1e-6 ~ 1e-9, and d_3 =
+    1e-2 reads it amplified by g_2 / (|w~_3| |d_3|) = g_2 / g_3 = 100 (a relative 1e-8 in d_3;
+    1.4e-9 measured on an AMD EPYC and with the x86-64-v3 code paths, 1e-10 on an Intel Xeon).
+    """
+    eps, p = np.finfo(float).eps, g.size
+    eta_h, eta_g = 2 * p * eps * np.max(np.abs(w)), 2 * p * eps * np.linalg.norm(g)
+    d = g / np.abs(floored)
+    out = np.empty(p)
+    for i in range(p):
+        k = np.arange(p) != i
+        turn = eta_h / np.abs(w[k] - w[i]) * np.abs(g[k]) * np.abs(1 / np.abs(floored[k]) - 1 / np.abs(floored[i]))
+        kept = eta_h * abs(d[i]) / abs(floored[i]) if floored[i] == w[i] else 0.0
+        out[i] = turn.sum() + kept + eta_g / abs(floored[i])
+    return out
+
+
 def test_trust_region_step_floors_only_the_curvature_the_differences_cannot_resolve():
     """An eigenvalue below its measured error counts as minus that error (a short step along
     a direction of noise), one above it keeps its Newton step however small; in a rotated basis
-    the error is read along each eigenvector's image."""
+    the error is read along each eigenvector's image.
+
+    With H diagonal the eigendecomposition is exact and each component one division: 1e-12 is
+    room to spare. In the rotated basis the eigenvectors of the nearly degenerate pair (-1e-6,
+    1e-9) are determined only to rounding / gap, and the step's components are checked to the
+    bound :func:`_step_rounding` derives from that (relative 1e-13, 1e-9 and 1e-7), far below
+    what a wrong floor changes (d_3 = 1e-2 against 1e-9 / 1e-9 = 1 unfloored or 10 the radius).
+    """
     H = np.diag([-1.0, -1e-6, 1e-9])  # the last eigenvalue is noise: its error is 1e-7
     err = np.diag([1e-4, 1e-8, 1e-7])
     g = np.array([1e-3, 1e-7, 1e-9])
-    np.testing.assert_allclose(trust_region_step(g, H, 10.0, err), [1e-3, 0.1, 1e-2], rtol=1e-12)
+    expected = np.array([1e-3, 0.1, 1e-2])
+    np.testing.assert_allclose(trust_region_step(g, H, 10.0, err), expected, rtol=1e-12)
     assert np.linalg.norm(trust_region_step(g, H, 10.0)) == pytest.approx(10.0)  # noise fills the radius
     Q = np.linalg.qr(np.random.default_rng(0).standard_normal((3, 3)))[0]
     d = trust_region_step(Q.T @ g, Q.T @ H @ Q, 10.0, err, Q)  # H in the coordinates u, d = Q u
-    np.testing.assert_allclose(Q @ d, [1e-3, 0.1, 1e-2], rtol=1e-9)
+    floored = np.where(np.abs(np.diag(H)) < np.diag(err), -np.diag(err), np.diag(H))  # -1, -1e-6, -1e-7
+    bound = _step_rounding(g, np.diag(H), floored)
+    assert np.all(bound < 1e-6 * expected)  # the check still separates the floored step from the others
+    assert np.all(np.abs(Q @ d - expected) <= bound), (Q @ d - expected, bound)
 
 
 def test_newton_switch_is_checked():

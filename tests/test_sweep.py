@@ -74,6 +74,26 @@ def slow_draw(unit: Unit, seed) -> dict:
     return draw(unit, seed)
 
 
+#: The unit at which :func:`stuck_draw` stops (set in the child process of the kill test).
+STUCK_AT: int | None = None
+
+
+def stuck_draw(unit: Unit, seed) -> dict:
+    """:func:`draw`, but the unit ``STUCK_AT`` never finishes: the process is killed there."""
+    while STUCK_AT is not None and unit.n == STUCK_AT:
+        time.sleep(0.01)
+    return draw(unit, seed)
+
+
+#: Units :func:`counted_draw` ran in this process (a resume must run only the missing ones).
+RAN: list[int] = []
+
+
+def counted_draw(unit: Unit, seed) -> dict:
+    RAN.append(unit.n)
+    return draw(unit, seed)
+
+
 def forest_reward(unit: ForestUnit, seed) -> dict:
     """A small real unit: the artificial forest's reward map (built once per worker), sampled
     at cells drawn from the unit's seed and weighted by theta."""
@@ -196,26 +216,33 @@ def test_a_torn_last_line_is_skipped_and_cut_off(tmp_path, capsys):
     assert len(rows) == len(UNITS) and {r["key"] for r in rows} == {unit_key(u) for u in UNITS}
 
 
-def test_a_sweep_killed_at_any_point_resumes_to_the_same_table(tmp_path):
+@pytest.mark.parametrize("stuck_at", [1, 4, 11])
+def test_a_sweep_killed_at_any_point_resumes_to_the_same_table(tmp_path, stuck_at):
+    """A sweep process killed (SIGKILL) while unit ``stuck_at`` runs keeps the units before it;
+    the resume runs only the others and gives the uninterrupted table. The child stops at that
+    unit by itself and waits to be killed, so no timing of this machine enters the test."""
     out = tmp_path / "sweep"
     script = textwrap.dedent(f"""
         import sys; sys.path.insert(0, {str(Path(__file__).parent)!r})
-        from test_sweep import UNITS, run_sweep, slow_draw
-        run_sweep(slow_draw, UNITS, seed=7, backend="serial", store={str(out)!r}, progress=False)
+        import test_sweep
+        test_sweep.STUCK_AT = {stuck_at}
+        test_sweep.run_sweep(test_sweep.stuck_draw, test_sweep.UNITS, seed=7, backend="serial",
+                             store={str(out)!r}, progress=False)
     """)
-    proc = subprocess.Popen([sys.executable, "-c", script])
+    proc = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
     try:
-        for _ in range(6000):  # poll every 10 ms for the 4th row; a guard against a hang, not a speed check
-            store = out / RESULTS
-            if store.exists() and store.read_bytes().count(b"\n") >= 4:
-                break
+        store = out / RESULTS
+        while not (store.exists() and store.read_bytes().count(b"\n") >= stuck_at):
+            assert proc.poll() is None, f"the sweep ended before unit {stuck_at}: {proc.stderr.read().decode()}"
             time.sleep(0.01)
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait()
-    n_done = (out / RESULTS).read_bytes().count(b"\n")
-    assert 4 <= n_done < len(UNITS)
-    resumed = run_sweep(slow_draw, UNITS, seed=7, backend="threads", n_jobs=2, store=out, resume=True, progress=False)
+    assert (out / RESULTS).read_bytes().count(b"\n") == stuck_at
+    RAN.clear()
+    resumed = run_sweep(counted_draw, UNITS, seed=7, backend="threads", n_jobs=2, store=out, resume=True,
+                        progress=False, name=f"{stuck_draw.__module__}.stuck_draw")
+    assert sorted(RAN) == [u.n for u in UNITS[stuck_at:]]  # the finished units are not run again
     pd.testing.assert_frame_equal(resumed, _straight(), check_exact=True)
 
 

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import platform
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -69,8 +73,45 @@ def test_theta_true_json(generated):
 # recovery of the generating theta: tests/test_recovery.py (4 standard errors and a Wald bound)
 
 
+def _committed():
+    return {p.name: p.read_bytes() for p in sorted(sy.DEFAULT_DATA_DIR.iterdir()) if p.suffix in (".mat", ".json")}
+
+
 def test_regeneration_is_bit_for_bit(tmp_path):
     assert synthetic_main(["--out", str(tmp_path)]) == 0
-    for p in sorted(sy.DEFAULT_DATA_DIR.iterdir()):
-        if p.suffix in (".mat", ".json"):
-            assert (tmp_path / p.name).read_bytes() == p.read_bytes(), p.name
+    for name, data in _committed().items():
+        assert (tmp_path / name).read_bytes() == data, name
+
+
+def _numpy_dispatch_targets() -> list[str]:
+    """The SIMD targets numpy dispatches to on this CPU above its baseline (e.g. X86_V3, X86_V4)."""
+    from numpy._core import _multiarray_umath as m
+
+    return [t for t in m.__cpu_dispatch__ if m.__cpu_features__.get(t)]
+
+
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64") or not _numpy_dispatch_targets(),
+                    reason="numpy dispatches to no SIMD target above its baseline on this CPU")
+def test_regeneration_is_the_same_on_another_cpu(tmp_path):
+    """The committed files come out of numpy's baseline kernels too (another CPU's, emulated).
+
+    numpy's transcendental loops dispatch on the CPU (on an AVX-512 machine ``np.logspace``
+    differs from the baseline kernels' by up to 4 ulps, which moved every recorded control:
+    the set regenerated differently on an AMD EPYC). Here the generator runs in a child with
+    every dispatch target switched off (``NPY_DISABLE_CPU_FEATURES``) and OpenBLAS on its
+    SSE4.2 kernels (``OPENBLAS_CORETYPE=Nehalem``): the files must still equal the committed
+    ones byte for byte. (Checked by hand once with ``NUMBA_CPU_NAME=haswell`` as well; that
+    recompiles every kernel, too slow for the suite.)
+    """
+    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=" ".join(_numpy_dispatch_targets()),
+               OPENBLAS_CORETYPE="Nehalem")
+    out = tmp_path / "synthetic"
+    child = subprocess.run([sys.executable, "-m", "mothfit.synthetic", "--out", str(out)], env=env,
+                           capture_output=True, text=True)
+    assert child.returncode == 0, child.stderr
+    probe = subprocess.run([sys.executable, "-c", "from numpy._core import _multiarray_umath as m; "
+                            "print(sorted(t for t in m.__cpu_dispatch__ if m.__cpu_features__.get(t)))"],
+                           env=env, capture_output=True, text=True)
+    assert probe.stdout.strip() == "[]", probe.stdout + probe.stderr  # the child really ran the baseline kernels
+    for name, data in _committed().items():
+        assert (out / name).read_bytes() == data, name

@@ -45,6 +45,7 @@ import numpy as np
 import pandas as pd
 
 from ..core.errors import InputError
+from ..core.numbers import log_spaced
 
 __all__ = [
     "FOV_HALF",
@@ -76,7 +77,7 @@ DW: float = np.deg2rad(5.0)
 RESOLUTION_ANGLE: float = DW / 20.0
 _SIN_RES: float = float(np.sin(RESOLUTION_ANGLE))
 #: h = logspace(log10(0.001), log10(pi/2), 10): half of the OSD segment boundaries (rad).
-OSD_HALF_EDGES: np.ndarray = np.logspace(np.log10(0.001), np.log10(np.pi / 2), 10)
+OSD_HALF_EDGES: np.ndarray = log_spaced(0.001, np.pi / 2, 10)  # the same bits on every CPU
 #: The 20 OSD segment boundaries vr0 = sort([-h, h]) relative to the heading (rad); segment j
 #: ``[vr0[j], vr0[j+1]]`` belongs to action j (action 0 turns hardest toward negative angles).
 OSD_EDGES: np.ndarray = np.sort(np.concatenate([-OSD_HALF_EDGES, OSD_HALF_EDGES]))

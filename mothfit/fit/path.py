@@ -31,6 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.numbers import log_spaced
 from ..core.reporting import progress
 from .datafit import ConditionalLogit
 from .penalty import L1
@@ -43,7 +44,7 @@ __all__ = [
 
 #: The paper's lambda grid: logspace(-4, 1, 40).
 PAPER_GRID_LO, PAPER_GRID_HI, PAPER_GRID_N = -4.0, 1.0, 40
-PAPER_GRID = np.logspace(PAPER_GRID_LO, PAPER_GRID_HI, PAPER_GRID_N)
+PAPER_GRID = log_spaced(10.0 ** PAPER_GRID_LO, 10.0 ** PAPER_GRID_HI, PAPER_GRID_N)  # the same bits on every CPU
 #: Default output directory of the command line.
 DEFAULT_OUT = "out/path"
 #: KKT tolerance of the fast path solver.
@@ -92,7 +93,7 @@ def parse_lambdas(values: Sequence[str] | None) -> np.ndarray:
             raise InputError(f"--lambdas: a log grid is written lo:hi:n (e.g. 1e-4:10:40). Got {values[0]!r} instead.") from None
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi and n >= 1):
             raise InputError(f"--lambdas: a log grid lo:hi:n needs 0 < lo <= hi and n >= 1. Got {values[0]!r} instead.")
-        return np.logspace(math.log10(lo), math.log10(hi), n)[::-1].copy()
+        return log_spaced(lo, hi, n)[::-1].copy()
     try:
         vals = [float(v) for v in values]
     except ValueError:

@@ -29,6 +29,7 @@ from typing import Iterable
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.numbers import log_spaced
 
 __all__ = [
     "DT",
@@ -81,11 +82,12 @@ FOG_SIM: float = 6.6
 
 
 def _log_edges(lo: float, hi: float, n_half: int) -> np.ndarray:
-    g = np.logspace(np.log10(lo), np.log10(hi), n_half)
+    g = log_spaced(lo, hi, n_half)
     return np.sort(np.concatenate([-g, g]))
 
 
-#: The 20 action boundaries u0 = sort([-g, g]), g = logspace(log10 0.001, log10 0.6, 10).
+#: The 20 action boundaries u0 = sort([-g, g]), g = logspace(log10 0.001, log10 0.6, 10)
+#: (:func:`mothfit.core.numbers.log_spaced`: the same bits on every CPU).
 ACTION_EDGES: np.ndarray = _log_edges(U_MIN_ABS, U_MAX, (N_ACTIONS + 1) // 2)
 ACTION_EDGES.setflags(write=False)
 #: Action centres uf(j) = (u0(j) + u0(j + 1)) / 2; the middle one is 0.

@@ -140,8 +140,8 @@ def run_natural(osd, of, hidx, kinds, thr, scale, energy, R, cdf, dx, dy, theta0
     """One run of the natural variant (module docstring): theta, a, n_singular, r, A, b.
 
     The loop of the code behind every refinement before the variants were named, kept
-    operation for operation (its results are pinned bit for bit by the tests); only the
-    recording after each step is new.
+    operation for operation (the tests follow it step for step with a numpy transcription of
+    its update equations); only the recording after each step is new.
     """
     n_x, n_y = R.shape
     n_a = osd.shape[3]
