@@ -1,4 +1,5 @@
-"""The parsed-data cache: hits across processes, never stale, off on request, corrupt entries."""
+"""The parsed-data cache: hits across processes, never stale (a same-size edit included), off on request,
+corrupt entries."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import warnings
 import numpy as np
 import pandas as pd
 import pytest
+from data_edits import TREE, data_copy, edit_obstacle
 
 from mothfit.data import cache
 from mothfit.data.dataset import DEFAULT_DATA_DIR, _loaded, load_dataset, load_raw
@@ -60,24 +62,32 @@ def test_hit_in_a_second_process(cache_dir, folder):
     assert load_dataset(folder).grid == ds.grid
 
 
-def test_a_changed_file_is_never_served_stale(cache_dir, folder):
-    before = load_dataset(folder)
-    import scipy.io
-
-    m = scipy.io.loadmat(folder / "forest.mat")
-    m["forest"]["x"][0, 0][0, 0] += 0.125  # move one tree, keep size and modification time
-    stat = (folder / "forest.mat").stat()
-    scipy.io.savemat(folder / "forest.mat", {"forest": m["forest"]})
-    os.utime(folder / "forest.mat", ns=(stat.st_atime_ns, stat.st_mtime_ns))
+@pytest.mark.parametrize("fmt", ["mat", "csv"])
+@pytest.mark.parametrize("where", ["this process", "a new process"])
+def test_a_same_size_edit_is_never_served_stale(cache_dir, tmp_path, fmt, where):
+    """One tree's x rewritten in place, the file's size kept and its modification time put back
+    with ``os.utime`` (``data_edits.edit_obstacle``), is read anew with its new value and a new
+    fingerprint: by the in-process memo ("this process": the old folder still memoized) and by
+    the on-disk cache ("a new process": the memo cleared, then a second process). A cache keyed
+    on the files' (size, modification time) would serve the old data in both."""
+    folder = data_copy(tmp_path / "data", fmt)
     _loaded.cache_clear()
-    raw = load_raw(folder)
+    before = load_dataset(folder)
+    n_entries = len(_entries(cache_dir))
+    x = edit_obstacle(folder, fmt)
+    if where == "a new process":
+        _loaded.cache_clear()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # csv: source.json records the old content, no longer the source's
+        raw = load_raw(folder)
+        after = load_dataset(folder)
     assert not raw.from_cache
-    after = load_dataset(folder)
-    assert after.forest["x"].iloc[0] == before.forest["x"].iloc[0] + 0.125
-    assert after.fingerprint != before.fingerprint
-    assert len(_entries(cache_dir)) == 2
-    hit, fp, _ = _fresh_process_load(folder, cache_dir)
-    assert hit == "True" and fp == after.fingerprint
+    assert after.forest["x"].iloc[TREE] == x != before.forest["x"].iloc[TREE]
+    assert raw.fingerprint == after.fingerprint != before.fingerprint
+    assert len(_entries(cache_dir)) == n_entries + 1
+    if where == "a new process" and fmt == "mat":  # one format suffices: a second process takes seconds
+        hit, fp, _ = _fresh_process_load(folder, cache_dir)
+        assert hit == "True" and fp == after.fingerprint
 
 
 def test_tables_folders_are_cached_too(cache_dir, tmp_path):

@@ -154,10 +154,12 @@ def test_compare_in_forest_published_variant_code_protocol(forest1, monkeypatch)
     top = max(runs, key=lambda r: r.estimate)
     np.testing.assert_array_equal(c.best_theta, top.theta)
     ev = evaluate.evaluate_policy(pf, top.theta, R, W)
-    assert c.exact["best"] == pytest.approx(ev.exact, rel=1e-12) and c.damped["best"] == pytest.approx(ev.damped, rel=1e-12)
+    assert c.exact["best"] == pytest.approx(ev.exact, rel=1e-12)
+    assert c.damped["best"] == pytest.approx(ev.damped, rel=1e-12)
     assert c.exact["best"] < c.exact["moth"]  # kept though worse: nothing evaluated in the choice
     calls, real = [], evaluate.evaluate_policy
-    monkeypatch.setattr(evaluate, "evaluate_policy", lambda pf_, th, *a, **k: calls.append(th) or real(pf_, th, *a, **k))
+    monkeypatch.setattr(evaluate, "evaluate_policy",
+                        lambda pf_, th, *a, **k: calls.append(th) or real(pf_, th, *a, **k))
     moth_exact = real(pf, MOTH, R, W, damped=False).exact
     s = search_best(pf, R, W, MOTH, moth_exact, (8, 2000, 3), seed=1, n_jobs=1, variant="published", protocol="code")
     assert len(calls) == 1 and s.from_runs and (s.variant, s.protocol) == ("published", "code")
@@ -198,20 +200,22 @@ def test_exact_best_beats_the_search_and_the_moth_policy(forest1):
     """In artificial_forest(1) the exact optimizer, started from the moth policy and from
     TOWARD, ends at a certified stationary point (projected gradient below 1e-6) whose reward
     is at least every actor-critic search's best and the moth policy's; the study's columns
-    say so, and its seed j = 0 search is compare_in_forest's search with seed + n."""
+    say so, and its seed j = 0 search is compare_in_forest's search with seed + n.  Its
+    simulations are each policy's, seeded and reported as documented, and order the policies
+    as the exact reward does."""
     from forest_cases import MOTH, STD, TOWARD
 
     from mothfit.evaluate.evaluation import evaluate_policy
-    from mothfit.evaluate.simulation import SimulationConfig
+    from mothfit.evaluate.simulation import Z_95, SimulationConfig, simulate
     from mothfit.features import DEFAULT_FEATURES
     from mothfit.forests.compare import compare_in_forest
-    from mothfit.forests.measure import ratio_ci95, search_seeds, study_forest
+    from mothfit.forests.measure import ratio_ci95, search_seeds, simulation_seed, study_forest
     from mothfit.refine.optimize import OptimizeConfig
 
     af, pf, R = forest1
     sim = SimulationConfig(agents=16, steps=300, burn_in=10, start="uniform")
-    st = study_forest(_world1(), {"moth": MOTH, "toward": TOWARD}, DEFAULT_FEATURES, STD, search=(8, 2000, 3), n_seeds=2,
-                      optimize=OptimizeConfig(pgtol=1e-7), simulation=sim, seed=5, n_jobs=1)
+    st = study_forest(_world1(), {"moth": MOTH, "toward": TOWARD}, DEFAULT_FEATURES, STD, search=(8, 2000, 3),
+                      n_seeds=2, optimize=OptimizeConfig(pgtol=1e-7), simulation=sim, seed=5, n_jobs=1)
     best = st.best_exact
     assert best.pg_norm < 1e-6 and best.converged
     assert [s.seed for s in st.searches] == search_seeds(5, 1, 2) == [6, 1006]
@@ -222,8 +226,26 @@ def test_exact_best_beats_the_search_and_the_moth_policy(forest1):
     row = st.row(DEFAULT_FEATURES)
     assert row["R_best_exact"] == best.value == max(row["R_best_exact_from_moth"], row["R_best_exact_from_toward"])
     assert row["R_best_AC_max"] == st.search_values.max() and row["R_best_AC_seed1"] == st.searches[1].value
-    assert set(st.simulated) == {"moth", "toward", "best_exact"}
-    assert all(np.isfinite(s.mean) and s.ci95 > 0 for s in st.simulated.values())
+    # the simulations are each policy's own (the optimum's theta under "best_exact"), with the
+    # study's budget and policy i's seed simulation_seed(5, 1, i): simulate called here gives the
+    # same numbers bit for bit (one process; its streams do not depend on the threads); the mean
+    # and interval are the agents' mean and 1.96 sd / sqrt(agents), and the row reports them
+    assert list(st.simulated) == ["moth", "toward", "best_exact"]
+    for i, (k, th) in enumerate((("moth", MOTH), ("toward", TOWARD), ("best_exact", best.theta))):
+        s, ref = st.simulated[k], simulate(pf, th, R, W, sim, seed=simulation_seed(5, 1, i))
+        assert s.seed == ref.seed and s.config == sim and s.agent_means.shape == (sim.agents,), k
+        assert s.mean == ref.mean and s.ci95 == ref.ci95, k
+        np.testing.assert_array_equal(s.agent_means, ref.agent_means)
+        assert s.mean == pytest.approx(s.agent_means.mean(), rel=1e-12)
+        assert s.ci95 == pytest.approx(Z_95 * s.agent_means.std(ddof=1) / np.sqrt(sim.agents), rel=1e-12)
+        assert (row[f"R_{k}_sim"], row[f"R_{k}_sim_ci95"]) == (s.mean, s.ci95), k
+    # the simulation measures the full MDP, whose reward is not Eq. (11)'s (toward: 0.16 against
+    # 0.22; their agreement with the full chain is tests/test_simulate.py's, on a forest small
+    # enough for it); but it must order moth and toward as Eq. (11) does (0.46 against 0.22),
+    # apart by more than the two intervals (0.29 against 0.05 here)
+    moth, toward = st.simulated["moth"], st.simulated["toward"]
+    assert st.exact["moth"] - st.exact["toward"] > 0.2
+    assert moth.mean - toward.mean > moth.ci95 + toward.ci95
     c = compare_in_forest(_world1(), {"moth": MOTH}, DEFAULT_FEATURES, STD, best_of=(8, 2000, 3), seed=6, n_jobs=1)
     assert c.exact["best"] == pytest.approx(st.searches[0].value, rel=1e-12)
     assert ratio_ci95(2.0, 0.2, 4.0, 0.2) == pytest.approx(0.5 * np.hypot(0.1, 0.05))

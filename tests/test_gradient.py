@@ -79,21 +79,45 @@ def test_chain_of_the_gradient_is_the_reduced_chain(small):
     assert eg.value == evaluate_policy(pf, MOTH, R, w, damped=False).exact  # the same chain, the same J
 
 
-@pytest.mark.parametrize("history", [0.5, 40.0], ids=["recursions", "direct sums"])
-def test_derivative_along_values_equals_finite_differences(small, history):
+def _pass_theta(pf, direct: bool) -> np.ndarray:
+    """A point for each form of the derivative pass. The recursions: History 0.5 (span 18 x
+    0.5 / 3.5 nats). The direct sums: History's raw weight c = -1.05 KMS_SPAN / 18 (span 630
+    nats, beyond ``KMS_SPAN``: r^18 = e^-630), and Energy's raw weight |c| / (E(1) - E(0)), so
+    that after u' = 0 (and 18) the actions 0 and 1 tie (Energy's rise from the edge pays
+    History's cost of one action): mu is not saturated there and every kind's derivative is
+    resolved, History's and Energy's included."""
+    from mothfit.policy.compiled import KIND_ENERGY, KIND_HISTORY
+    from mothfit.policy.kms import KMS_SPAN
+
+    theta = np.array([1.5, -2.0, 0.7, -1.2, 0.5, 2.5])
+    if direct:
+        hist, energy = pf.kinds == KIND_HISTORY, pf.kinds == KIND_ENERGY
+        c = -1.05 * KMS_SPAN / 18
+        theta[hist] = c * pf.scale[hist]
+        theta[energy] = abs(c) / (pf.energy[1] - pf.energy[0]) * pf.scale[energy]
+    return theta
+
+
+@pytest.mark.parametrize("direct", [False, True], ids=["recursions", "direct sums"])
+def test_derivative_along_values_equals_finite_differences(small, direct, monkeypatch):
     """sum_d dP(d | c)/dtheta_j v[c, d] against central differences of the chain's rows, for
-    random values v, in both forms of the pass (History's span 18 x 40 nats is beyond
-    ``KMS_SPAN``); a constant added to a cell's values changes nothing."""
+    random values v, in both forms of the pass (:func:`_pass_theta`); which compiled kernel ran
+    is recorded, and History's column must carry the signal (at least 1e-3 of the largest, 100
+    times the agreement asked), so a wrong History term cannot hide. A constant added to a
+    cell's values changes nothing."""
+    import mothfit.evaluate.gradient as gradient
     from mothfit.evaluate.chain import move_probabilities
-    from mothfit.evaluate.gradient import KMS_SPAN, derivative_along
     from mothfit.policy.compiled import KIND_HISTORY
 
+    ran = []
+    for name in ("_derivative_along", "_derivative_along_kms"):
+        kernel = getattr(gradient, name)
+        monkeypatch.setattr(gradient, name, lambda *a, _k=kernel, _n=name: (ran.append(_n), _k(*a))[1])
     pf, R, w = small
-    theta = np.array([1.5, -2.0, 0.7, -1.2, 0.4, 2.5])
-    theta[np.flatnonzero(pf.kinds == KIND_HISTORY)] = history
-    assert (history * 18 > KMS_SPAN) == (history == 40.0)
+    theta = _pass_theta(pf, direct)
     v = np.random.default_rng(5).standard_normal((pf.grid.n_cells, 4))
-    D = derivative_along(pf, theta, w, v)
+    D = gradient.derivative_along(pf, theta, w, v)
+    assert ran == ["_derivative_along" if direct else "_derivative_along_kms"]
     fd = np.empty_like(D)
     for j in range(theta.size):
         e = np.zeros(theta.size)
@@ -101,7 +125,8 @@ def test_derivative_along_values_equals_finite_differences(small, history):
         fd[:, j] = ((move_probabilities(pf, theta + e, w) - move_probabilities(pf, theta - e, w)) * v).sum(axis=1)
     fd /= 2 * FD_STEP
     assert np.max(np.abs(D - fd)) < FD_RTOL * np.max(np.abs(fd))
-    shifted = derivative_along(pf, theta, w, v + np.arange(pf.grid.n_cells)[:, None])
+    assert np.max(np.abs(fd[:, pf.kinds == KIND_HISTORY])) > 1e-3 * np.max(np.abs(fd))
+    shifted = gradient.derivative_along(pf, theta, w, v + np.arange(pf.grid.n_cells)[:, None])
     np.testing.assert_allclose(shifted, D, rtol=0, atol=1e-12 * np.max(np.abs(D)))
 
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import os
 import time
+import zlib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -210,15 +211,28 @@ def _read_raw(root: Path, fmt: str) -> RawData:
     return RawData(rows, forest, fp, fmt, str(root), from_cache, time.perf_counter() - t0)
 
 
-def _stat_key(root: Path) -> tuple:
+def _memo_key(root: Path) -> tuple:
+    """The key of the in-process memo: the format and each input file's name, size and CRC-32.
+
+    A checksum of the bytes, not the modification time: an edit that keeps a file's size and
+    puts its time back (``os.utime``, a copy preserving times) still changes the key. CRC-32
+    catches every change within 32 consecutive bits (any other but for one chance in 2^32) and
+    reads the published files (15 MB) in about 15 ms; the on-disk cache is keyed by their
+    SHA-256 (:func:`_read_raw`).
+    """
     fmt = data_format(root)
-    return fmt, tuple((p.name, p.stat().st_mtime_ns, p.stat().st_size) for p in _input_files(root, fmt))
+    key = []
+    for p in _input_files(root, fmt):
+        data = p.read_bytes()
+        key.append((p.name, len(data), zlib.crc32(data)))
+    return fmt, tuple(key)
 
 
 def load_raw(data_dir: str | Path) -> RawData:
-    """Every row of a folder (NaN rows included) and its forest, as read; memoized per process."""
+    """Every row of a folder (NaN rows included) and its forest, as read; memoized per process
+    (keyed by the files' bytes, :func:`_memo_key`)."""
     root = Path(data_dir).resolve()
-    return _loaded(str(root), _stat_key(root))[0]
+    return _loaded(str(root), _memo_key(root))[0]
 
 
 @lru_cache(maxsize=4)
@@ -303,10 +317,10 @@ def load_dataset(data_dir: str | Path, grid: GridSpec | None = None) -> Dataset:
     """Read a data folder (``.mat`` files or tables) into a :class:`Dataset`.
 
     ``grid``: cell size and extent (:class:`mothfit.mdp.grid.GridSpec`; default 0.23 m cells over
-    the data). Memoized per folder and its files' modification times and sizes, and kept
+    the data). Memoized per folder and its files' bytes (:func:`_memo_key`), and kept
     across processes in the on-disk cache (:mod:`mothfit.data.cache`); the frames are copies.
     """
     root = Path(data_dir).resolve()
-    raw, ds = _loaded(str(root), _stat_key(root))
+    raw, ds = _loaded(str(root), _memo_key(root))
     g = ds.grid if grid is None or grid.is_default else _grid_of(raw, grid)
     return Dataset(ds.rows.copy(), ds.forest.copy(), g, ds.n_raw, ds.n_dropped, ds.data_dir, ds.fingerprint)

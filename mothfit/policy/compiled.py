@@ -228,6 +228,8 @@ class PolicyFeatures:
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def raw_feature(kind, thr, osd_v, of_v, u, up, energy):
+    """The raw value of one feature for action ``u`` after ``up`` = u': by its kind (``KIND_*``),
+    the OSD value V, [V > ``thr``], the optic flow, History |u - u'| or Energy(u)."""
     if kind == 0:
         return osd_v
     if kind == 1:
