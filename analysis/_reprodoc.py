@@ -5,9 +5,16 @@ Every number the document reports about our runs sits between ``<!-- repro:NAME 
 from small data files in ``docs/figures/`` that the analysis scripts commit.  Each script
 writes its data files, then calls :func:`write` (load the files back, render, replace the
 section), so the section always equals the renderer applied to the committed files, and
-``tests/test_reproduction.py`` checks exactly that.  Paragraphs outside the markers are
-written by hand and state readings in words (they may quote the paper's published numbers,
-attributed; they carry no number of ours).
+``tests/test_reproduction.py`` checks exactly that.  Every comparison a reading draws (our
+numbers against each other or against the paper's: above or below, overlapping or not,
+reproduced or not) is a statement computed here, its words chosen from the numbers, so that a
+change of a committed value turns the statement instead of leaving a stale reading.  The
+paragraphs outside the markers are written by hand: they say what the paper reports, point to
+the computed statements and give explanations marked as readings; they carry no number of any
+form beyond the paper's references and quoted published values (tested).
+
+After a change of a renderer, ``python analysis/_reprodoc.py`` rewrites every section in place
+from the committed data files (:func:`write_all`; ``--check`` only lists the stale ones).
 
 ==========  ===============================================  ==========================================
 section     data files (docs/figures/)                        written by
@@ -60,7 +67,13 @@ PAPER = {
     "density_lo": 1 / 432,
     "density_hi": 1 / 48,
     "within_best": 0.30,
+    "train_share": 0.8,
+    "gain": 0.60,
+    "reward_range": (-0.1, 1.0),
 }
+
+#: The published code's settings where they differ from the paper's text (its one random split).
+PUBLISHED_CODE = {"train_share": 0.7}
 
 #: A damped value counts as agreeing with the exact one within this relative difference.
 DAMPED_TOL = 0.03
@@ -120,6 +133,49 @@ def _table(head: list[str], rows: list[list[str]], align: str | None = None) -> 
     lines = ["| " + " | ".join(head) + " |", "| " + " | ".join(sep) + " |"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------ comparisons in words
+# The readings of the document compare numbers; these helpers let a renderer choose the words
+# from the numbers, so that a reading turns with the data instead of going stale.
+def _than(a: float, b: float, more: str = "above", less: str = "below", same: str = "equal to") -> str:
+    """The word comparing ``a`` with ``b``."""
+    return more if a > b else (less if a < b else same)
+
+
+def _count_word(a: int, b: int) -> str:
+    """``"fewer"``, ``"more"`` or ``"as many"``: a count against another."""
+    return "fewer" if a < b else ("more" if a > b else "as many")
+
+
+def overlap_word(m1: float, c1: float, m2: float, c2: float) -> str:
+    """Whether the intervals ``m1 ± c1`` and ``m2 ± c2`` share a point: ``"overlap"`` or
+    ``"do not overlap"``."""
+    return "overlap" if abs(m1 - m2) <= c1 + c2 else "do not overlap"
+
+
+def _every(mask, index, var: str, every: str, some: str, none: str) -> str:
+    """``every`` when ``mask`` holds everywhere, ``none`` nowhere, else ``some`` followed by where."""
+    mask = np.asarray(mask, bool)
+    if mask.all():
+        return every
+    if not mask.any():
+        return none
+    return f"{some} {var} = {ranges(np.asarray(index)[mask])}"
+
+
+def _monotone(values, index, var: str, rising: str = "rises", falling: str = "falls") -> str:
+    """How a sequence moves along ``index``: ``"rises at every step"``, ``"falls at every step"``,
+    or its prevailing direction and the steps that go the other way (or stay)."""
+    v, ix = np.asarray(values, float), list(np.asarray(index))
+    dv = np.diff(v)
+    if (dv > 0).all():
+        return f"{rising} at every step"
+    if (dv < 0).all():
+        return f"{falling} at every step"
+    up = int((dv > 0).sum()) >= int((dv < 0).sum())
+    steps = [f"{var} = {ix[i]:g} to {ix[i + 1]:g}" for i, d in enumerate(dv) if (d <= 0 if up else d >= 0)]
+    return f"{rising if up else falling} at every step but {_join(steps)}"
 
 
 # ------------------------------------------------------------------------------ loading
@@ -239,8 +295,11 @@ def render_moth(data: dict) -> str:
     s_rows = [[n, f"{s['objective']:.12f}", f"{s['seconds']:.1f}"] for n, s in fit["solvers"].items()]
     pairs = "; ".join(f"{p}: max |dtheta| {v['max_abs_theta_diff']:.1e}, relative objective difference "
                       f"{v['objective_rel_diff']:.0e}" for p, v in fit["agreement"].items())
+    bad = [p for p, v in fit["agreement"].items() if not v["ok"]]
+    verdict = ("every pair within the tolerances of `mothfit.fit.audit.solver_agreement`" if not bad
+               else f"outside the tolerances of `mothfit.fit.audit.solver_agreement`: {_join(bad)}")
     out += [
-        f"Solver agreement at the chosen lambda on all {_int(d['n_samples'])} samples ({pairs}):",
+        f"Solver agreement at the chosen lambda on all {_int(d['n_samples'])} samples ({pairs}; {verdict}):",
         "",
         _table(["solver", "objective", "seconds"], s_rows),
         "",
@@ -289,8 +348,77 @@ def render_moth(data: dict) -> str:
         f"({PAPER['moth'][PAPER['features'].index(ptop)]:.4f}).",
         "* Fig 4, order of entry along the training path (largest grid lambda with a non-zero "
         "weight): " + ", ".join(f"{n} ({_g(v, 2)})" for n, v in order) + ".",
+        *_moth_readings(fit, rows, cvs, col, names, pl),
     ]
     return "\n".join(out)
+
+
+def _moth_readings(fit: dict, rows: pd.DataFrame, cvs: pd.DataFrame, col: list[str], names: list[str],
+                   pl) -> list[str]:
+    """The comparisons the hand-written reading of section moth points to: our data, split, lambdas,
+    uncertainty and ranking of the features against the paper's, in words chosen from the numbers."""
+    d, boot = fit["data"], fit["bootstrap"]
+    th = np.asarray(fit["theta"], float)
+    out = [f"* The data against the paper's: {d['n_moths']} moths against its {PAPER['n_moths']} "
+           f"({_count_word(d['n_moths'], PAPER['n_moths'])}), {_int(d['n_samples'])} samples against its "
+           f"{_int(PAPER['n_samples'])} ({_count_word(d['n_samples'], PAPER['n_samples'])}; "
+           f"{_pct(d['n_samples'] / PAPER['n_samples'])} of them)."]
+    spec = fit["cv"]["spec"]
+    if spec.startswith("split:"):
+        tr, pt, ct = float(spec.split(":")[1]), PAPER["train_share"], PUBLISHED_CODE["train_share"]
+        name = lambda t: f"{t:.0%}/{1 - t:.0%}"  # noqa: E731
+        out.append(f"* The reported cv splits the samples {name(tr)} (training / validation): "
+                   + ("the paper's proportions" if np.isclose(tr, pt) else f"not the paper's {name(pt)}")
+                   + (", the published code's" if np.isclose(tr, ct) else f", not the published code's {name(ct)}")
+                   + f"; its random draw is its own (seed {fit['cv']['seed']}).")
+    lam = cvs["lambda"].to_numpy(float)
+    nb = int((lam < PAPER["lambda"]).sum())
+    where = ("every one lies below" if nb == lam.size else "none lies below" if nb == 0
+             else f"{nb} of the {lam.size} lie below")
+    out.append(f"* The lambdas chosen by the {lam.size} cross-validations span {_g(lam.min())} to {_g(lam.max())} "
+               f"(largest / least {lam.max() / lam.min():.1f}); {where} the paper's {PAPER['lambda']}. Over them no "
+               f"weight moves by more than {(cvs[col].max() - cvs[col].min()).max() / np.abs(th).max():.1%} of the "
+               "largest weight in absolute value.")
+    osd = [j for j, n in enumerate(names) if n.startswith("OSD")]
+    if pl is not None:
+        smaller = [names[j] for j in osd if abs(pl[j]) < abs(th[j])]
+        other = [names[j] for j in osd if abs(pl[j]) >= abs(th[j])]
+        out.append("* At the paper's lambda the OSD weights are smaller in absolute value than at the chosen "
+                   "lambda for " + (_join(smaller) or "none of them")
+                   + (f", not for {_join(other)}." if other else "."))
+    se = np.asarray(fit["standard_errors"], float)
+    q = (np.asarray(boot["hi"]) - np.asarray(boot["lo"])) / (2 * 1.96 * se)
+    wide = [n for n, v in zip(names, q) if v > 1]
+    out.append(f"* The bootstrap intervals over whole {boot['resampling']} are {_span(q.min(), q.max(), '.1f')} "
+               "times as wide as the unpenalized fit's ± 1.96 se: wider "
+               + ("for every feature" if len(wide) == len(names) else f"for {_join(wide) or 'no feature'} only")
+               + ".")
+    # the paper's ranking of the features (Fig 4 and Table 1): OF, History and Energy most important, OSD least
+    share, pshare = _share(th), np.asarray(PAPER["moth_share"])
+    big = [names.index(n) for n in ("OF", "History", "Energy")]
+    order = [n for n, _ in entry_lambdas(fit["path"]["coef_lambda"], fit["path"]["coefs"], names)]
+    checks = {
+        "OF, History and Energy carry more than half of the sum of |theta_j|": share[big].sum() > 0.5,
+        "each of them a larger share than every OSD feature": share[big].min() > share[osd].max(),
+        "every OSD feature enters the path after OF, History and Energy":
+            max(order.index(names[j]) for j in big) < min(order.index(names[j]) for j in osd),
+    }
+    paper_ok = pshare[big].sum() > 0.5 and pshare[big].min() > pshare[osd].max()
+    fails = [k for k, v in checks.items() if not v]
+    top = int(np.argmax(np.abs(th)))
+    ptop = int(np.argmax(np.abs(PAPER["moth"])))
+    low, plow = int(np.argmin(share)), int(np.argmin(pshare))
+    out.append("* Against the paper's reading of Fig 4 and Table 1 (optical flow, control history and energy the "
+               "most important features, obstacle spatial density the least): in our fit "
+               + _join([k if v else "not " + k[0].lower() + k[1:] for k, v in checks.items()])
+               + ("; so the reading holds in our fit" if not fails else "; so the reading does not hold in our fit")
+               + (" as in the paper's Table 1" if paper_ok else " (nor in the paper's Table 1 shares)")
+               + f". The largest weight in absolute value is {names[top]}'s in ours and "
+               f"{PAPER['features'][ptop]}'s in the paper's ("
+               + ("the same feature" if names[top] == PAPER["features"][ptop] else "different features")
+               + f"); the smallest share is {names[low]}'s in ours and {PAPER['features'][plow]}'s in the paper's ("
+               + ("the same feature" if names[low] == PAPER["features"][plow] else "different features") + ").")
+    return out
 
 
 # ------------------------------------------------------------------------------ refined
@@ -411,17 +539,56 @@ def render_refined(ev: dict) -> str:
         f"* The moth policy's damped value {_f(m['damped'])} is {m['damped'] / PAPER['a0'] - 1:+.1%} "
         f"from the paper's a_0 = {PAPER['a0']} (and {m['damped'] / PAPER['reward_moth'] - 1:+.1%} from its "
         f"Table 1 reward {PAPER['reward_moth']}); its exact value {_f(m['exact'])} is "
-        f"{m['exact'] / m['damped'] - 1:+.1%} from the damped one.",
+        f"{m['exact'] / m['damped'] - 1:+.1%} from the damped one "
+        f"({_than(m['exact'], m['damped'], 'higher', 'lower', 'equal')}).",
+        "* " + _nearer_statement(m, r),
+        "* " + _gain_statement(m, r),
         (f"* {beat} of the top {len(top)} runs beat the moth policy exactly; {zero} collapsed to a "
-         "reward below 0.001." if evaluated else
+         "reward below 0.001." + _selection_statement(top, r) if evaluated else
          f"* The kept run {'beats' if r['exact'] > m['exact'] else 'falls short of'} the moth policy exactly."),
-        f"* The refined policy's two largest shares: {ours_top} (paper: {paper_top})."
-        + (f" History's share falls from {_pct(sh_m[h])} to {_pct(sh_r[h])} (paper: from "
-           f"{_pct(PAPER['moth_share'][h])} to {_pct(PAPER['refined_share'][h])})." if h is not None else "")
+        f"* The refined policy's two largest shares: {ours_top} (paper: {paper_top}; "
+        + ("the same two features in the same order" if list(order) == list(porder) else
+           "the same two features in another order" if set(order) == set(porder) else "not the paper's two")
+        + ")."
+        + (f" History's share {_than(sh_r[h], sh_m[h], 'rises', 'falls', 'stays')} from {_pct(sh_m[h])} to "
+           f"{_pct(sh_r[h])} (paper: "
+           f"{_than(PAPER['refined_share'][h], PAPER['moth_share'][h], 'rises', 'falls', 'stays')}"
+           f" from {_pct(PAPER['moth_share'][h])} to {_pct(PAPER['refined_share'][h])})." if h is not None else "")
         + (f" Weights of the opposite sign to the paper's refined ones: {_join(flip)}." if flip
            else " Every weight has the sign of the paper's refined one."),
     ]
     return "\n".join(out)
+
+
+def _nearer_statement(m: dict, r: dict) -> str:
+    """Which of our two values of each policy, exact or damped, lies nearer the paper's reward."""
+    pairs = [("the moth policy", m, PAPER["reward_moth"], "Table 1 reward"), ("the moth policy", m, PAPER["a0"], "a_0"),
+             ("the refined policy", r, PAPER["reward_refined"], "Table 1 reward")]
+    near = ["damped" if abs(p["damped"] - v) < abs(p["exact"] - v) else "exact" for _, p, v, _ in pairs]
+    what = _join([f"{lab}'s to the paper's {name} {v}" for lab, _, v, name in pairs])
+    if len(set(near)) == 1:
+        return f"Nearer the paper's rewards: our {near[0]} value in each case ({what})."
+    return ("Nearer the paper's rewards: " + _join([f"the {w} value for {lab}'s {name}" for w, (lab, _, _, name)
+                                                    in zip(near, pairs)]) + ".")
+
+
+def _gain_statement(m: dict, r: dict) -> str:
+    """The refined policy's gain over the moth policy on both scales, against the paper's "more than 60%"."""
+    gd, ge = r["damped"] / m["damped"] - 1, r["exact"] / m["exact"] - 1
+    word = lambda g: "above" if g > PAPER["gain"] else "not above"  # noqa: E731
+    return (f"The refined policy's gain over the moth policy: {gd:+.1%} on the damped scale, {word(gd)} the paper's "
+            f'"more than {PAPER["gain"]:.0%}"; {ge:+.1%} on the exact scale, {word(ge)} it'
+            + (f", {ge / gd:.1f} times the damped gain." if gd > 0 else "."))
+
+
+def _selection_statement(top: list[dict], r: dict) -> str:
+    """Whether evaluating the top runs exactly changed the choice from the largest final estimate."""
+    lead = max(top, key=lambda t: t["estimate"])
+    if lead["run"] == r["run"]:
+        return (" The run with the largest final estimate is the run kept: the exact evaluation did not change "
+                "the choice.")
+    return (f" The run with the largest final estimate (run {lead['run']}, exact reward {_f(lead['exact'])}) is not "
+            "the run kept: the exact evaluation changed the choice.")
 
 
 # ------------------------------------------------------------------------------ Figs 5-6
@@ -437,7 +604,10 @@ def render_fig5(d: dict) -> str:
         f"* (a) the normalized reward over the {d['n_x']} x {d['n_y']} cells of the experimental forest "
         f"ranges from {d['min']:.4g} to {d['max']:.4g}; {_pct(d['share_positive'])} of the cells are positive, "
         f"{_pct(d['share_trunk'], 2)} lie inside a trunk (values in [{d['trunk_min']:.4g}, {d['trunk_max']:.2g}]), "
-        f"{_pct(d['share_zero'])} are beyond every tree's reach (reward 0).",
+        f"{_pct(d['share_zero'])} are beyond every tree's reach (reward 0); the range lies "
+        + ("inside" if PAPER["reward_range"][0] - 1e-12 <= d["min"] and d["max"] <= PAPER["reward_range"][1] + 1e-12
+           else "outside")
+        + f" the paper's normalization range [{PAPER['reward_range'][0]:g}, {PAPER['reward_range'][1]:g}].",
     ])
 
 
@@ -456,7 +626,31 @@ def render_fig6(d: dict) -> str:
         _table(["", "exact R", "mass in the top 100 cells", "cells above 1e-6",
                 f"mass in the trees' bounding box ({_pct(d['box_share_cells'])} of the cells)",
                 "largest pi / uniform"], rows),
+        "",
+        "Compared (computed from the file above):",
+        "",
+        *_fig6_statements(d),
     ])
+
+
+def _fig6_statements(d: dict) -> list[str]:
+    """Which of the two stationary distributions is the more concentrated, and where their mass lies."""
+    m, r = d["moth"], d["refined"]
+    tests = [("more mass in the top 100 cells", r["top100_mass"] > m["top100_mass"]),
+             ("fewer cells above 1e-6", r["share_above_1e-6"] < m["share_above_1e-6"]),
+             ("a larger largest pi / uniform", r["max_over_uniform"] > m["max_over_uniform"])]
+    yes, no = [t for t, v in tests if v], [t for t, v in tests if not v]
+    box = d["box_share_cells"]
+    return [
+        "* The refined policy's distribution is the more concentrated "
+        + ("by every measure of the table: " + _join(yes) if not no else
+           f"by {_join(yes) or 'no measure'} of the table, not by {_join(no)}") + ".",
+        f"* In the trees' bounding box ({_pct(box)} of the cells): the refined policy's mass "
+        f"{_pct(r['mass_in_forest_box'], 2)}, the moth policy's {_pct(m['mass_in_forest_box'], 2)}, "
+        f"{m['mass_in_forest_box'] / box:.2f} times the box's share of cells (a uniform distribution: 1.00); the "
+        f"moth policy's largest pi is {m['max_over_uniform']:.1f} times the uniform value, the refined policy's "
+        f"{r['max_over_uniform']:,.1f} times.",
+    ]
 
 
 # ------------------------------------------------------------------------------ Fig 8
@@ -593,10 +787,59 @@ def _fig8_head(run: dict, which: str) -> str:
     return s + "R_mean: the mean reward over the forest's cells."
 
 
+def _near_best(df: pd.DataFrame, col: str) -> pd.Series:
+    """The n (or k) where the moth policy is within the paper's 30% of R_best (column ``col``)."""
+    s = df.dropna(subset=[col])
+    return s["n"][s[col] >= 1 - PAPER["within_best"]]
+
+
 def _within_best(df: pd.DataFrame, col: str, var: str) -> str:
     s = df.dropna(subset=[col])
-    near = s["n"][s[col] >= 1 - PAPER["within_best"]]
-    return f"{var} = {ranges(near)}" if len(near) else f"no {var}"
+    near = _near_best(df, col)
+    if not len(near):
+        return f"no {var}"
+    densest = list(near) == list(s["n"].iloc[:len(near)])
+    return f"{var} = {ranges(near)}" + (" (the densest blocks measured, from the smallest on)" if densest else "")
+
+
+def _fig8a_against_paper(df: pd.DataFrame, var: str) -> str:
+    """The paper's Fig 8a finding (values of n at which R_moth > R_AC) against ``df``, exact and simulated."""
+    win = df["n"][df["moth_over_AC"] > 1]
+    s = "* Against the paper's Fig 8a (values of n at which the moth policy beats the refined one): " + (
+        f"reproduced by the exact reward, at {var} = {ranges(win)}" if len(win) else
+        f"not reproduced by the exact reward (at no {var})")
+    if "moth_over_AC_sim" in df and df["moth_over_AC_sim"].notna().any():
+        m = df.dropna(subset=["moth_over_AC_sim"])
+        sw = m["n"][m["moth_over_AC_sim"] - m["moth_over_AC_sim_ci95"] > 1]
+        ew = m["n"][m["moth_over_AC"] > 1]
+        s += ("; by the simulation (its interval above 1) "
+              + (f"at {var} = {ranges(sw)}" if len(sw) else f"at no {var}")
+              + (", the same blocks as the exact reward among those simulated" if list(sw) == list(ew) else
+                 ", not the same blocks as the exact reward among those simulated"))
+    return s + "."
+
+
+def _fig8b_against_paper(df: pd.DataFrame, var: str, sel: pd.Series, where: str) -> str:
+    """The paper's Fig 8b finding (the moth policy within 30% of each forest's best over its densities)
+    against the rows ``sel`` of ``df`` (described by ``where``), for both measures of R_best."""
+    parts = []
+    for col, lab in (("moth_over_best_exact", "R_best exact"), ("moth_over_best_AC", "the AC search's mean")):
+        s = df[sel].dropna(subset=[col]) if col in df else df.iloc[:0]
+        if not len(s):
+            continue
+        near = s["n"][s[col] >= 1 - PAPER["within_best"]]
+        verdict = ("over the whole range: reproduced" if len(near) == len(s) else
+                   f"at {var} = {ranges(near)} only: reproduced in part" if len(near) else "nowhere: not reproduced")
+        parts.append(f"against {lab} ({var} = {ranges(s['n'])} measured; R_moth / R_best at most "
+                     f"{s[col].max():.3f}) {verdict}")
+    return (f"* Against the paper's Fig 8b (the moth policy within {PAPER['within_best']:.0%} of each forest's best "
+            f"over densities 1/{1 / PAPER['density_hi']:.0f} to 1/{1 / PAPER['density_lo']:.0f}), {where}: "
+            + ("; ".join(parts) if parts else "no R_best measured") + ".")
+
+
+def _in_paper_densities(df: pd.DataFrame) -> pd.Series:
+    """Rows of ``df`` whose density lies in the paper's interval [1/432, 1/48]."""
+    return (df["density"] >= PAPER["density_lo"] * (1 - 1e-9)) & (df["density"] <= PAPER["density_hi"] * (1 + 1e-9))
 
 
 def _sim_statements(df: pd.DataFrame, var: str) -> list[str]:
@@ -611,13 +854,22 @@ def _sim_statements(df: pd.DataFrame, var: str) -> list[str]:
              (("above 1", above), ("below 1", below), ("containing 1", mid)) if ns.size]
     rel = s["moth_over_AC_sim"] / s["moth_over_AC"]
     gap = {k: s[f"R_{k}_sim"] / s[f"R_{k}"] - 1 for k in ("moth", "AC")}
+    dist = np.abs(r - 1)
+    narrow = _every(c < dist, n, var, "narrower than its distance from 1 at every " + var,
+                    "narrower than its distance from 1 only at", "narrower than its distance from 1 at no " + var)
+    side = _every(rel.to_numpy() > 1, n, var, f"above the exact one at every {var}", "above the exact one at",
+                  f"above the exact one at no {var}")
+    further = _every((gap["AC"] < gap["moth"]).to_numpy(), n, var, f"at every {var}", "at", f"at no {var}")
     out = [
         f"* Simulated in the full MDP ({var} = {ranges(n)}), R_moth / R_AC goes from {r[0]:.3f} ± {c[0]:.3f} "
         f"({var} = {n[0]}) to {r[-1]:.3f} ± {c[-1]:.3f} ({var} = {n[-1]}); its interval lies " + "; ".join(parts)
-        + (" (never above 1)" if not above.size else "") + ". The simulated "
-        f"ratio is {_span(rel.min(), rel.max(), '.2f')} times the exact one (intervals at most ± {c.max():.3f}).",
+        + (" (never above 1)" if not above.size else "") + f", and is {narrow} (at most ± {c.max():.3f}, the "
+        f"ratio at least {dist.min():.3f} from 1). The simulated ratio is {_span(rel.min(), rel.max(), '.2f')} times "
+        f"the exact one: {side}.",
         "* Simulated against exact: " + "; ".join(
-            f"R_{k} {_span(100 * g.min(), 100 * g.max(), '+.1f')}%" for k, g in gap.items()) + ".",
+            f"R_{k} {_span(100 * g.min(), 100 * g.max(), '+.1f')}% ("
+            + _every((g < 0).to_numpy(), n, var, f"below it at every {var}", "below it at", f"below it at no {var}")
+            + ")" for k, g in gap.items()) + f"; R_AC the further below its exact value {further}.",
     ]
     if "R_best_exact_sim" in s and s["R_best_exact_sim"].notna().any():
         b = s.dropna(subset=["R_best_exact_sim"])
@@ -632,12 +884,31 @@ def _sim_statements(df: pd.DataFrame, var: str) -> list[str]:
                      f"simulates to {_span(100 * share[m].min(), 100 * share[m].max(), '.0f')}% of its exact value"
                      for lab, m in (("where it is below -1", h < -1), ("elsewhere", h >= -1))
                      if m.any()]
+            neg = (h < -1).to_numpy()
+            if neg.any() and not neg.all():
+                lower = share[neg].max() < share[~neg].min()
+                sparser = b["n"][neg].min() > b["n"][~neg].max()
+                parts.append(("every share where it is below -1 is below every share elsewhere" if lower else
+                              "the shares of the two groups overlap")
+                             + (f", and those {var} are all sparser than the others" if sparser else ""))
             out.append("* The exact optimum and its History weight: " + "; ".join(parts) + ".")
     return out
 
 
-def _best_statements(df: pd.DataFrame, var: str) -> list[str]:
-    """R_best exact and the AC search over seeds: their levels, spreads and order, computed from ``df``."""
+def _held_limit(cfg: dict | None) -> float | None:
+    """The condition number the held fence keeps to: kappa_max e^-hold_margin (None without a fence)."""
+    if not cfg or not cfg.get("max_condition"):
+        return None
+    return float(cfg["max_condition"]) * float(np.exp(-(cfg.get("hold_margin") or 0.0)))
+
+
+#: Two climbs whose end values differ by less than this are said to reach the same value of J.
+SAME_J = 1e-4
+
+
+def _best_statements(df: pd.DataFrame, var: str, cfg: dict | None = None) -> list[str]:
+    """R_best exact and the AC search over seeds: their levels, spreads and order, computed from ``df``
+    (``cfg``: the optimizer's settings of the run, for its fence)."""
     out = []
     opt = df.dropna(subset=["R_best_exact"]) if "R_best_exact" in df else df.iloc[:0]
     ac = df.dropna(subset=["R_best_AC_mean"]) if "R_best_AC_mean" in df else df.iloc[:0]
@@ -653,9 +924,16 @@ def _best_statements(df: pd.DataFrame, var: str) -> list[str]:
             + (f", the refined start's for {var} = {ranges(from_ac)}" if len(from_ac) else "")
             + f". The largest certificate (KKT residual) at an end point is {pg:.1e}"
             + (" (every start converged)" if bool(opt["best_exact_converged"].all()) and pg <= 1e-6 else "")
-            + (f", the largest end condition {opt[['condition_from_moth', 'condition_from_AC']].to_numpy().max():.1e}."
-               if "condition_from_moth" in opt else ".")
-            + " " + best_statement(opt, var, "R_best_exact", "R_best exact") + ".")
+            + (f", the largest end condition {opt[['condition_from_moth', 'condition_from_AC']].to_numpy().max():.1e}"
+               if "condition_from_moth" in opt else "") + _fence_words(opt, cfg, var) + ". "
+            + best_statement(opt, var, "R_best_exact", "R_best exact") + ".")
+        apart = (opt["R_best_exact_from_moth"] - opt["R_best_exact_from_AC"]).abs()
+        differ = (apart > SAME_J).to_numpy()
+        out.append(f"* The two climbs of a forest end {_span(apart.min(), apart.max(), '.4f')} apart in J: at "
+                   + _every(differ, opt["n"], var, f"different values at every {var}", "different values at",
+                            f"the same value at every {var}")
+                   + f" (more than {SAME_J:g} apart)"
+                   + (", so the reward has more than one local maximum there." if differ.any() else "."))
     if len(ac):
         m = ac["R_best_AC_mean"]
         spread = (ac["R_best_AC_max"] - ac["R_best_AC_min"]) / m
@@ -667,6 +945,11 @@ def _best_statements(df: pd.DataFrame, var: str) -> list[str]:
             f"span (max - min) / mean = {_pct(spread.min(), 0)} to {_pct(spread.max(), 0)}"
             + (f"; in {kept} of the {len(ac) * int(ac.filter(like='R_best_AC_seed').shape[1])} searches no run "
                "beat the moth policy (the start kept)." if kept else "."))
+        if len(ac) > 1:
+            within, between = (ac["R_best_AC_max"] - ac["R_best_AC_min"]).max(), m.max() - m.min()
+            word = _than(within, between, "larger than", "smaller than", "equal to")
+            out[-1] = out[-1][:-1] + (f". The seeds' largest span in one forest, {within:.3f}, is {word} the range "
+                                      f"of their mean over the forests, {between:.3f}.")
     both = opt.dropna(subset=["R_best_AC_max"]) if len(opt) and "R_best_AC_max" in opt else opt.iloc[:0]
     if len(both):
         q = both["R_best_exact"] / both["R_best_AC_max"]
@@ -680,7 +963,17 @@ def _best_statements(df: pd.DataFrame, var: str) -> list[str]:
     return out
 
 
-def _common_fig8(df: pd.DataFrame, var: str) -> list[str]:
+def _fence_words(opt: pd.DataFrame, cfg: dict | None, var: str) -> str:
+    """Whether an end point of the climbs lies at the held fence (within 1% of its condition number)."""
+    lim = _held_limit(cfg)
+    if lim is None or "condition_from_moth" not in opt:
+        return ""
+    at = (opt[["condition_from_moth", "condition_from_AC"]].to_numpy() >= 0.99 * lim).any(axis=1)
+    return f" (the held fence keeps the condition below {lim:.1e}: " + _every(
+        at, opt["n"], var, "it binds in every forest", "it binds at", "it binds in no forest") + ")"
+
+
+def _common_fig8(df: pd.DataFrame, var: str, run: dict | None = None) -> list[str]:
     oa = df["moth_over_AC"].to_numpy()
     n = df["n"].to_numpy()
     win = n[oa > 1]
@@ -690,7 +983,7 @@ def _common_fig8(df: pd.DataFrame, var: str) -> list[str]:
         + (f"it exceeds 1 (the moth policy beats the refined one) for {var} = {ranges(win)}."
            if win.size else "it never exceeds 1."),
         *_sim_statements(df, var),
-        *_best_statements(df, var),
+        *_best_statements(df, var, (run or {}).get("optimizer")),
     ]
     for col, label in (("moth_over_best_exact", "R_best exact"), ("moth_over_best_AC", "the AC search's mean R_best")):
         if col in df and df[col].notna().any():
@@ -699,8 +992,18 @@ def _common_fig8(df: pd.DataFrame, var: str) -> list[str]:
                        f"{s[col].iloc[-1]:.3f} ({var} = {int(s['n'].iloc[-1])}); the moth policy is within "
                        f"{PAPER['within_best']:.0%} of it (ratio >= {1 - PAPER['within_best']:.1f}) for "
                        f"{_within_best(df, col, var)}.")
+    if all(c in df and df[c].notna().any() for c in ("moth_over_best_exact", "moth_over_best_AC")):
+        common = df.dropna(subset=["moth_over_best_exact", "moth_over_best_AC"])
+        ne, na = len(_near_best(common, "moth_over_best_exact")), len(_near_best(common, "moth_over_best_AC"))
+        out[-1] = out[-1][:-1] + (f"; where both were measured ({var} = {ranges(common['n'])}) the search's mean puts "
+                                  f"the moth policy within {PAPER['within_best']:.0%} of the best in "
+                                  f"{_than(na, ne, 'more', 'fewer', 'as many')} blocks {'as' if na == ne else 'than'} "
+                                  f"R_best exact ({na} against {ne}).")
+    above = rm > 1
     out += [
-        f"* R_moth / R_mean lies between {rm.min():.2f} and {rm.max():.2f}.",
+        f"* R_moth / R_mean lies between {rm.min():.2f} and {rm.max():.2f}: R_moth is "
+        + _every(above, n, var, f"above R_mean at every {var}", "above R_mean at", f"above R_mean at no {var}")
+        + f". As the blocks grow (the density falls) R_moth {_monotone(df['R_moth'], n, var)}.",
         "* Damped against exact: " + damped_statement(df, "moth", "moth policy", var) + "; "
         + damped_statement(df, "AC", "AC policy", var) + ".",
     ]
@@ -715,10 +1018,9 @@ def render_fig8(data: dict) -> str:
     sh = _share(ac)
     order = np.argsort(-sh)[:2]
     n = df["n"].to_numpy()
-    inner = df[(df["density"] >= PAPER["density_lo"] * (1 - 1e-9)) & (df["density"] <= PAPER["density_hi"] * (1 + 1e-9))]
-    lo = "; ".join(f"R_moth / {lab} is at most {inner[c].max():.3f}" for c, lab in
-                   (("moth_over_best_exact", "R_best exact"), ("moth_over_best_AC", "the AC search's mean R_best"))
-                   if c in inner and inner[c].notna().any())
+    inner = df[_in_paper_densities(df)]
+    fm = df["R_moth"].iloc[0] / df["R_moth"].iloc[-1]
+    porder = np.argsort(-np.asarray(PAPER["refined_share"]))[:2]
     out = [
         _fig8_head(run, "fig8_artificial_forests")
         + " Forests: the paper's layout, blocks of 4n x 3n m with one tree of radius "
@@ -728,15 +1030,28 @@ def render_fig8(data: dict) -> str:
         "",
         "Measured (computed from the files above):",
         "",
-        *_common_fig8(df, "n"),
+        *_common_fig8(df, "n", run),
         f"* R_AC lies between {df['R_AC'].min():.3f} and {df['R_AC'].max():.3f} over n = {ranges(n)} "
-        f"({_join([f'{v:.3f} at n = {k}' for k, v in zip(n[[0, -1]], df['R_AC'].iloc[[0, -1]])])}); R_moth falls "
-        f"{df['R_moth'].iloc[0] / df['R_moth'].iloc[-1]:.0f}-fold and the density {df['density'].iloc[0] / df['density'].iloc[-1]:.0f}-fold. "
+        f"({_join([f'{v:.3f} at n = {k}' for k, v in zip(n[[0, -1]], df['R_AC'].iloc[[0, -1]])])}); R_moth "
+        f"{'falls' if fm > 1 else 'rises'} {max(fm, 1 / fm):.0f}-fold from n = {n[0]} to n = {n[-1]} and the density "
+        f"falls {df['density'].iloc[0] / df['density'].iloc[-1]:.0f}-fold. "
+        f"The range of R_AC is {_pct(rr(df['R_AC']))} of its mean, R_moth's {_pct(rr(df['R_moth']), 0)} of its own: "
+        f"R_AC varies the {_than(rr(df['R_AC']), rr(df['R_moth']), 'more', 'less', 'same')} over the forests. "
         "The AC policy's largest weights: "
-        + _join([f"{names[j]} ({ac[j]:+.1f})" for j in order]) + ".",
-        f"* Over the paper's densities 1/48 to 1/432 (n = {ranges(inner['n'])}): " + (lo or "no R_best measured") + ".",
+        + _join([f"{names[j]} ({ac[j]:+.1f})" for j in order])
+        + (f"; the paper's refined policy's two largest are {_join([PAPER['features'][j] for j in porder])} ("
+           + ("the same features" if {names[j] for j in order} == {PAPER['features'][j] for j in porder}
+              else "not the same features") + ")" if tuple(names) == PAPER["features"] else "") + ".",
+        _fig8a_against_paper(df, "n"),
+        _fig8b_against_paper(df, "n", _in_paper_densities(df), f"which are n = {ranges(inner['n'])} in this layout"),
     ]
     return "\n".join(out)
+
+
+def rr(x) -> float:
+    """The relative range of a series: (largest - least) / mean."""
+    x = np.asarray(x, float)
+    return float((x.max() - x.min()) / x.mean())
 
 
 def render_fig8_code(data: dict) -> str:
@@ -759,28 +1074,120 @@ def render_fig8_code(data: dict) -> str:
         "",
         "Measured (computed from the files above):",
         "",
-        *_common_fig8(df, "k"),
+        *_common_fig8(df, "k", run),
         f"* Where the moth policy beats the refined one, its shortfall from the best, 1 - R_moth / R_best: "
         f"{gaps or 'none'}.",
         f"* At the same n = k these forests are {_span(ratio.min(), ratio.max(), '.1f')} times denser than "
         f"the paper's layout (block k = {int(df['n'].iloc[0])}: {df['block_m'].iloc[0]} m; "
         f"k = {int(df['n'].iloc[-1])}: {df['block_m'].iloc[-1]} m).",
+        *_spread_against_paper_layout(df, paper),
+        _fig8a_against_paper(df, "k"),
+        _fig8b_against_paper(df, "k", df["n"].isin(paper["n"][_in_paper_densities(paper)]),
+                             "at the same k as the n of those densities in the paper's layout"),
+        _fig8b_against_paper(df, "k", _in_paper_densities(df), "at this layout's own densities in that interval"),
+        _layout_reading(df, paper),
     ]
     return "\n".join(out)
 
 
+def _spread_against_paper_layout(df: pd.DataFrame, paper: pd.DataFrame) -> list[str]:
+    """The AC search's spread over seeds within one forest, here and in the paper's layout."""
+    if not all("R_best_AC_mean" in t and t["R_best_AC_mean"].notna().any() for t in (df, paper)):
+        return []
+    span = lambda t: ((t["R_best_AC_max"] - t["R_best_AC_min"]) / t["R_best_AC_mean"]).max()  # noqa: E731
+    a, b = span(df), span(paper)
+    return [f"* Within one forest the AC search's seeds span at most {_pct(a, 0)} of their mean here, at most "
+            f"{_pct(b, 0)} in the paper's layout (section fig8): {_than(a, b, 'more', 'less', 'as much')} here."]
+
+
+def _layout_reading(df: pd.DataFrame, paper: pd.DataFrame) -> str:
+    """Which layout shows the paper's Fig 8a finding, and the reading that follows from it."""
+    here, there = bool((df["moth_over_AC"] > 1).any()), bool((paper["moth_over_AC"] > 1).any())
+    if here and not there:
+        return ("* The paper's Fig 8a finding appears in this layout and not in the paper's (section fig8): consistent "
+                "with the reading that the paper's Fig 8 was computed with the code's layout, its densities named "
+                "after the text's layout (a reading, not a fact we could check).")
+    if here and there:
+        return "* The paper's Fig 8a finding appears in both layouts: the layout does not decide it."
+    if there:
+        return "* The paper's Fig 8a finding appears in the paper's layout (section fig8) and not in this one."
+    return "* The paper's Fig 8a finding appears in neither layout."
+
+
 # ------------------------------------------------------------------------------ Fig 9
+def fig9_sim_outcome(s: pd.DataFrame) -> np.ndarray:
+    """Per row, the simulated contest: ``"win"`` (the moth policy ahead of the refined one beyond the
+    intervals: the ratio's interval above 1, or R_AC below 0 and R_moth above it), ``"lose"`` (the
+    ratio's interval below 1, R_AC positive) or ``"even"`` (neither)."""
+    pos = (s["R_AC_sim"] - s["R_AC_sim_ci95"] > 0).to_numpy()
+    neg = (s["R_AC_sim"] + s["R_AC_sim_ci95"] < 0).to_numpy()
+    r, c = s["moth_over_AC_sim"].to_numpy(), s["moth_over_AC_sim_ci95"].to_numpy()
+    moth_pos = (s["R_moth_sim"] - s["R_moth_sim_ci95"] > 0).to_numpy()
+    win = (pos & (r - c > 1)) | (neg & moth_pos)
+    lose = pos & (r + c < 1)
+    return np.where(win, "win", np.where(lose, "lose", "even"))
+
+
+def _first(values, mask) -> str:
+    """The first of ``values`` where ``mask`` holds, ``"none"`` if nowhere."""
+    v = np.asarray(values)[np.asarray(mask, bool)]
+    return f"{v[0]:g}" if v.size else "none"
+
+
+def _fig9_readings(a: pd.DataFrame, b: pd.DataFrame, simulated: bool) -> list[str]:
+    """The comparisons the hand-written reading of Fig 9 points to: along alpha and beta, exact against
+    simulated, and against the paper's two statements on Fig 9."""
+    ra = a["moth_over_AC"].to_numpy()
+    cross = [f"alpha = {a['alpha'].iloc[i]:g} and {a['alpha'].iloc[i + 1]:g}"
+             for i in range(len(ra) - 1) if (ra[i] - 1) * (ra[i + 1] - 1) < 0]
+    out = [f"* alpha: R_moth / R_AC {_monotone(ra, a['alpha'], 'alpha')}"
+           + (f"; it crosses 1 between {_join(cross)}" if cross else "; it does not cross 1")
+           + f". R_AC {_monotone(a['R_AC'], a['alpha'], 'alpha')}, "
+           f"R_moth {_monotone(a['R_moth'], a['alpha'], 'alpha')}; "
+           f"the range of R_moth is {_pct(rr(a['R_moth']))} of its mean, R_AC's {_pct(rr(a['R_AC']), 0)} of its own "
+           f"(R_moth varies the {_than(rr(a['R_moth']), rr(a['R_AC']), 'more', 'less', 'same')})."]
+    nb = b.iloc[int(np.argmin(np.abs(np.log(b["moth_over_AC"]))))]
+    out.append(f"* beta: R_moth / R_AC is closest to 1 at beta = {nb['beta']:g} ({nb['moth_over_AC']:.3f}).")
+    if simulated:
+        ka, kb = fig9_sim_outcome(a), fig9_sim_outcome(b)
+        fs, fe = _first(a["alpha"], ka == "win"), _first(a["alpha"], ra > 1)
+        drop_s = a["R_AC_sim"].iloc[0] - a["R_AC_sim"].iloc[-1]
+        drop_e = a["R_AC"].iloc[0] - a["R_AC"].iloc[-1]
+        order = ("a smaller alpha than" if fs != "none" and (fe == "none" or float(fs) < float(fe)) else
+                 "the same alpha as" if fs == fe else "a larger alpha than")
+        out.append(f"* Simulated against exact along alpha: the moth policy beats the refined one from alpha = {fs} in "
+                   f"the simulation, from alpha = {fe} by the exact ratio ({order} the exact ratio says); between the "
+                   f"smallest and the largest alpha the simulated R_AC {'falls' if drop_s > 0 else 'rises'} by "
+                   f"{abs(drop_s):.3f}, the exact one {'falls' if drop_e > 0 else 'rises'} by {abs(drop_e):.3f} "
+                   f"(the simulated one by {_than(drop_s, drop_e, 'more', 'less', 'as much')}). At the largest "
+                   f"beta, {b['beta'].iloc[-1]:g}: the simulation "
+                   + {"win": "puts the moth policy ahead", "lose": "puts the refined policy ahead",
+                      "even": "puts neither ahead beyond the intervals"}[kb[-1]] + ".")
+        last = {"win": "the moth policy ahead: the two are not indistinguishable there",
+                "lose": "the refined policy ahead: the two are not indistinguishable there",
+                "even": "neither ahead beyond the intervals: the two are indistinguishable there"}[ka[-1]]
+        out.append(f"* Against the paper's Fig 9a (when alpha becomes too large the two policies become "
+                   f"indistinguishable): at the largest alpha, {a['alpha'].iloc[-1]:g}, the exact ratio is "
+                   f"{ra[-1]:.2f} "
+                   f"and the simulation puts {last}.")
+        rs = b["moth_over_AC_sim"].to_numpy()
+        ok = bool((np.diff(b["moth_over_AC"]) > 0).all())
+        ok_s = bool((np.diff(rs) > 0).all()) if np.isfinite(rs).all() else False
+        out.append("* Against the paper's Fig 9b (when beta becomes smaller the refined policy performs better): as "
+                   f"beta becomes smaller R_moth / R_AC falls at every step {'' if ok else 'not '}by the exact reward "
+                   f"and {'' if ok_s else 'not '}in the simulation: "
+                   + ("as the paper reports." if ok and ok_s else "not everywhere as the paper reports."))
+    return out
+
+
 def _fig9_sim_statement(s: pd.DataFrame, key: str) -> str:
     """Where the simulated moth policy beats the refined one along ``key``, and the simulated ratio
     against the exact one (where the simulated R_AC is positive: the ratio means nothing otherwise)."""
     pos = (s["R_AC_sim"] - s["R_AC_sim_ci95"] > 0).to_numpy()
     neg = (s["R_AC_sim"] + s["R_AC_sim_ci95"] < 0).to_numpy()
-    r, c = s["moth_over_AC_sim"].to_numpy(), s["moth_over_AC_sim_ci95"].to_numpy()
     v = s[key].to_numpy()
-    moth_pos = (s["R_moth_sim"] - s["R_moth_sim_ci95"] > 0).to_numpy()
-    win = v[(pos & (r - c > 1)) | (neg & moth_pos)]
-    lose = v[pos & (r + c < 1)]
-    even = v[~np.isin(v, np.concatenate([win, lose]))]
+    kind = fig9_sim_outcome(s)
+    win, lose, even = v[kind == "win"], v[kind == "lose"], v[kind == "even"]
     fmt = lambda vs: _join([f"{x:g}" for x in vs])  # noqa: E731
     parts = [f"{lab} for {key} = {fmt(vs)}" for lab, vs in
              (("the moth policy beats the refined one", win), ("loses to it", lose),
@@ -830,15 +1237,16 @@ def render_fig9(data: dict) -> str:
         f"{near['alpha']:g} ({near['moth_over_AC']:.3f}); above 1 for alpha = "
         + (_join([f"{v:g}" for v in above]) if len(above) else "none") + "; "
         + (_fig9_sim_statement(a, "alpha") + ". " if simulated else "")
-        + f"R_AC falls from {a['R_AC'].max():.3f} to {a['R_AC'].min():.4f}"
-        + (f" (simulated from {a['R_AC_sim'].max():.3f} to {a['R_AC_sim'].min():.4f})" if simulated else "")
-        + "; R_moth stays between "
+        + f"R_AC lies between {a['R_AC'].min():.4f} and {a['R_AC'].max():.3f}"
+        + (f" (simulated between {a['R_AC_sim'].min():.4f} and {a['R_AC_sim'].max():.3f})" if simulated else "")
+        + "; R_moth between "
         f"{a['R_moth'].min():.4f} and {a['R_moth'].max():.4f} (R_mean {a['R_mean_cells'].min():.4f} to "
         f"{a['R_mean_cells'].max():.4f}).",
         f"* beta: R_moth / R_AC goes from {b['moth_over_AC'].iloc[0]:.3f} (beta = {b['beta'].iloc[0]:g}) to "
         f"{b['moth_over_AC'].iloc[-1]:.3f} (beta = {b['beta'].iloc[-1]:g})"
         + (", rising with beta at every step" if mono else ", not monotonically")
         + ("; " + _fig9_sim_statement(b, "beta") if simulated else "") + ".",
+        *_fig9_readings(a, b, simulated),
     ]
     return "\n".join(out)
 
@@ -880,7 +1288,8 @@ def ranking_statement(pols: list[dict], by: str = "exact", name: str = "Eq. 11's
         n_rev = len(po['reversed'])
         s += f", {n_rev} {'is' if n_rev == 1 else 'are'} reversed ({pairs(po['reversed'])})"
     if po["unresolved"]:
-        s += f", {len(po['unresolved'])} lie within the intervals ({pairs(po['unresolved'])})"
+        n_un = len(po["unresolved"])
+        s += f", {n_un} {'lies' if n_un == 1 else 'lie'} within the intervals ({pairs(po['unresolved'])})"
     if not po["reversed"] and not po["unresolved"]:
         verdict = "the ranking holds in the MDP"
     elif not po["reversed"]:
@@ -900,8 +1309,12 @@ def _climb_statements(best: dict) -> list[str]:
     trace = np.asarray(best.get("trace_J", []), float)
     if trace.size > 1:
         k = int(np.argmax(trace >= trace[-1] - CLIMB_TOL * abs(trace[-1])))
+        h = (trace.size - 1) // 2
+        gain = trace[-1] - trace[0]
+        made = f"; by iteration {h}, half-way, it had made {_pct((trace[h] - trace[0]) / gain, 0)} of its gain" \
+            if gain > 0 else ""
         out.append(f"* The climb: J came within {_pct(CLIMB_TOL)} of its end value at iteration {k} of "
-                   f"{best['n_iter']}; the later iterations gained {_f(trace[-1] - trace[k])}.")
+                   f"{best['n_iter']}; the later iterations gained {_f(trace[-1] - trace[k])}{made}.")
     return out
 
 
@@ -932,12 +1345,13 @@ def render_study(d: dict) -> str:
               for k in ("moth", "ac", "exact")]
     half = float(np.hypot(ex["ci95"], ac["ci95"]))
     dsim = ex["simulated"] - ac["simulated"]
-    sim_cmp = ("above" if dsim > half else "below" if dsim < -half else "within the intervals of")
+    sim_cmp = "within" if abs(dsim) <= half else "beyond"
     fence = (f"the {opt['fence']} fence at condition {opt['max_condition']:.0e}" if opt.get("max_condition")
              else "no fence")
     budget = f"--max-iter {opt['max_iter']}" + (f", --max-eval {opt['max_eval']}" if opt.get("max_eval") else "")
     conv = (f"converged (KKT residual {best['pg_norm']:.1e} <= pgtol {opt['pgtol']:g}, {fence})" if best["converged"] else
-            f"did not converge: it stopped with KKT residual {best['pg_norm']:.1e} (pgtol {opt['pgtol']:g}; "
+            f"did not converge: it stopped with KKT residual {best['pg_norm']:.1e}, "
+            f"{best['pg_norm'] / opt['pgtol']:.1f} times its tolerance (pgtol {opt['pgtol']:g}; "
             f"{best['message']}) after {best['n_iter']} iterations and {best['n_eval']} evaluations ({budget}; "
             f"{fence}, end condition {best['condition']:.1e}), so its J is a lower bound on the largest J inside "
             "the fence, not the optimum")
@@ -965,12 +1379,15 @@ def render_study(d: dict) -> str:
         f"* Simulated over exact lies between {min(p['simulated'] / p['exact'] for p in pols):.3f} and "
         f"{max(p['simulated'] / p['exact'] for p in pols):.3f}: "
         + _join([f"{p['label']} {p['simulated'] / p['exact']:.3f}" for p in pols]) + ".",
+        *_study_group_statements(pols),
         f"* The {ref}: J = {_f(ex['exact'])} (Eq. 11); the best actor-critic run "
         f"({ac_label(d['ac'].get('variant'), _protocol_name(d['ac'].get('protocol')))}; run {d['ac']['best_run']}, "
         f"the best by exact reward of the top {d['ac']['top']} of {d['ac']['runs']} runs): J = {_f(ac['exact'])}, "
         f"{_pct(ac_share)} of the {ref}'s ({_f(abs(ex['exact'] - ac['exact']))} {'below' if ac_share < 1 else 'above'} "
         f"it); {top_beat} of those top runs reach it. In the MDP the {ref} scores {_f(ex['simulated'])} +- "
-        f"{_f(ex['ci95'])}, {sim_cmp} the actor-critic policy's {_f(ac['simulated'])} +- {_f(ac['ci95'])}.",
+        f"{_f(ex['ci95'])}, the actor-critic policy {_f(ac['simulated'])} +- {_f(ac['ci95'])}: their intervals "
+        f"{overlap_word(ex['simulated'], ex['ci95'], ac['simulated'], ac['ci95'])}, and the difference "
+        f"{dsim:+.4f} lies {sim_cmp} the combined interval +- {half:.4f}.",
         f"* The best start ({best['origin']}) {conv}. Box |theta_j| <= {opt['bound']:g}"
         + (f"; at the bound: {_join(at_bound)}." if at_bound else "; no weight at the bound."),
         *_climb_statements(best),
@@ -987,6 +1404,7 @@ def render_study(d: dict) -> str:
         _table(["feature", "paper refined", "actor-critic (share)", "exact optimum (share)"], w_rows),
         "",
         f"* The exact optimum's two largest shares: {_join([f'{names[j]} {_pct(sh_ex[j])}' for j in top2])}"
+        + _top_two_against(names, sh_ex, sh_ac)
         + (f"; weights of the opposite sign to the actor-critic policy's: {_join(flip)}." if flip
            else "; every weight has the sign of the actor-critic policy's."),
         "",
@@ -996,9 +1414,71 @@ def render_study(d: dict) -> str:
         _table(["policy", "exact R", "mass in the top 100 cells", "cells above 1e-6", "mass on reward >= 0.5",
                 "mass on trunks (reward < 0)", "mass on reward 0"], c_rows),
         "",
+        "* Ordered by " + _rank_by(labels, st, "mass_reward_above_half", "mass on cells of reward >= 0.5") + "; by "
+        + _rank_by(labels, st, "top100_mass", "mass in the top 100 cells") + ".",
+        "",
         "![stationary distributions](figures/study_stationary.png)",
     ]
     return "\n".join(out)
+
+
+#: The moth policies of the study (fitted to the data); the others are refined (by a climb of Eq. 11).
+MOTH_KEYS = ("paper_moth", "moth")
+
+
+def _study_group_statements(pols: list[dict]) -> list[str]:
+    """Eq. 11's exact value against the simulated MDP, between the moth and the refined policies and among
+    the refined ones; and how much of its exact value each group earns in the simulation."""
+    moth = [p for p in pols if p["key"] in MOTH_KEYS]
+    ref = [p for p in pols if p["key"] not in MOTH_KEYS]
+    po = pair_orders(pols, "exact")
+    kinds = {(a, b): k for k, v in po.items() for a, b in v}
+    ml, rl = {p["label"] for p in moth}, {p["label"] for p in ref}
+
+    def count(sel):
+        ks = [k for pair, k in kinds.items() if sel(pair)]
+        n = len(ks)
+        return (f"{ks.count('agree')} of {n} pairs" + ("" if ks.count("agree") == n else
+                f" ({ks.count('reversed')} reversed, {ks.count('unresolved')} within the intervals)"))
+
+    across = count(lambda ab: (ab[0] in ml) != (ab[1] in ml))
+    among = count(lambda ab: ab[0] in rl and ab[1] in rl)
+    q = {p["label"]: p["simulated"] / p["exact"] for p in pols}
+    qm, qr = [q[p["label"]] for p in moth], [q[p["label"]] for p in ref]
+    inside = [p["label"] for p in pols if abs(p["simulated"] - p["exact"]) <= p["ci95"]]
+    above = [p["label"] for p in pols if p["exact"] > p["simulated"] + p["ci95"]]
+    below = [p["label"] for p in pols if p["exact"] < p["simulated"] - p["ci95"]]
+    where = "; ".join(f"{lab} for {_join(ls)}" for lab, ls in
+                      (("inside it", inside), ("above it", above), ("below it", below)) if ls)
+    return [
+        f"* Between a moth policy and a refined one the simulation keeps the order of Eq. 11's exact value beyond "
+        f"the intervals in {across}; among the refined policies in {among}.",
+        f"* The exact value against the simulation's 95% interval: {where}. The moth policies simulate to "
+        f"{_span(min(qm), max(qm), '.3f')} times their exact value, the refined ones to "
+        f"{_span(min(qr), max(qr), '.3f')} times: "
+        + ("every refined policy to less than every moth policy" if max(qr) < min(qm) else
+           "not every refined policy to less than every moth policy") + ".",
+    ]
+
+
+def _top_two_against(names: list[str], sh_ex, sh_ac) -> str:
+    """Whether the exact optimum's two largest shares are the features of the actor-critic policy's and of
+    the paper's refined policy's two largest."""
+    two = lambda sh: {names[j] for j in np.argsort(-np.asarray(sh))[:2]}  # noqa: E731
+    ex, ac = two(sh_ex), two(sh_ac)
+    pr = two(PAPER["refined_share"]) if tuple(names) == PAPER["features"] else None
+    s = (f"; the actor-critic policy's two largest are {_join(sorted(ac))} ("
+         + ("the same features" if ex == ac else "not the same features") + ")")
+    if pr is not None:
+        s += f", the paper's refined policy's {_join(sorted(pr))} (" + (
+            "the same features" if ex == pr else "not the same features") + ")"
+    return s
+
+
+def _rank_by(labels: dict, st: dict, key: str, what: str) -> str:
+    """``"WHAT: a x% > b y% > ..."``: the policies of the stationary table ordered by ``key``."""
+    ks = sorted(labels, key=lambda k: -st[k][key])
+    return f"{what}: " + " > ".join(f"{labels[k]} {_pct(st[k][key])}" for k in ks)
 
 
 # ------------------------------------------------------------------------------ registry
@@ -1036,6 +1516,45 @@ def section(name: str, doc: Path = DOC) -> str | None:
 def write(name: str, figdir: Path = FIG_DIR, doc: Path = DOC) -> Path:
     """Render section ``name`` from the committed data files and write it into ``doc``."""
     return update_section(name, render(name, figdir), doc)
+
+
+def write_all(names=None, figdir: Path = FIG_DIR, doc: Path = DOC) -> list[str]:
+    """Rewrite sections ``names`` (default: every one) of ``doc`` in place from the data files in
+    ``figdir``; no analysis runs. Returns the names whose text changed."""
+    changed = []
+    for name in names or SECTIONS:
+        before = section(name, doc) if Path(doc).exists() else None
+        write(name, figdir, doc)
+        if section(name, doc) != before:
+            changed.append(name)
+    return changed
+
+
+def main(argv=None) -> int:
+    """``python analysis/_reprodoc.py [NAME ...] [--check]``: re-render the sections of
+    docs/reproduction.md from the committed files in docs/figures/ (after a change of a renderer),
+    or with ``--check`` only list the sections that differ from their rendering (exit status 1)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=main.__doc__.split("\n\n")[0])
+    ap.add_argument("names", nargs="*", metavar="NAME", help=f"sections (default: all of {', '.join(SECTIONS)})")
+    ap.add_argument("--check", action="store_true", help="write nothing; exit 1 if a section differs")
+    args = ap.parse_args(argv)
+    unknown = [n for n in args.names if n not in SECTIONS]
+    if unknown:
+        ap.error(f"unknown section(s): {', '.join(unknown)}")
+    names = args.names or list(SECTIONS)
+    if args.check:
+        stale = [n for n in names if section(n) != render(n).strip()]
+        print("stale: " + (", ".join(stale) if stale else "none"))
+        return 1 if stale else 0
+    changed = write_all(names)
+    print("rewritten: " + (", ".join(changed) if changed else "none (every section was up to date)"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
 
 
 def rel(path) -> str:

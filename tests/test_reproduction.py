@@ -5,11 +5,15 @@
 * The committed data files agree with each other and with what they were made from, where
   that is cheap to check (ratios against their columns, the same theta in every file, the
   chosen lambda at the validation minimum, ...).
-* The text outside the sections carries no measured number (only the paper's published ones).
-* The statements that were once false by hand (the damped iteration "within 3%", R_best
-  "always exceeds R_AC except at n = 2") are computed from the data; so are the Fig 8 files'
-  summaries (R_best exact the better end point, the AC search's mean and spread over seeds,
-  the simulated ratio's interval).
+* The text outside the sections carries no number of any form (figures, multipliers, number
+  words), only references to the paper's figures, equations and sections and a few quoted
+  published values; it narrates no history of the project.
+* The comparisons the readings draw are computed in the sections, their words chosen from the
+  numbers: raising a committed value by 0.07 turns the statement that depends on it (and the
+  committed section then no longer equals its rendering). The statements that were once false
+  by hand (the damped iteration "within 3%", R_best "always exceeds R_AC except at n = 2") are
+  computed from the data; so are the Fig 8 files' summaries (R_best exact the better end point,
+  the AC search's mean and spread over seeds, the simulated ratio's interval).
 
 Nothing here fits or refines: only csv and json files are read.
 """
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -83,23 +88,89 @@ def _hand_text(text: str) -> str:
     return re.sub(r"<!-- repro:([\w.-]+) -->.*?<!-- /repro:\1 -->", "", text, flags=re.S)
 
 
-#: Numbers the hand-written text may carry: the paper's published ones and fixed settings.
-_ALLOWED = {"0.0053", "66.5", "38.8", "-8.7", "30%", "60%", "-0.1", "70/30", "80/20", "1/48", "1/432"}
-_MEASURE = re.compile(r"-?\d[\d,]*\.\d+|-?\d+(?:\.\d+)?%|\d+e-?\d+|\d{1,3}(?:,\d{3})+|\d+/\d+")
+def _hand_prose(text: str) -> str:
+    """The hand-written prose of ``text``: without the computed sections, the fenced command
+    blocks (commands, not readings) and the targets of image links (file names)."""
+    hand = _hand_text(text)
+    hand = re.sub(r"```.*?```", "", hand, flags=re.DOTALL)
+    return re.sub(r"\]\([^)]*\)", "]()", hand)
+
+
+#: What the hand-written text may say with a digit, removed before the scan, and why:
+#: - references to numbered parts of the paper and of the conventions: figures ("Fig 8", "Fig 6b",
+#:   "Figs 8-9"), equations ("Eq. 11", "Eq. (11)", "Eqs. 9-10"), tables ("Table 1"), and sections of
+#:   reference-conventions.md ("section 10") and of this document ("section fig6"): names, not measurements;
+#: - the feature names OSD(0) and OSD(0.5): the paper's thresholds p are part of the name;
+#: - the paper's published values the readings quote, each attributed to the paper in the text and
+#:   tied to ``_reprodoc.PAPER`` by :func:`test_quoted_paper_values_are_the_papers`.
+_REFERENCES = re.compile(r"\bFigs? \d+[a-z]?(?:\([a-z]\))?(?:-\d+[a-z]?)?|\bEqs?\. \(?\d+\)?(?:-\d+)?"
+                         r"|\bTable \d+|\bsection (?:\d+|" + "|".join(sorted(rd.SECTIONS, key=len, reverse=True))
+                         + r")\b|\bOSD\((?:0|0\.5)\)")
+#: The paper's published values, as the hand-written text writes them -> the value in _reprodoc.PAPER.
+_PAPER_QUOTED = {"0.0053": ("lambda", 0.0053), "30%": ("within_best", 0.30), "60%": ("gain", 0.60),
+                 "1/48": ("density_hi", 1 / 48), "1/432": ("density_lo", 1 / 432)}
+_QUOTED = re.compile("|".join(re.escape(q) for q in sorted(_PAPER_QUOTED, key=len, reverse=True)))
+#: A digit in any script, a vulgar fraction or a superscript: a number written with figures.
+_FIGURES = re.compile(r"[\d\u00b2\u00b3\u00b9\u00bc-\u00be\u2070-\u2079\u2150-\u215f]")
+#: Numbers written as words (cardinals, ordinals, multiples and fractions) and multipliers.
+_NUMBER_WORDS = re.compile(
+    r"\b(?:zero|one|two|three|four|five|six|seven|eight|nine|ten|eleven|twelve|thirteen|fourteen|fifteen"
+    r"|sixteen|seventeen|eighteen|nineteen|twenty|thirty|forty|fifty|sixty|seventy|eighty|ninety"
+    r"|hundreds?|thousands?|millions?|billions?|dozens?|first|second|thirds?|fourth|fifth|sixth|seventh"
+    r"|eighth|ninth|tenth|once|twice|thrice|single|half|halves|quarters?|doubled?|doubles|tripled?|treble"
+    r"|quadrupled?|percent|times|\w*-?fold(?:ed)?)\b", re.IGNORECASE)
+
+
+def _numbers_in(prose: str) -> list[str]:
+    """Every number of any form in ``prose`` outside the allowed references and quoted paper values."""
+    rest = _QUOTED.sub(" ", _REFERENCES.sub(" ", prose))
+    words = [m.group(0) for m in _NUMBER_WORDS.finditer(rest) if m.group(0).lower() not in ("unfold", "manifold")]
+    figures = [rest[max(0, m.start() - 20):m.end() + 20].replace("\n", " ") for m in _FIGURES.finditer(rest)]
+    return words + figures
 
 
 def test_hand_written_paragraphs_carry_no_measured_numbers():
-    hand = _hand_text(DOC_TEXT)
-    hand = re.sub(r"```.*?```", "", hand, flags=re.S)  # the commands
-    hand = re.sub(r"OSD\([\d.]+\)", "OSD(p)", hand)  # feature names
-    found = set(_MEASURE.findall(hand))
-    assert found <= _ALLOWED, f"numbers outside the computed sections: {sorted(found - _ALLOWED)}"
+    """Outside the computed sections and the command blocks the text holds no number of any form:
+    no figures ("n = 4", "3x", "0.07"), no number words ("three", "twice", "half", "tenfold"), only
+    the references and the paper's quoted values allowed above."""
+    found = _numbers_in(_hand_prose(DOC_TEXT))
+    assert not found, f"numbers in the hand-written text: {found}"
+
+
+def test_the_number_scan_catches_every_form():
+    """The scan is not vacuous: each form of number the issue names is caught, the allowed ones are not."""
+    for bad in ("for n = 4", "k = 3, 5", "a 3x gain", "3.2x", "twice the reward", "a third of it", "a quarter",
+                "half the runs", "ten runs", "a dozen", "a hundred steps", "a thousand", "doubled", "tenfold",
+                "a 5-fold gain", "once more", "the first iterations", "several times larger", "½", "within 31%"):
+        assert _numbers_in(bad), bad
+    for fine in ("Fig 8", "Fig 6b", "Figs 8-9", "Eq. 11", "Eq. (11)", "Eqs. 9-10", "Table 1", "section 10",
+                 "section fig6", "OSD(0) and OSD(0.5)", "within 30% of it", "more than 60%", "densities 1/48 to 1/432",
+                 "lambda = 0.0053", "someone, none, gone, phone"):
+        assert not _numbers_in(fine), fine
+
+
+def test_quoted_paper_values_are_the_papers():
+    """The values the hand-written text may quote are the paper's, as ``_reprodoc.PAPER`` holds them."""
+    for text, (key, value) in _PAPER_QUOTED.items():
+        assert rd.PAPER[key] == pytest.approx(value, rel=1e-12), text
 
 
 def test_old_false_sentences_are_gone():
-    hand = _hand_text(DOC_TEXT)
+    hand = _hand_prose(DOC_TEXT)
     assert "within 3%" not in hand
     assert "except at n = 2" not in hand
+    # readings once stated by hand and unchecked, now computed in the sections (or removed)
+    for gone in ("their intervals overlap", "much narrower than the differences", "a little closer",
+                 "of the same order", "about even", "far below the noise"):
+        assert gone not in hand, gone
+
+
+def test_hand_written_text_narrates_no_history():
+    """The readings describe the committed results, not the project's past runs."""
+    hand = _hand_prose(DOC_TEXT)
+    history = r"\b(?:now|since|earlier|no longer|anymore|used to|at first|git log|history of)\b"
+    found = re.findall(history, hand, re.IGNORECASE)
+    assert not found, found
 
 
 # ------------------------------------------------------------------------------ computed statements
@@ -135,6 +206,57 @@ def test_best_statement_follows_the_data():
     s = rd.best_statement(df, col="R_best_exact", label="R_best exact")
     assert ("except" not in s) == bool((df["R_best_exact"] > df["R_AC"]).all())
     assert s in rd.section("fig8")
+
+
+def test_comparison_words_follow_the_numbers():
+    """The helpers that choose a reading's words from the numbers."""
+    assert rd.overlap_word(0.30, 0.01, 0.315, 0.01) == "overlap"
+    assert rd.overlap_word(0.30, 0.01, 0.33, 0.01) == "do not overlap"
+    assert rd._monotone([3, 2, 1], [2, 3, 4], "n") == "falls at every step"
+    assert rd._monotone([1, 3, 2, 4], [2, 3, 4, 5], "k") == "rises at every step but k = 3 to 4"
+    assert rd._than(2, 1) == "above" and rd._than(1, 2) == "below" and rd._count_word(6, 8) == "fewer"
+
+
+def _raise_by(d: dict, path: tuple, delta: float) -> None:
+    """Add ``delta`` to the number at ``path`` (keys and list indices) of the json ``d``."""
+    *head, last = path
+    for k in head:
+        d = d[k]
+    d[last] += delta
+
+
+def _exact_policy(name: str) -> int:
+    return [p["key"] for p in _json("study_policies.json")["policies"]].index(name)
+
+
+#: A committed value a reading depends on, raised by 0.07 (the issue's example), and the computed words
+#: that must turn: (section, data file, path to the value, pattern, its group before, its group after).
+_TURNS = [
+    # the exact optimizer's simulated reward: its interval no longer overlaps the actor-critic policy's
+    ("study", "study_policies.json", ("policies", _exact_policy("exact"), "simulated"),
+     r"their intervals (overlap|do not overlap)", "overlap", "do not overlap"),
+    # the moth policy's damped reward: the damped gain falls below the paper's "more than 60%"
+    ("refined", "refine_experimental.json", ("moth", "damped"),
+     r"on the damped scale, (above|not above) the paper's", "above", "not above"),
+]
+
+
+@pytest.mark.parametrize("name, file, path, pattern, before, after", _TURNS, ids=[t[0] for t in _TURNS])
+def test_a_committed_value_raised_turns_a_computed_reading(tmp_path, name, file, path, pattern, before, after):
+    """Raise one committed value by 0.07 in a copy of the section's data files: the reading the
+    section states about it turns (its words are computed, not written by hand), and the committed
+    section no longer equals the rendering, so test_section_equals_renderer_of_committed_data
+    would fail on such a change."""
+    for f in rd.SECTIONS[name][2]:
+        shutil.copy(FIG / f, tmp_path / f)
+    committed = rd.section(name)
+    assert re.search(pattern, committed).group(1) == before
+    d = json.loads((tmp_path / file).read_text())
+    _raise_by(d, path, 0.07)
+    (tmp_path / file).write_text(json.dumps(d))
+    turned = rd.render(name, tmp_path).strip()
+    assert re.search(pattern, turned).group(1) == after
+    assert turned != committed
 
 
 def test_ranges():
