@@ -12,7 +12,7 @@ fixing cell 0 is redone at its heaviest cell):
 * one exact gradient (``average_reward_gradient``) each way, and how far pi, J and the
   gradient of the two agree (relative to J's resolution there, condition x 1e-16).
 
-Writes the section ``pardiso`` of docs/benchmarks.md. Needs MKL (``pip install -e ".[pardiso]"``).
+Writes the section ``pardiso`` of docs/benchmarks.md. Needs MKL (``pip install 'mothfit[pardiso]'``).
 """
 
 from __future__ import annotations

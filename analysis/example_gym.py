@@ -6,7 +6,7 @@ Usage::
         [--burn-in 500] [--gym-agents 256] [--seed 0] [--out out/example_gym]
 
 1. The policy: ``--theta`` (a theta.json of ``python -m mothfit.path``), by default the
-   policy that generated the embedded synthetic data set (``data/synthetic/theta_true.json``:
+   policy that generated the embedded synthetic data set (``mothfit/data/synthetic/theta_true.json``:
    ``theta_design`` on the standardization ``load_design`` fits there), written to
    ``OUT/theta.json``.
 2. ``python -m mothfit.evaluate --theta OUT/theta.json --data DIR --simulate AGENTS:STEPS

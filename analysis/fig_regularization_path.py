@@ -13,14 +13,21 @@
    3-4), and the section ``moth`` of docs/reproduction.md (rendered from those two files by
    ``analysis/_reprodoc.py``).
 
+Fig 3 names the samples of each curve; Fig 4 draws the path of the training split (80/20: the
+paper's "training and validation results") and, as open circles at the chosen lambda, the
+reported theta, refitted on all samples (the table's), each labelled
+(:func:`mothfit.fit.estimation.path_figures`, the same figures as ``python -m mothfit.path``).
+
 Run: ``python analysis/fig_regularization_path.py [--data DIR] [--fit out/real]``; ``--data``
 defaults to the published data beside the checkout (``mothfit.data.dataset.real_data_dir()``,
-``$MOTHFIT_REAL_DATA`` when set).
+``$MOTHFIT_REAL_DATA`` when set). ``--redraw`` only redraws Figs 3-4 from the committed
+``docs/figures/moth_fit.json`` (no fit, no data).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -33,8 +40,9 @@ from mothfit.core import plotting
 from mothfit.core.files import write_json, write_table
 from mothfit.data.dataset import real_data_dir
 from mothfit.fit.audit import BOOTSTRAP_PERCENTILES
-from mothfit.fit.cv import cross_validate
+from mothfit.fit.cv import cross_validate, make_folds
 from mothfit.fit.design import load_design
+from mothfit.fit.estimation import path_figures
 from mothfit.fit.path import PAPER_GRID, fit_lambda
 from mothfit.fit.theta import load_theta
 
@@ -58,6 +66,26 @@ def _cli_fit(data: Path, fit: Path, n_boot: int) -> list[str]:
     return cmd
 
 
+def figures(fit: dict, folds, out: Path) -> tuple:
+    """Figs 3-4 of the summary ``moth_fit.json`` (``fit``) written to ``out``; returns (fig3, fig4).
+
+    ``folds``: the sizes (n_train, n_validation) of the CV's folds."""
+    P = fit["path"]
+    figs = path_figures(P["lambda"], P["train_nll"], P["val_nll"], P["coef_lambda"], np.array(P["coefs"]),
+                        fit["features"], fit["lambda"], fit["theta"], fit["cv"]["spec"], fit["cv"]["seed"], folds,
+                        fit["data"]["n_samples"], numbered=True)
+    for fig, name in zip(figs, ("fig3_nll", "fig4_theta")):
+        plotting.save(fig, out / name, formats=("png", "pdf"))
+    return figs
+
+
+def redraw(out: Path) -> tuple:
+    """Figs 3-4 again from ``out/moth_fit.json`` (its CV spec must be ``split:F`` or ``kfold:K``)."""
+    fit = json.loads((out / "moth_fit.json").read_text())
+    folds = make_folds(fit["cv"]["spec"], fit["data"]["n_samples"], seed=fit["cv"]["seed"])
+    return figures(fit, [(len(tr), len(va)) for tr, va in folds], out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(real_data_dir()), help="the published data (default: beside the checkout)")
@@ -66,8 +94,13 @@ def main(argv=None) -> int:
     ap.add_argument("--bootstrap", type=int, default=200, help="replicates when the CLI is run here")
     ap.add_argument("--out", default=str(FIG_DIR), help="figures and data files (default docs/figures)")
     ap.add_argument("--doc", default=str(_reprodoc.DOC), help="the document whose section 'moth' is written")
+    ap.add_argument("--redraw", action="store_true", help="only redraw Figs 3-4 from --out's moth_fit.json")
     args = ap.parse_args(argv)
     data, fit, out = Path(args.data), Path(args.fit), Path(args.out)
+    if args.redraw:
+        redraw(out)
+        print(f"redrew {out / 'fig3_nll.png'} and {out / 'fig4_theta.png'} from {out / 'moth_fit.json'}")
+        return 0
     cmd = _cli_fit(data, fit, args.bootstrap)
     tf = load_theta(fit / "theta.json")
     sel = pd.read_csv(fit / "selection.csv")
@@ -84,13 +117,6 @@ def main(argv=None) -> int:
     if not np.isclose(main_cv.best_lambda, tf.lam, rtol=1e-12):
         raise SystemExit(f"the 80/20 CV chose lambda {main_cv.best_lambda:g}, {fit / 'theta.json'} has "
                          f"{tf.lam:g}: stale outputs, rerun {' '.join(cmd)}")
-
-    fig = plotting.nll_path(main_cv.lambdas, main_cv.mean_train_nll, main_cv.mean_val_nll, main_cv.best_lambda,
-                            title="Fig 3: mean NLL vs lambda (6 moths, 80/20)")
-    plotting.save(fig, out / "fig3_nll", formats=("png", "pdf"))
-    fig = plotting.coef_path(main_cv.path.lambdas, main_cv.path.coefs, d.names, main_cv.best_lambda,
-                             title="Fig 4: theta vs lambda (training path)")
-    plotting.save(fig, out / "fig4_theta", formats=("png", "pdf"))
 
     # table1_moth.csv: one row per fit (the 80/20 row is the reported, Clarabel, theta)
     rows = []
@@ -137,6 +163,7 @@ def main(argv=None) -> int:
                  "coefs": [[float(v) for v in row] for row in P.coefs]},
     }
     write_json(summary, out / "moth_fit.json")
+    figures(summary, [(len(tr), len(va)) for tr, va in main_cv.folds], out)
     _reprodoc.write("moth", out, Path(args.doc))
     print(_reprodoc.render("moth", out))
     print(f"wrote {out / 'table1_moth.csv'}, {out / 'moth_fit.json'}, Figs 3-4 and the section 'moth' of {args.doc}")

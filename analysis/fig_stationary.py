@@ -3,7 +3,8 @@
 Usage: ``python analysis/fig_stationary.py [--refine-out out/real/refine] [--data DIR]
 [--out docs/figures]`` reads ``stationary.npz`` and ``evaluation.json`` written by
 ``python -m mothfit.refine`` and draws (a) the moth policy and (b) the refined policy on a log
-colour scale with the trees as black circles (axes in metres, centred on the grid). Writes
+colour scale with the trees as black circles (axes in the data's coordinates, metres; the
+scale's top the largest probability: ``mothfit.core.plotting.stationary_maps``). Writes
 ``fig6_stationary.png``, the summary ``fig6_stationary.json`` (how concentrated each
 distribution is, and what refined the policy: solver, actor-critic variant and protocol) and from it the section ``fig6`` of docs/reproduction.md
 (``analysis/_reprodoc.py``).  ``--data`` (the forest drawn) defaults to the published data

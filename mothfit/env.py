@@ -24,7 +24,7 @@ a data folder (``data``, default the embedded synthetic set), an artificial one 
 "paper:N"`` or ``"code:K"``) or a user's obstacle map (``obstacles``: a frame or table of x,
 y, r). The transition model is exposed: :attr:`ForestEnv.kernel` and :attr:`ForestEnv.reward`.
 
-gymnasium is the optional extra ``[rl]``: ``pip install -e ".[rl]"``.
+gymnasium is the optional extra ``rl``: ``pip install 'mothfit[rl]'``.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ try:
     import gymnasium as gym
     from gymnasium import spaces
 except ImportError:  # the optional extra
-    raise ImportError('mothfit.env needs gymnasium, the optional extra [rl]: pip install -e ".[rl]"') from None
+    raise ImportError("mothfit.env needs gymnasium, the optional extra 'rl' (pip install 'mothfit[rl]')") from None
 
 from .core.errors import InputError
 from .data.dataset import DEFAULT_DATA_DIR
@@ -103,12 +103,11 @@ class ForestEnv(gym.Env):
                  reward_config: RewardConfig = RewardConfig(), render_mode: str | None = None,
                  max_memory=None):
         if observation not in ("state", "features"):
-            raise InputError(f"The 'observation' parameter of ForestEnv must be 'state' or 'features'. "
-                             f"Got {observation!r} instead.")
+            raise InputError(f"observation must be 'state' or 'features'. Got {observation!r} instead.")
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise InputError(f"The 'render_mode' parameter of ForestEnv must be None or 'ansi'. Got {render_mode!r}.")
+            raise InputError(f"render_mode must be None or 'ansi'. Got {render_mode!r} instead.")
         if sum(x is not None for x in (forest, obstacles, world)) > 1:
-            raise InputError("ForestEnv takes one of forest, obstacles and world")
+            raise InputError("give one of forest=, obstacles= and world=, not several")
         if world is None:
             where = forest if forest is not None else obstacles if obstacles is not None else "experimental"
             world = make_world(where, DEFAULT_DATA_DIR if data is None else data, reward_config)
@@ -237,7 +236,7 @@ class ForestEnv(gym.Env):
         """The 19 x p (standardized) feature matrix of a state (default the current one):
         ``(raw - shift) / scale``, the arithmetic of ``Standardization.apply``."""
         if self.table is None:
-            raise InputError("state_features needs ForestEnv(observation='features')")
+            raise InputError("the features of a state need an environment made with observation='features'")
         return (self._raw(self.state if state is None else state) - self._shift) / self._scale
 
     def _observe(self) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Same-size edits of one obstacle value in a copy of the synthetic data set, the file's times kept.
 
-:func:`data_copy` copies ``data/synthetic`` as ``.mat`` files (``forest.mat`` rewritten without
+:func:`data_copy` copies ``mothfit/data/synthetic`` as ``.mat`` files (``forest.mat`` rewritten without
 compression, so that every value sits at a fixed place in the file) or as csv tables
 (``mothfit.data.dataset.convert``).  :func:`edit_obstacle` then rewrites the x coordinate of
 one tree in place: the same number of trees, the same file size, and the access and

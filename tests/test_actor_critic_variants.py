@@ -282,7 +282,7 @@ def test_a0_option(world):
     assert ActorCriticConfig(variant="published", a0="damped").to_dict()["a0"] == "damped"
     with pytest.raises(InputError, match="variant"):
         ActorCriticConfig(variant="code")
-    with pytest.raises(InputError, match="'a0'"):
+    with pytest.raises(InputError, match="--a0"):
         ActorCriticConfig(a0="moth")
     with pytest.raises(InputError, match="record_at"):
         run_actor_critic(pf, MOTH, R, 0.0, ActorCriticConfig(steps=10), record_at=[11])

@@ -95,14 +95,14 @@ def test_penalty_prox_and_subdiff():
 
 @pytest.mark.parametrize("lam", [-1.0, float("nan"), "x"])
 def test_bad_lambda_for_penalty(lam):
-    with pytest.raises(InputError, match="'lam' parameter of L1"):
+    with pytest.raises(InputError, match="lambda must be a"):
         L1(lam)
 
 
 def test_bad_inputs_give_one_line_errors(problem):
     with pytest.raises(InputError, match="no samples"):
         ConditionalLogit(np.zeros((0, 19, 6)), np.zeros(0, dtype=int))
-    with pytest.raises(InputError, match="'y' parameter"):
+    with pytest.raises(InputError, match=r"^y must "):
         ConditionalLogit(problem.F, problem.y + 19)
     with pytest.raises(InputError, match="shape"):
         ConditionalLogit(problem.F[0], problem.y)

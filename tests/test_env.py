@@ -125,7 +125,7 @@ def test_other_forests_and_a_users_obstacles(tmp_path):
         ForestEnv(obstacles=tmp_path / "bad.csv")
     with pytest.raises(InputError, match="observation"):
         ForestEnv(observation="pixels")
-    with pytest.raises(InputError, match="one of forest, obstacles and world"):
+    with pytest.raises(InputError, match="one of forest=, obstacles= and world="):
         ForestEnv(forest="code:4", obstacles=trees)
 
 
@@ -139,4 +139,4 @@ def test_missing_gymnasium_is_one_line_naming_the_extra():
     code = ("import sys; sys.modules['gymnasium'] = None\n"
             "try:\n    import mothfit.env\nexcept ImportError as e:\n    print(e)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == 'mothfit.env needs gymnasium, the optional extra [rl]: pip install -e ".[rl]"'
+    assert out.strip() == "mothfit.env needs gymnasium, the optional extra 'rl' (pip install 'mothfit[rl]')"

@@ -41,11 +41,11 @@ def test_code_layout():
 
 
 def test_bad_parameters():
-    with pytest.raises(InputError, match="'n' parameter of artificial_forest must be an int >= 1. Got 0"):
+    with pytest.raises(InputError, match=r"an artificial forest's n \(paper:N, code:K, --n\) must be an int >= 1. Got 0"):
         artificial_forest(0)
-    with pytest.raises(InputError, match="'layout'"):
+    with pytest.raises(InputError, match="--layout must be 'paper' or 'code'"):
         artificial_forest(2, layout="hex")
-    with pytest.raises(InputError, match="'radius'"):
+    with pytest.raises(InputError, match="tree radius must be"):
         artificial_forest(2, radius=-1.0)
 
 
@@ -165,7 +165,7 @@ def test_compare_in_forest_published_variant_code_protocol(forest1, monkeypatch)
     assert len(calls) == 1 and s.from_runs and (s.variant, s.protocol) == ("published", "code")
     np.testing.assert_array_equal(s.theta, top.theta)
     assert s.value == pytest.approx(ev.exact, rel=1e-12)
-    with pytest.raises(InputError, match="'protocol' parameter must be one of"):
+    with pytest.raises(InputError, match="--protocol must be one of"):
         search_best(pf, R, W, MOTH, moth_exact, (2, 10, 1), protocol="best")
 
 

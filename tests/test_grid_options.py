@@ -148,7 +148,7 @@ def test_refiner_and_evaluator_refuse_another_grid(thetas, tmp_path, capsys):
                                  "--out", str(tmp_path / "r")]) == 2
     line = _one_line(capsys)
     assert "coarse.json: fitted on a grid of 0.3 m cells" in line and "builds 0.23 m cells" in line
-    assert list((tmp_path / "r").iterdir()) == []
+    assert not (tmp_path / "r").exists()  # the folder made is taken back (issue 28)
     assert run_cli(refine.main, ["--theta", str(thetas["default"]), "--method", "exact", "--cell-size", "0.3",
                                  "--out", str(tmp_path / "r2")]) == 2
     line = _one_line(capsys)

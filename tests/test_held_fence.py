@@ -206,7 +206,7 @@ def test_hold_ends_at_a_kkt_point_of_the_held_ball(small, monkeypatch):
 def test_hold_margin_is_checked():
     from mothfit.core.errors import InputError
 
-    with pytest.raises(InputError, match="hold_margin"):
+    with pytest.raises(InputError, match="--hold-margin"):
         OptimizeConfig(fence="hold", hold_margin=0.0)
     cfg = OptimizeConfig()
     assert cfg.fence == "hold" and cfg.to_dict()["hold_margin"] == HOLD_MARGIN  # the default

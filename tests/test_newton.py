@@ -193,7 +193,7 @@ def test_trust_region_step_floors_only_the_curvature_the_differences_cannot_reso
 def test_newton_switch_is_checked():
     from mothfit.core.errors import InputError
 
-    with pytest.raises(InputError, match="newton_switch"):
+    with pytest.raises(InputError, match="--newton-switch"):
         OptimizeConfig(newton_switch=0.0)
     assert OptimizeConfig(fence="barrier", newton_switch=None).to_dict()["method"] == "L-BFGS-B (scipy)"
 
@@ -225,7 +225,7 @@ def test_restarts_end_certified(small, fence, restart_tol):
 def test_restart_tol_is_checked():
     from mothfit.core.errors import InputError
 
-    with pytest.raises(InputError, match="restart_tol"):
+    with pytest.raises(InputError, match="--restart-tol"):
         OptimizeConfig(restart_tol=1.0)
     assert OptimizeConfig().to_dict()["restart_tol"] == 1e-6  # the default
     assert OptimizeConfig(restart_tol=None).restart_tol is None

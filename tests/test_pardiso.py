@@ -103,7 +103,7 @@ def test_the_choice(monkeypatch):
 def test_pardiso_without_mkl_names_the_extra(monkeypatch):
     monkeypatch.setattr(pardiso, "available", lambda: False)
     assert lu_backend(10**6, "auto") == "superlu"
-    with pytest.raises(InputError, match=r"lu=pardiso: .*optional extra \[pardiso\]: pip install 'mothfit\[pardiso\]'"):
+    with pytest.raises(InputError, match=r"lu=pardiso: .*optional extra 'pardiso' \(pip install 'mothfit\[pardiso\]'\)"):
         lu_backend(10, "pardiso")
 
 

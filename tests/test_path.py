@@ -66,7 +66,7 @@ def test_clarabel_path_matches_fast_path(pr):
 
 @pytest.mark.parametrize("bad", [[-1.0], [], [float("nan")], [0.1, float("inf")]])
 def test_bad_lambdas(pr, bad):
-    with pytest.raises(InputError, match="'lambdas' parameter of fit_path must be"):
+    with pytest.raises(InputError, match="^lambdas must be a non-empty list of finite floats >= 0"):
         fit_path(pr.F, pr.y, bad)
 
 
@@ -99,7 +99,7 @@ def test_folds(pr):
             assert np.unique(groups[va]).size == 1
             assert not np.isin(groups[tr], groups[va]).any()
     for bad in ("split:1.5", "kfold:1", "loo", "moth"):
-        with pytest.raises(InputError, match="'cv' parameter"):
+        with pytest.raises(InputError, match="^--cv "):
             make_folds(bad, n)
 
 

@@ -167,7 +167,7 @@ def test_no_run_beats_the_moth_policy_keeps_the_moth_theta(theta_file, world, tm
     assert kept.certificates["refinement"]["kept"] == "moth"
     assert "moth theta is kept" in kept.certificates["refinement"]["note"]
     assert "kept the moth policy, not the refined one: no refined run reached" in stdout
-    assert "refine: no refined run reaches the moth policy's exact reward" in stderr
+    assert ": warning: no refined run reaches the moth policy's exact reward" in stderr
     assert "the moth theta is kept" in stderr
     runs = pd.read_csv(out / "runs.csv")
     assert runs["best"].sum() == 1 and not runs["diverged"].any()
@@ -196,7 +196,7 @@ def test_diverged_runs_are_counted_and_reported(theta_file, world, tmp_path, mon
     assert runs["diverged"].tolist() == [False, True, True, False, True, False]
     assert not (runs["diverged"] & runs["top"]).any() and runs["top"].sum() == 3
     lines = [ln for ln in stderr.splitlines() if "diverged" in ln]
-    assert lines == ["refine: 3 of 6 runs diverged (non-finite theta); they are excluded"]
+    assert len(lines) == 1 and lines[0].endswith(": warning: 3 of 6 runs diverged (non-finite theta); they are excluded")
     ev = json.loads((out / "evaluation.json").read_text())
     assert ev["n_diverged"] == 3 and ev["diverged_runs"] == [1, 2, 4]
     assert load_theta(out / "theta.json").certificates["refinement"]["n_diverged"] == 3
@@ -239,7 +239,7 @@ def test_different_standardization_refused(theta_file, tmp_path, capsys):
 def test_bad_arguments_refused(theta_file, tmp_path, capsys):
     path, tf = theta_file
     assert run_cli(main, ["--theta", str(path), "--runs", "2", "--top", "3", "--out", str(tmp_path)]) == 2
-    assert "--top (3) exceeds --runs (2)" in capsys.readouterr().err
+    assert "--top 3 exceeds --runs 2" in capsys.readouterr().err
     assert run_cli(main, ["--theta", str(tmp_path / "none.json"), "--out", str(tmp_path)]) == 2
     assert "no such file" in capsys.readouterr().err
 
@@ -258,7 +258,7 @@ def test_recorded_data_folder_is_found_by_fingerprint(theta_file, tmp_path):
 
 
 def test_too_large_table_refused_before_any_work(theta_file, tmp_path, capsys):
-    """--max-memory below the state-space table: one line, nothing written but the folder."""
+    """--max-memory below the state-space table: one line, nothing written, no folder left (issue 28)."""
     path, tf = theta_file
     out = tmp_path / "out"
     assert run_cli(main, ["--theta", str(path), "--runs", "2", "--steps", "10", "--top", "1",
@@ -267,7 +267,7 @@ def test_too_large_table_refused_before_any_work(theta_file, tmp_path, capsys):
     assert len(err) == 1, err
     assert "the state-space table (100 x 100 cells, 72 headings) needs" in err[0]
     assert "more than --max-memory (1 MB)" in err[0]
-    assert out.is_dir() and list(out.iterdir()) == []
+    assert not out.exists()
 
 
 def test_out_under_a_file_refused_before_the_data_is_read(theta_file, tmp_path, capsys):
@@ -468,5 +468,5 @@ def test_refine_policy_code_protocol_keeps_a_run_below_the_moth_policy(theta_fil
         paper = refine_policy(forest, tf.features, tf.theta_array, std, protocol="paper", **kw)
     assert paper.best.run == 2 and paper.kept == "moth"
     np.testing.assert_array_equal(paper.theta, tf.theta_array)
-    with pytest.raises(InputError, match="'protocol' parameter of refine_policy must be one of"):
+    with pytest.raises(InputError, match="--protocol must be one of"):
         refine_policy(forest, tf.features, tf.theta_array, std, protocol="best", **kw)

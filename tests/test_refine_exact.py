@@ -239,7 +239,7 @@ def test_exact_keeps_the_moth_theta_when_the_optimum_is_worse(theta_file, world,
     kept = load_theta(out / "theta.json")
     assert kept.theta == MOTH and kept.solver == "test" and kept.certificates["refinement"]["kept"] == "moth"
     assert "kept the moth policy, not the exact optimum" in stdout
-    assert "refine: no exact optimum reaches the moth policy's exact reward" in stderr
+    assert ": warning: no exact optimum reaches the moth policy's exact reward" in stderr
 
 
 @pytest.mark.parametrize("extra, message", [

@@ -87,7 +87,7 @@ def test_periodic_equals_replicated_trees():
 def test_bad_config_and_forest_are_refused():
     with pytest.raises(InputError, match="alpha"):
         RewardConfig(alpha=-1)
-    with pytest.raises(InputError, match="f_zero"):
+    with pytest.raises(InputError, match="--f-zero"):
         RewardConfig(f_zero="matlab")
     grid, forest = _one_tree()
     with pytest.raises(InputError, match="radii"):

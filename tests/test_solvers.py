@@ -136,7 +136,7 @@ def test_result_type_and_interface(df):
     assert (r.objective, r.kkt, r.gap) == certify(df, L1(0.01), r.theta)
     with pytest.raises(Exception):
         r.theta[0] = 1.0  # read-only
-    with pytest.raises(InputError, match="'solver' parameter"):
+    with pytest.raises(InputError, match="--solver must be one of"):
         make_solver("newton")
     with pytest.raises(InputError, match="theta0"):
         ProxNewton().solve(df, L1(0.01), theta0=np.zeros(3))

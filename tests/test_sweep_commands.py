@@ -171,8 +171,7 @@ def test_a_stopped_forest_study_resumes_to_the_uninterrupted_tables(policies, tm
 
     monkeypatch.setattr(fs, "forest_unit", stop_after_five)
     stopped = tmp_path / "stopped"
-    with pytest.raises(KeyboardInterrupt):
-        _forests(policies, stopped, "--n-jobs", "1")
+    assert _forests(policies, stopped, "--n-jobs", "1") == 130  # Ctrl-C: one line, exit 130 (issue 28)
     assert not (stopped / "forests.csv").exists()  # no half-written table
     assert len((stopped / "sweep.jsonl").read_text().splitlines()) == 5
     monkeypatch.setattr(fs, "forest_unit", real)
@@ -232,7 +231,7 @@ def test_bad_forest_options_are_one_line(policies, tmp_path):
     from mothfit.cli import forests
 
     for extra, words in ((["--n", "0:3"], "--n takes"), (["--best", "fast"], "--best takes"),
-                         (["--top", "9"], "--top (9) exceeds --runs (4)"), (["--alpha", "-1"], "'alpha'")):
+                         (["--top", "9"], "--top 9 exceeds --runs 4"), (["--alpha", "-1"], "--alpha must be a float > 0")):
         with pytest.raises(InputError, match=words.replace("(", r"\(").replace(")", r"\)")):
             forests.main(["--policies", *policies, *ARGS, "--out", str(tmp_path / "x"), *extra])
     assert not (tmp_path / "x").exists()

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from mothfit.cli.synthetic import main as synthetic_main
-from mothfit.data.dataset import load_dataset
+from mothfit.data.dataset import default_data_dir, load_dataset
 from mothfit.data.samples import SampleConfig, samples_from_dataset
 from mothfit.features import states_features
 from mothfit.fit import synthetic as sy
@@ -25,7 +25,8 @@ def generated():
 
 
 def test_default_dir():
-    assert sy.DEFAULT_DATA_DIR == sy.Path(sy.__file__).resolve().parents[2] / "data" / "synthetic"
+    # package data of mothfit.data (shipped in the wheel: tests/test_install.py), found with importlib.resources
+    assert sy.DEFAULT_DATA_DIR == default_data_dir() == sy.Path(sy.__file__).resolve().parents[1] / "data" / "synthetic"
     assert (sy.DEFAULT_DATA_DIR / "forest.mat").is_file()
     assert sum(p.stat().st_size for p in sy.DEFAULT_DATA_DIR.iterdir()) < 2**20
 

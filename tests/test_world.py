@@ -72,7 +72,7 @@ def test_an_obstacle_map_is_a_world_of_its_own():
     w = make_world(trees, DEFAULT_DATA_DIR)
     assert w.kind == "obstacles" and w.start == "uniform" and len(w.trees) == 2
     np.testing.assert_array_equal(w.weights, DataSource.load(DEFAULT_DATA_DIR).weights)
-    with pytest.raises(InputError, match="obstacle map is not rebuilt elsewhere"):
+    with pytest.raises(InputError, match="obstacle map is not rebuilt in other processes"):
         world_recipe(w)
 
 
@@ -83,5 +83,5 @@ def test_bad_worlds_are_one_line():
         make_world("hex:3", DEFAULT_DATA_DIR)
     with pytest.raises(InputError, match="missing column 'r'"):
         make_world(pd.DataFrame({"x": [0.0], "y": [0.0]}), DEFAULT_DATA_DIR)
-    with pytest.raises(InputError, match="no actions"):
+    with pytest.raises(InputError, match="no samples to count the actions"):
         action_frequencies([])

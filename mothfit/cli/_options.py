@@ -1,12 +1,14 @@
-"""Options and checks the command lines share: counts, where sweeps run, warnings as lines.
+"""Options and checks the command lines share: counts, seeds, where sweeps run.
 
-* :func:`count` (an int >= 1 given as text);
+* :func:`count` (an int >= 1 given as text); :func:`root_seed` (``--seed``: an int >= 0);
 * :func:`backend_options` / :func:`backend_config`: ``--backend``, ``--scheduler`` (and
   ``--resume``, ``--n-jobs``) of :mod:`mothfit.sweep.options`, with each command's default;
 * :func:`refuse_held_sweep` and :func:`fresh_store` (of :mod:`mothfit.sweep.store`): an output
   folder holding a sweep refused without ``--resume`` before any data is read; the store of
-  an earlier run replaced by a command that replaces its outputs;
-* :func:`warnings_as_lines`: warnings of the library as ``command: ...`` lines on stderr.
+  an earlier run replaced by a command that replaces its outputs.
+
+Warnings of the library are shown as ``mothfit.X: warning: ...`` lines by
+:func:`mothfit.core.errors.run_cli`, for every command.
 
 The options of one library step live with it: ``--fence`` and the optimizer's in
 :mod:`mothfit.refine.options`, ``--n`` ranges in :mod:`mothfit.forests.units`, the grid's in
@@ -16,16 +18,11 @@ The options of one library step live with it: ``--fence`` and the optimizer's in
 
 from __future__ import annotations
 
-import warnings
-from contextlib import contextmanager
-from typing import Callable, Iterator
-
 from ..core.errors import InputError
 from ..sweep import SweepConfig, add_backend_options, sweep_config
 from ..sweep.store import fresh_store, refuse_held_sweep
 
-__all__ = ["count", "backend_options", "backend_config", "refuse_held_sweep", "fresh_store",
-           "warnings_as_lines"]
+__all__ = ["count", "root_seed", "backend_options", "backend_config", "refuse_held_sweep", "fresh_store"]
 
 
 def count(name: str, text) -> int:
@@ -37,6 +34,16 @@ def count(name: str, text) -> int:
     if v < 1:
         raise InputError(f"--{name} must be an int >= 1. Got {text!r} instead.")
     return v
+
+
+def root_seed(value) -> int:
+    """``--seed`` as an int >= 0 (what numpy seeds with), or a one-line error.
+
+    Every command line that takes ``--seed`` checks it here, before any data is read.
+    """
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise InputError(f"--seed must be an int >= 0 (numpy's seeds). Got {value!r} instead.")
+    return value
 
 
 
@@ -57,12 +64,3 @@ def backend_config(args, default: str = "loky") -> SweepConfig:
     return sweep_config(args, default=default)
 
 
-
-
-@contextmanager
-def warnings_as_lines(log: Callable[[str], None]) -> Iterator[None]:
-    """Every warning inside as one ``log`` line (diverged runs, the moth policy kept)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("always")
-        warnings.showwarning = lambda message, *a, **k: log(str(message))
-        yield

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Sequence
 
 from ..core.errors import run_cli
-from ..core.files import prepare_output_dir
+from ..core.files import add_overwrite_option, claim_output_dir
 from ..data.cache import add_cache_option, apply_cache_option, cache_dir
 from ..data.dataset import DEFAULT_DATA_DIR, convert, load_dataset, load_raw
 from ..data.tables import TABLE_FORMATS
@@ -38,8 +38,9 @@ def _parser() -> argparse.ArgumentParser:
     conv.add_argument("--data", type=Path, required=True, metavar="DIR", help="the folder to convert")
     conv.add_argument("--out", type=Path, required=True, metavar="DIR2", help="output folder")
     conv.add_argument("--format", choices=TABLE_FORMATS, default="csv",
-                      help="csv (default) or parquet (needs pyarrow: pip install -e \".[parquet]\")")
+                      help="csv (default) or parquet (needs pyarrow: pip install 'mothfit[parquet]')")
     add_cache_option(conv)
+    add_overwrite_option(conv)
     info = sub.add_parser("info", help="what a data folder holds", description="Describe a data folder.")
     info.add_argument("--data", type=Path, default=None, metavar="DIR",
                       help="data folder (default: the embedded synthetic data set)")
@@ -64,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     apply_cache_option(args)
     if args.command == "convert":
-        prepare_output_dir(args.out)
+        claim_output_dir(args.out, "data convert", overwrite=args.overwrite)
         raw, paths = convert(args.data, args.out, args.format)
         print("\n".join(_describe(load_dataset(args.data), raw)))
         print(f"wrote {', '.join(str(p) for p in paths)}")

@@ -39,14 +39,14 @@ import sys
 from typing import Sequence
 
 from ..core.errors import run_cli
-from ..core.files import prepare_output_dir
+from ..core.files import add_overwrite_option, claim_output_dir
 from ..core.memory import add_max_memory_option
 from ..data.cache import add_cache_option, apply_cache_option
 from ..evaluate.job import EvaluateJob, evaluate_theta_files
 from ..evaluate.simulation import DEFAULT_AGENTS, DEFAULT_BURN_IN, DEFAULT_STEPS, parse_budget
 from ..mdp.grid import add_grid_options, grid_options
 from ..world.reward import RewardConfig
-from ._options import backend_config, backend_options
+from ._options import backend_config, backend_options, root_seed
 
 __all__ = ["main", "run"]
 
@@ -85,6 +85,7 @@ def _parser() -> argparse.ArgumentParser:
     add_max_memory_option(p)
     add_grid_options(p)
     add_cache_option(p)
+    add_overwrite_option(p)
     backend_options(p, "serial", "one simulation per policy in this process, on --n-jobs numba threads")
     return p
 
@@ -92,6 +93,7 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Evaluate the theta files; print a table, write the outputs. Exit 0, or 2 on bad input."""
     args = _parser().parse_args(argv)
+    args.seed = root_seed(args.seed)  # before any data is read
     budget = None if args.simulate is None else parse_budget(args.simulate, burn_in=args.burn_in)
     sweep = backend_config(args, "serial")
     job = EvaluateJob(thetas=tuple(args.theta), data=args.data, forest=args.forest, grid=grid_options(args),
@@ -99,7 +101,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                       seed=args.seed, n_jobs=args.n_jobs, chunk_agents=args.chunk_agents, max_memory=args.max_memory,
                       backend=sweep.backend, scheduler=sweep.scheduler, resume=sweep.resume)
     apply_cache_option(args)
-    out = prepare_output_dir(args.out)
+    out = claim_output_dir(args.out, "evaluate", inputs=[("--theta", t) for t in args.theta],
+                           overwrite=args.overwrite, resume=sweep.resume)
     print("\n".join(evaluate_theta_files(job, out, log=_log).report()))
     return 0
 

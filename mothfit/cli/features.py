@@ -23,7 +23,7 @@ import pandas as pd
 
 from ..core import plotting
 from ..core.errors import InputError, run_cli
-from ..core.files import atomic_path, prepare_output_dir, prepare_output_file, write_table
+from ..core.files import add_overwrite_option, atomic_path, claim_output_dir, prepare_output_file, write_table
 from ..data.cache import add_cache_option, apply_cache_option
 from ..features import FEATURE_NAMES, check_names
 from ..features.audit import audit_table, long_table
@@ -53,6 +53,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="do not chain samples across trial boundaries")
     add_grid_options(ap)
     add_cache_option(ap)
+    add_overwrite_option(ap, "--out and --audit")
     return ap
 
 
@@ -64,9 +65,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     spec = grid_options(args)
     apply_cache_option(args)
     if args.out is not None:
-        prepare_output_file(args.out, "--out", _SUFFIXES)
+        prepare_output_file(args.out, "--out", _SUFFIXES, overwrite=args.overwrite)
     if args.audit is not None:
-        prepare_output_dir(args.audit, "--audit")
+        claim_output_dir(args.audit, "features", overwrite=args.overwrite, option="--audit")
     names = check_names(args.features)
 
     d = load_design(args.data, names, cross_trials=not args.per_trial, grid=spec)

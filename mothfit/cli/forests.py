@@ -9,7 +9,8 @@ Usage::
         [--pgtol P] [--max-iter N] [--fence barrier|hold|reject|none] [--max-condition K] [--barrier-mu0 MU]
         [--newton-switch F|none] [--restart-tol F|none] [--hold-margin M]
         [--simulate AGENTS:STEPS|none] [--burn-in B]
-        [--alpha A [A ...]] [--beta B [B ...]] [--seed S] [--data DIR] [--no-cache]
+        [--alpha A [A ...]] [--beta B [B ...]] [--seed S] [--data DIR] [--cell-size 0.23]
+        [--max-memory SIZE] [--no-cache]
         [--resume] [--backend loky|threads|dask] [--scheduler ADDRESS|local:N] [--n-jobs J]
 
 Measures named policies (``--policies [NAME=]FILE ...``; bare files are named ``moth``,
@@ -22,7 +23,15 @@ searches of ``--runs`` runs of ``--steps`` steps from the first policy (``R_best
 of ``--optimize-n``, default all studied); and the full-MDP simulation of every policy and of
 the exact optimum (``--simulate``, agents starting uniformly). The previous-action weights
 of Eq. (11) come from ``--data`` (default the data set the first policy was fitted on, which
-it must be). The defaults are those of the paper's Fig 8 (``analysis/fig_artificial_forests.py``).
+it must be). The defaults are those of the paper's Fig 8 (``analysis/fig_artificial_forests.py``);
+``--top`` is at most ``--runs`` unless given (``--runs 8`` keeps the top 8).
+
+The artificial forests have the paper's 0.23 m cells (:mod:`mothfit.world.layouts`):
+``--cell-size`` takes that size only, and a policy fitted on other cells is refused (it is
+evaluated in the forest of its data, ``python -m mothfit.evaluate --data``). ``--max-memory``
+bounds the largest arrays of a unit (its forest's state-space table, the simulation, the
+runs of a search; default the memory available), checked for the largest forest before any
+file is read; each worker process holds its own.
 
 The units (a forest, a reward, a policy or a search: a few numbers) run through
 :func:`mothfit.sweep.run_sweep` on ``--backend`` (default loky: this machine's cores); each
@@ -43,18 +52,20 @@ from pathlib import Path
 from typing import Sequence
 
 from ..core.errors import InputError, run_cli
-from ..core.files import prepare_output_dir
+from ..core.files import add_overwrite_option, claim_output_dir
+from ..core.memory import add_max_memory_option
 from ..data.cache import add_cache_option, apply_cache_option
 from ..evaluate.simulation import parse_budget
 from ..forests.measure import STUDY_SIMULATION
-from ..forests.study import check_study, plan_from_files, study_forests
+from ..forests.study import check_study, check_study_memory, plan_from_files, study_forests
 from ..forests.units import BEST, SEARCH_RUNS, SEARCH_TOP, parse_range
+from ..mdp.grid import CELL_SIDE, grid_options
 from ..refine.actor_critic import VARIANTS
 from ..refine.optimize import OptimizeConfig
 from ..refine.options import fence_config, fence_options
-from ..refine.protocols import PROTOCOLS
+from ..refine.protocols import PROTOCOLS, search_counts
 from ..world.reward import RewardConfig
-from ._options import backend_config, backend_options, refuse_held_sweep
+from ._options import backend_config, backend_options, refuse_held_sweep, root_seed
 
 __all__ = ["main", "run", "policy_names"]
 
@@ -85,23 +96,33 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"runs of a search (default {SEARCH_RUNS}; {PROTOCOLS['code'].runs} with --protocol code)")
     p.add_argument("--steps", type=int, default=5000, help="steps per run (default 5000)")
     p.add_argument("--top", type=int, default=None,
-                   help=f"final estimates a search chooses from (default {SEARCH_TOP}; 1 with --protocol code)")
+                   help=f"final estimates a search chooses from (default {SEARCH_TOP}, at most --runs; 1 with "
+                        "--protocol code)")
     p.add_argument("--seeds", type=int, default=3, help="searches per forest (default 3)")
-    p.add_argument("--variant", choices=VARIANTS, default="natural", help="the searches' actor-critic")
-    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default="paper", help="the searches' choice of run")
+    p.add_argument("--variant", choices=VARIANTS, default="natural",
+                   help="the searches' actor-critic (default %(default)s)")
+    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default="paper",
+                   help="the searches' choice of run (default %(default)s)")
     p.add_argument("--pgtol", type=float, default=1e-6,
-                   help="the exact optimizer's tolerance on its certificate (KKT residual)")
-    p.add_argument("--max-iter", type=int, default=300, help="the exact optimizer's iterations per start")
+                   help="the exact optimizer's tolerance on its certificate (KKT residual; default %(default)g)")
+    p.add_argument("--max-iter", type=int, default=300,
+                   help="the exact optimizer's iterations per start (default %(default)s)")
     fence_options(p)
     p.add_argument("--simulate", default=f"{STUDY_SIMULATION.agents}:{STUDY_SIMULATION.steps}",
                    metavar="AGENTS:STEPS|none", help="the full-MDP simulation (default %(default)s)")
-    p.add_argument("--burn-in", type=int, default=STUDY_SIMULATION.burn_in, help="steps discarded per agent")
+    p.add_argument("--burn-in", type=int, default=STUDY_SIMULATION.burn_in,
+                   help="steps discarded per agent (default %(default)s)")
     p.add_argument("--alpha", type=float, nargs="+", default=[RewardConfig.alpha], help="reward alphas (default 1)")
     p.add_argument("--beta", type=float, nargs="+", default=[RewardConfig.beta], help="reward betas (default 1)")
     p.add_argument("--seed", type=int, default=0, help="root seed of the searches and simulations (default 0)")
     p.add_argument("--data", default=None, metavar="DIR",
                    help="the data set of the weights of Eq. (11) (default: the first policy's)")
+    p.add_argument("--cell-size", default=None, metavar="METRES",
+                   help=f"side of the grid cells: the artificial forests have {CELL_SIDE:g} m cells (default "
+                        f"{CELL_SIDE:g}; another size is refused)")
+    add_max_memory_option(p)
     add_cache_option(p)
+    add_overwrite_option(p)
     backend_options(p, "loky", "this machine's cores", n_jobs=True)
     return p
 
@@ -132,15 +153,17 @@ def _plan(args) -> dict:
     elif not set(best) <= set(BEST):
         raise InputError(f"--best takes exact, ac (or both), or none. Got {' '.join(args.best)!r} instead.")
     defaults = PROTOCOLS["code"] if args.protocol == "code" else None
-    runs = args.runs if args.runs is not None else (defaults.runs if defaults else SEARCH_RUNS)
-    top = args.top if args.top is not None else (defaults.top if defaults else SEARCH_TOP)
-    for name, v in (("runs", runs), ("steps", args.steps), ("top", top), ("max-iter", args.max_iter)):
+    runs, top = search_counts(args.runs, args.top, defaults.runs if defaults else SEARCH_RUNS,
+                              defaults.top if defaults else SEARCH_TOP)  # --top at most --runs unless given
+    for name, v in (("steps", args.steps), ("max-iter", args.max_iter)):
         if v < 1:
             raise InputError(f"--{name} must be an int >= 1. Got {v} instead.")
     if args.seeds < 0:
         raise InputError(f"--seeds must be an int >= 0. Got {args.seeds} instead.")
-    if top > runs:
-        raise InputError(f"--top ({top}) exceeds --runs ({runs})")
+    if not grid_options(args).is_default:  # the layouts fix their cells (world.layouts)
+        raise InputError(f"--cell-size {args.cell_size}: the artificial forests have {CELL_SIDE:g} m cells, the "
+                         "paper's; a policy fitted on other cells is evaluated in the forest of its data "
+                         "(python -m mothfit.evaluate --data)")
     rewards = tuple((a, b) for a in args.alpha for b in args.beta)
     for a, b in rewards:
         RewardConfig(alpha=a, beta=b)  # refused here: alpha, beta > 0 and gamma > alpha
@@ -157,18 +180,23 @@ def _plan(args) -> dict:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the forest study of the arguments; write its tables into ``--out``."""
     args = _parser().parse_args(argv)
+    args.seed = root_seed(args.seed)  # before any data is read
     settings = _plan(args)
     config = backend_config(args, "loky")
     names = policy_names(args.policies)
     apply_cache_option(args)
-    out = prepare_output_dir(args.out)
+    out = claim_output_dir(args.out, "forests", inputs=[("--policies", f) for _, f in names],
+                           overwrite=args.overwrite, resume=config.resume)
     refuse_held_sweep(out, config.resume)
+    check_study_memory(settings["layout"], settings["ns"], settings["study_n"], settings["best"],
+                       settings["simulation"], args.max_memory)  # the largest forest's table, before any file is read
     t0 = time.perf_counter()
     plan, info = plan_from_files(names, args.data, **settings)
     check_study(plan, seed=args.seed, out=out, resume=config.resume)  # a refusal before any table is built
     _log(f"{len(plan.units())} units: {len(plan.ns)} {plan.layout} forests x {len(plan.rewards)} reward(s), "
          f"{len(names)} policies, best {' and '.join(plan.best) or 'none'}; on {config.describe()}")
-    tables = study_forests(plan, seed=args.seed, out=out, info=info, **config.kwargs())
+    tables = study_forests(plan, seed=args.seed, out=out, info=info, max_memory=args.max_memory,
+                           **config.kwargs())
     print("\n".join(tables.report(plan, out, time.perf_counter() - t0)))
     return 0
 

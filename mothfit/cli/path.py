@@ -8,7 +8,7 @@ theta.json, selection.csv (with ``--bootstrap``) and Figs 3-4::
     python -m mothfit.path --lambdas                 # paper grid logspace(-4, 1, 40)
     python -m mothfit.path --lambdas 1e-4 1e-2 0.1   # a list
     python -m mothfit.path --lambdas 1e-4:10:40      # a log grid lo:hi:n
-      [--data DIR] [--features NAMES...] [--solver fast|clarabel|bfgs] [--cv split:0.8 |
+      [--data DIR] [--features NAMES...] [--solver fast|clarabel|bfgs] [--check all|none] [--cv split:0.8 |
        kfold:K | moth | trial] [--seed S] [--out DIR] [--bootstrap B] [--n-jobs J]
       [--cell-size METRES] [--extent=XMIN:XMAX:YMIN:YMAX] [--no-cache]
       [--resume] [--backend loky|threads|dask] [--scheduler ADDRESS|local:N]
@@ -23,6 +23,11 @@ units; without it they are replaced). The numbers do not depend on the backend.
 The grid the samples and features are built on (``--cell-size``, default the published
 0.23 m; ``--extent``, default the data's bounding box) is recorded in theta.json.
 
+``--check all`` (default) refits the chosen lambda with Clarabel and BFGS as well, checks
+their agreement and reports Clarabel's theta, its exact zeros stated by the certificate;
+``--check none`` skips those refits (most of the time on the real data) and reports the
+fast solver's theta unchecked (theta.json: ``solver`` "fast", ``certificates.check`` "none").
+
 Exit status 0, 1 when the solvers disagree beyond the stated tolerances, 2 on bad input.
 """
 
@@ -33,14 +38,14 @@ import sys
 from typing import Sequence
 
 from ..core.errors import run_cli
-from ..core.files import prepare_output_dir
+from ..core.files import add_overwrite_option, claim_output_dir
 from ..data.cache import add_cache_option, apply_cache_option
 from ..fit.cv import DEFAULT_CV
-from ..fit.estimation import BOOT_STORE, CV_STORE, EstimateConfig, estimate
+from ..fit.estimation import BOOT_STORE, CHECKS, CV_STORE, EstimateConfig, estimate
 from ..fit.path import DEFAULT_OUT, parse_lambdas
 from ..fit.solvers import SOLVERS
 from ..mdp.grid import add_grid_options, grid_options
-from ._options import backend_config, backend_options, fresh_store
+from ._options import backend_config, backend_options, fresh_store, root_seed
 
 __all__ = ["main", "run"]
 
@@ -55,22 +60,29 @@ def _parser() -> argparse.ArgumentParser:
         description="Sparse logistic regression of the moth policy along a lambda path "
                     "(paper Eq. 7, mean NLL), lambda chosen by cross-validation.")
     p.add_argument("--lambdas", nargs="*", metavar="LAM", default=None,
-                   help="no value: the paper grid logspace(-4, 1, 40); a list; or lo:hi:n (log grid)")
+                   help="no value (or no --lambdas: the default): the paper grid logspace(-4, 1, 40); a list; "
+                        "or lo:hi:n (log grid)")
     p.add_argument("--data", default=None, metavar="DIR",
                    help="moth data directory (default: the embedded synthetic data set)")
     p.add_argument("--features", nargs="+", default=None, metavar="NAME",
                    help="feature names (default: Table 1's OSD, OSD(0), OSD(0.5), OF, History, Energy)")
     p.add_argument("--solver", choices=sorted(SOLVERS), default="fast",
                    help="solver of the path (default fast); the refit is solved by all three")
+    p.add_argument("--check", choices=CHECKS, default="all",
+                   help="all (default): refit the chosen lambda with Clarabel and BFGS too, check their agreement "
+                        "and report Clarabel's theta; none: skip both refits (the slow part on the real data) "
+                        "and report the fast solver's theta, unchecked")
     p.add_argument("--cv", default=DEFAULT_CV,
                    help="split:F (default split:0.8), kfold:K, moth or trial (leave one group out)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the split and the bootstrap")
+    p.add_argument("--seed", type=int, default=0, help="seed of the split and the bootstrap (default 0)")
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
     p.add_argument("--bootstrap", type=int, default=0, metavar="B",
-                   help="B bootstrap replicates resampling whole trials (selection frequency, intervals)")
+                   help="B bootstrap replicates resampling whole trials (selection frequency, intervals; "
+                        "default 0: none)")
     p.add_argument("--n-jobs", type=int, default=2, help="parallel workers of the folds and replicates (default 2)")
     add_grid_options(p)
     add_cache_option(p)
+    add_overwrite_option(p)
     backend_options(p, "loky", "processes of this machine, --n-jobs of them")
     return p
 
@@ -84,13 +96,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         On bad arguments, an output folder that cannot be written, or bad data.
     """
     args = _parser().parse_args(argv)
+    args.seed = root_seed(args.seed)  # before any data is read
     sweep = backend_config(args, "loky")
     config = EstimateConfig(lambdas=parse_lambdas(args.lambdas), data=args.data, features=args.features,
                             solver=args.solver, cv=args.cv, seed=args.seed, bootstrap=args.bootstrap,
                             n_jobs=args.n_jobs, grid=grid_options(args), backend=sweep.backend,
-                            scheduler=sweep.scheduler, resume=sweep.resume)
+                            scheduler=sweep.scheduler, resume=sweep.resume, check=args.check)
     apply_cache_option(args)
-    out = prepare_output_dir(args.out)  # before any data is read
+    out = claim_output_dir(args.out, "path", overwrite=args.overwrite, resume=sweep.resume)  # before any data is read
     for name in (CV_STORE, BOOT_STORE):
         fresh_store(out / name, sweep.resume, _say)
     fit = estimate(config, store=out, log=lambda msg: print(msg, file=sys.stderr, flush=True))

@@ -17,7 +17,8 @@ climbs) or ``published`` (the step-4 script's timing), ``--a0`` the estimate's s
 the variant's: ``exact``, ``zero``), ``--protocol paper`` (default; the ``--top`` highest final
 estimates evaluated exactly, the best kept) or ``code`` (the largest final estimate kept, no
 evaluation in the choice, not even against the moth policy); ``--runs`` / ``--top`` default to
-the protocol's (:data:`mothfit.refine.protocols.PROTOCOLS`: 1000 / 10, 20 / 1). ``--method exact`` climbs the
+the protocol's (:data:`mothfit.refine.protocols.PROTOCOLS`: 1000 / 10, 20 / 1; ``--top`` at most
+``--runs`` unless given). ``--method exact`` climbs the
 exact Eq. (11) reward (:func:`mothfit.refine.exact_refine.refine_exact`) by L-BFGS-B, then SQP
 steps holding the reduced chain's conditioning ``--hold-margin`` inside ``--max-condition``
 (default 1e10; ``--fence hold``, the default; ``barrier``: a log barrier to the end;
@@ -72,7 +73,7 @@ from pathlib import Path
 from typing import Sequence
 
 from ..core.errors import InputError, run_cli
-from ..core.files import prepare_output_dir
+from ..core.files import add_overwrite_option, claim_output_dir
 from ..core.memory import add_max_memory_option
 from ..data.cache import add_cache_option, apply_cache_option
 from ..mdp.grid import add_grid_options, grid_options
@@ -81,9 +82,9 @@ from ..refine.job import RefineJob, refine_theta_file
 from ..refine.optimize import DEFAULT_BOUND, OptimizeConfig
 from ..refine.options import bound as _bound
 from ..refine.options import fence_config, fence_options
-from ..refine.protocols import PROTOCOLS
+from ..refine.protocols import PROTOCOLS, search_counts
 from ..world.reward import RewardConfig
-from ._options import backend_config, backend_options, warnings_as_lines
+from ._options import backend_config, backend_options, root_seed
 from ._options import count as _count
 
 #: Defaults of the options of one method only (None in the parser, to tell them apart).
@@ -116,7 +117,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=None, help="--method ac: steps per run (default 100000)")
     p.add_argument("--top", type=int, default=None,
                    help="--method ac: highest final estimates the run is chosen from (default the protocol's: "
-                        "paper 10, evaluated exactly; code 1)")
+                        "paper 10, evaluated exactly; code 1; at most --runs)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--data", default=None, metavar="DIR",
                    help="forest and samples (default: the data set recorded in theta.json)")
@@ -153,6 +154,7 @@ def _parser() -> argparse.ArgumentParser:
     add_max_memory_option(p)
     add_grid_options(p)
     add_cache_option(p)
+    add_overwrite_option(p)
     backend_options(p, "threads", "they share the table built here, --n-jobs of them")
     return p
 
@@ -176,11 +178,10 @@ def _method_options(args) -> dict:
         return {"starts": _count("starts", args.starts), "ac_runs": None if args.ac_runs is None else Path(args.ac_runs),
                 "optimizer": OptimizeConfig(max_iter=_count("max-iter", args.max_iter), bound=_bound(args.bound),
                                             max_eval=max_eval, **fence)}
-    runs = args.runs if args.runs is not None else PROTOCOLS[args.protocol].runs
-    top = args.top if args.top is not None else PROTOCOLS[args.protocol].top
-    for name, v in (("runs", runs), ("steps", args.steps), ("top", top)):
-        if v < 1:
-            raise InputError(f"--{name} must be an int >= 1. Got {v} instead.")
+    protocol = PROTOCOLS[args.protocol]
+    runs, top = search_counts(args.runs, args.top, protocol.runs, protocol.top)  # --top at most --runs unless given
+    if args.steps < 1:
+        raise InputError(f"--steps must be an int >= 1. Got {args.steps} instead.")
     return {"runs": runs, "top": top, "protocol": args.protocol,
             "actor_critic": ActorCriticConfig(steps=args.steps, actor=args.actor, variant=args.variant, a0=args.a0,
                                               record_every=max(1, args.steps // 200))}
@@ -189,6 +190,7 @@ def _method_options(args) -> dict:
 def main(argv: Sequence[str] | None = None) -> int:
     """Refine ``--theta`` (``--method ac`` or ``exact``) and write the five outputs into ``--out``."""
     args = _parser().parse_args(argv)
+    args.seed = root_seed(args.seed)  # before any data is read
     sweep = backend_config(args, "threads")
     if args.method == "exact" and (sweep.backend != "threads" or sweep.resume):
         raise InputError("--backend, --scheduler and --resume apply to --method ac (its runs), not --method exact")
@@ -197,9 +199,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     n_jobs=args.n_jobs, max_memory=args.max_memory, backend=sweep.backend,
                     scheduler=sweep.scheduler, resume=sweep.resume, **_method_options(args))
     apply_cache_option(args)
-    out = prepare_output_dir(args.out)
-    with warnings_as_lines(_log):  # warnings (diverged runs, moth kept) as refine: lines
-        outcome = refine_theta_file(job, out, log=_log)
+    out = claim_output_dir(args.out, "refine", inputs=[("--theta", args.theta), ("--ac-runs", args.ac_runs)],
+                           overwrite=args.overwrite, resume=sweep.resume)
+    outcome = refine_theta_file(job, out, log=_log)  # its warnings: one line each (run_cli)
     print("\n".join(outcome.report()))
     return 0
 

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Sequence
 
 from ..core.errors import run_cli
-from ..core.files import prepare_output_file, write_table
+from ..core.files import add_overwrite_option, prepare_output_file, write_table
 from ..data.cache import add_cache_option, apply_cache_option
 from ..data.dataset import DEFAULT_DATA_DIR, load_dataset
 from ..data.samples import SampleConfig, samples_from_dataset
@@ -37,6 +37,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="do not merge runs or chain previous actions across trial boundaries")
     add_grid_options(ap)
     add_cache_option(ap)
+    add_overwrite_option(ap)
     return ap
 
 
@@ -45,7 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     spec = grid_options(args)
     apply_cache_option(args)
-    prepare_output_file(args.out, "--out", _SUFFIXES)
+    prepare_output_file(args.out, "--out", _SUFFIXES, overwrite=args.overwrite)
     ds = load_dataset(args.data if args.data is not None else DEFAULT_DATA_DIR, spec)
     samples = samples_from_dataset(ds, SampleConfig(cross_trials=not args.per_trial))
     write_table(samples, args.out)

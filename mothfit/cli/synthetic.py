@@ -8,17 +8,17 @@ from typing import Sequence
 
 from ..core.errors import run_cli
 from ..core.files import prepare_output_dir
-from ..data.dataset import DEFAULT_DATA_DIR
 from ..fit.synthetic import SEED, write_dataset
+from ._options import root_seed
 
 __all__ = ["main", "run"]
 
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m mothfit.synthetic",
-                                 description="Regenerate the synthetic default data set (seeded, bit for bit).")
-    ap.add_argument("--out", type=Path, default=DEFAULT_DATA_DIR,
-                    help=f"output folder (default {DEFAULT_DATA_DIR})")
+                                 description="Write the synthetic data set (seeded: the embedded one, bit for bit).")
+    ap.add_argument("--out", type=Path, default=Path("synthetic"),
+                    help="a new or empty output folder (default synthetic, in the working folder)")
     ap.add_argument("--seed", type=int, default=SEED,
                     help=f"seed of the forest and the flights (default {SEED}: the committed set)")
     return ap
@@ -27,6 +27,7 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Write forest.mat, moth-N-speed-2.mat and theta_true.json into ``--out``."""
     args = _parser().parse_args(argv)
+    args.seed = root_seed(args.seed)
     prepare_output_dir(args.out)
     g = write_dataset(args.out, seed=args.seed)
     doc = g["theta_json"]

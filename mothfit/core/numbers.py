@@ -43,7 +43,7 @@ def log_spaced(lo: float, hi: float, n: int) -> np.ndarray:
     """
     lo, hi, n = float(lo), float(hi), int(n)
     if not (0.0 < lo <= hi < np.inf) or n < 1:
-        raise ValueError(f"log_spaced needs 0 < lo <= hi < inf and n >= 1. Got lo={lo!r}, hi={hi!r}, n={n!r}.")
+        raise ValueError(f"a log grid lo:hi:n needs 0 < lo <= hi < inf and n >= 1. Got lo={lo!r}, hi={hi!r}, n={n!r}.")
     if n == 1:
         return np.array([lo])
     with localcontext() as ctx:

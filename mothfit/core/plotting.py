@@ -8,9 +8,10 @@ these helpers, so that all of them share one look:
 * one width per layout: :data:`WIDTH_ONE` for a single panel, :data:`WIDTH_TWO` for two;
 * one colour per feature (:func:`feature_colour`) and per policy (:data:`POLICY_COLOURS`),
   the same in every figure;
-* maps of the forest in metres from the centre of the grid (as the paper's Figs 5-6),
-  trees drawn as black circles, the reward on ``viridis`` over [-0.1, 1] and stationary
-  distributions on a log ``magma`` scale;
+* maps of the forest with the trees drawn as black circles: the reward on ``viridis`` over
+  [-0.1, 1], in metres from the centre of the grid (as the paper's Fig 5); stationary
+  distributions in the data's coordinates (the grid's extent, the trees where the data puts
+  them) on a log ``magma`` scale whose top is the largest probability drawn;
 * the chosen lambda as a dotted black line (Figs 3-4);
 * every file written atomically (:func:`save`), png at :data:`DPI`, or any suffix given.
 
@@ -130,11 +131,12 @@ def _map_axes(ax, extent) -> None:
 
 
 # --------------------------------------------------------------------------- Figs 3-4
-def nll_path(lambdas, train_nll, val_nll, best_lambda: float, title: str = ""):
-    """Paper Fig. 3: training and validation mean NLL against lambda."""
+def nll_path(lambdas, train_nll, val_nll, best_lambda: float, title: str = "",
+             labels: Sequence[str] = ("training", "validation")):
+    """Paper Fig. 3: training and validation mean NLL against lambda (``labels``: which samples)."""
     fig, ax = figure()
-    ax.semilogx(lambdas, train_nll, "o-", label="training")
-    ax.semilogx(lambdas, val_nll, "s-", label="validation")
+    ax.semilogx(lambdas, train_nll, "o-", label=labels[0])
+    ax.semilogx(lambdas, val_nll, "s-", label=labels[1])
     ax.axvline(best_lambda, ls=":", color="k", label=f"chosen lambda = {best_lambda:.3g}")
     ax.set_xlabel("lambda")
     ax.set_ylabel("mean negative log-likelihood")
@@ -143,17 +145,27 @@ def nll_path(lambdas, train_nll, val_nll, best_lambda: float, title: str = ""):
     return fig
 
 
-def coef_path(lambdas, coefs, names: Sequence[str], best_lambda: float, title: str = ""):
-    """Paper Fig. 4: each theta_j (rows of ``coefs``) against lambda, the chosen lambda marked."""
-    fig, ax = figure()
+def coef_path(lambdas, coefs, names: Sequence[str], best_lambda: float, title: str = "",
+              refit=None, refit_label: str = "refit"):
+    """Paper Fig. 4: each theta_j (rows of ``coefs``) against lambda, the chosen lambda marked.
+
+    ``refit`` (one theta, optional) is drawn as open circles at the chosen lambda, labelled
+    ``refit_label`` (e.g. the reported theta, refitted on other samples than the path's); the
+    legend then stands right of the axes, the figure wider by as much.
+    """
+    fig, ax = figure() if refit is None else figure(width=WIDTH_ONE + 2.0, height=0.72 * WIDTH_ONE)
     for j, name in enumerate(names):
         ax.semilogx(lambdas, coefs[j], "-", color=feature_colour(name), label=name)
     ax.axvline(best_lambda, ls=":", color="k")
+    if refit is not None:
+        refit = np.asarray(refit, dtype=float)
+        ax.scatter(np.full(refit.size, best_lambda), refit, s=30, facecolors="none", edgecolors="k", zorder=3,
+                   label=refit_label)
     ax.axhline(0, color="0.7", lw=0.5)
     ax.set_xlabel("lambda")
     ax.set_ylabel("theta")
     ax.set_title(title or "Regularization path")
-    ax.legend()
+    ax.legend(**({"loc": "upper left", "bbox_to_anchor": (1.01, 1.0)} if refit is not None else {}))
     return fig
 
 
@@ -170,25 +182,39 @@ def reward_map(R: np.ndarray, grid, title: str = "one-step reward"):
     return fig
 
 
+#: Floor of the log colour scale of stationary distributions.
+PI_FLOOR: float = 1e-12
+
+
 def stationary_maps(pis: Sequence[np.ndarray], titles: Sequence[str], grid, forest, suptitle: str = ""):
-    """Paper Fig. 6: stationary distributions (n_x, n_y) side by side on one log scale."""
+    """Paper Fig. 6: stationary distributions (n_x, n_y) side by side on one log scale.
+
+    The axes are the data's coordinates (metres; the grid's extent x_min..x_max, y_min..y_max;
+    the trees where the data puts them). The colour scale runs up to the largest probability
+    of all panels, and down to the smallest positive one (at least :data:`PI_FLOOR`, at most a
+    tenth of the largest, so that a nearly uniform distribution still spans a decade).
+    Returns the figure.
+    """
     from matplotlib.colors import LogNorm
 
-    extent, centre = map_extent(grid)
-    pis = [np.asarray(p) for p in pis]
+    extent = (grid.x_min, grid.x_max, grid.y_min, grid.y_max)
+    pis = [np.asarray(p, dtype=float) for p in pis]
     positive = [p[p > 0] for p in pis if (p > 0).any()]
-    lo = max(min(float(p.min()) for p in positive), 1e-12) if positive else 1e-12
-    hi = max(max(float(p.max()) for p in pis), lo * 10)
+    hi = max(float(p.max()) for p in positive) if positive else 10 * PI_FLOOR
+    lo = min(max(min(float(p.min()) for p in positive), PI_FLOOR) if positive else PI_FLOOR, hi / 10)
     n = len(pis)
     fig, axes = figure(ncols=n, width=6.0 * n, height=5.4, squeeze=False)
     im = None
     for ax, pi, title in zip(axes[0], pis, titles):
         im = ax.imshow(np.maximum(pi, lo).T, origin="lower", extent=extent, cmap="magma",
                        norm=LogNorm(vmin=lo, vmax=hi), interpolation="nearest")
-        draw_trees(ax, forest, centre)
+        draw_trees(ax, forest)
         _map_axes(ax, extent)
+        ax.set_xlabel("x (m, the data's coordinates)")
+        ax.set_ylabel("y (m, the data's coordinates)")
         ax.set_title(title)
-    fig.colorbar(im, ax=list(axes[0]), label="stationary probability (log scale)", shrink=0.85)
+    fig.colorbar(im, ax=list(axes[0]), shrink=0.85,
+                 label=f"stationary probability (log scale, {lo:.1e} to the largest, {hi:.2e})")
     if suptitle:
         fig.suptitle(suptitle)
     return fig

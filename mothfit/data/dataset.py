@@ -36,11 +36,14 @@ content hash. ``python -m mothfit.data convert --data DIR --out DIR2`` converts 
 
 from __future__ import annotations
 
+import atexit
 import os
 import time
 import zlib
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from functools import lru_cache
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +73,8 @@ __all__ = [
     "convert",
     "fingerprint",
     "real_data_dir",
+    "default_data_dir",
+    "DEFAULT_DATA_DIR",
 ]
 
 # ROW_COLUMNS, the columns of Dataset.rows, is mothfit.data.tables.ROW_COLUMNS (imported above).
@@ -80,9 +85,26 @@ _NAN_COLUMNS: tuple[str, ...] = ("x", "y", "heading", "control", "fog_max", "tor
 
 
 
-#: The embedded synthetic data set, ``data/synthetic`` of the repository: every tool's data
-#: folder when ``--data`` is not given (made by :mod:`mothfit.synthetic`).
-DEFAULT_DATA_DIR: Path = Path(__file__).resolve().parents[2] / "data" / "synthetic"
+def default_data_dir() -> Path:
+    """The embedded synthetic data set: the package data ``mothfit/data/synthetic``.
+
+    Every tool's data folder when ``--data`` is not given (made by :mod:`mothfit.synthetic`).
+    Found through :mod:`importlib.resources`, so that it is the installed package's own copy
+    in a wheel install as in a checkout (``pyproject.toml`` declares it package data). pip
+    installs a package as a folder of files, so this is that folder; a package imported from
+    a zip has it extracted for the life of the process (``importlib.resources.as_file``, which
+    extracts folders from Python 3.12 on).
+    """
+    folder = resources.files(__package__) / "synthetic"
+    if isinstance(folder, Path):
+        return folder.resolve()
+    stack = ExitStack()
+    atexit.register(stack.close)
+    return stack.enter_context(resources.as_file(folder))
+
+
+#: :func:`default_data_dir`, the embedded synthetic data set.
+DEFAULT_DATA_DIR: Path = default_data_dir()
 
 
 def real_data_dir() -> Path:

@@ -43,7 +43,7 @@ from ..core.errors import InputError
 from ..mdp.grid import Grid, action_of_control, heading_bin
 from .dataset import Dataset
 
-__all__ = ["SAMPLE_COLUMNS", "SampleConfig", "make_samples", "samples_from_dataset"]
+__all__ = ["SAMPLE_COLUMNS", "SampleConfig", "make_samples", "samples_from_dataset", "check_previous_action"]
 
 SAMPLE_COLUMNS: tuple[str, ...] = (
     "moth", "trial", "fog", "cell_x", "cell_y", "heading_bin", "action", "prev_action",
@@ -88,16 +88,16 @@ def make_samples(rows: pd.DataFrame, grid: Grid, config: SampleConfig = SampleCo
     need = ("moth", "trial", "fog_max", "x", "y", "heading", "control", "torque")
     missing = [c for c in need if c not in rows.columns]
     if missing:
-        raise InputError(f"make_samples: rows lack columns {missing}")
+        raise InputError(f"the trajectory rows lack columns {missing}")
     if len(rows) == 0:
-        raise InputError("make_samples: no rows to make samples from")
+        raise InputError("no rows of trajectories to make samples from")
     x = rows["x"].to_numpy(float)
     y = rows["y"].to_numpy(float)
     h = rows["heading"].to_numpy(float)
     u = rows["control"].to_numpy(float)
     trial = rows["trial"].to_numpy(np.int64)
     if not (np.isfinite(x).all() and np.isfinite(y).all() and np.isfinite(h).all() and np.isfinite(u).all()):
-        raise InputError("make_samples: rows hold NaN or inf; drop them first (load_dataset does)")
+        raise InputError("the trajectory rows hold NaN or inf; drop them first (loading a data folder does)")
     cx, cy = grid.cell_x(x), grid.cell_y(y)
 
     new_run = np.ones(len(rows), dtype=bool)
@@ -144,3 +144,33 @@ def make_samples(rows: pd.DataFrame, grid: Grid, config: SampleConfig = SampleCo
 def samples_from_dataset(dataset: Dataset, config: SampleConfig = SampleConfig()) -> pd.DataFrame:
     """:func:`make_samples` on a loaded data set, on its own grid."""
     return make_samples(dataset.rows, dataset.grid, config)
+
+
+def check_previous_action(samples: pd.DataFrame, dataset: Dataset, config: SampleConfig = SampleConfig()) -> None:
+    """Refuse samples of which none has a previous action, saying what the cell size did.
+
+    A sample is a run of consecutive rows in one cell, so cells as large as the flights
+    leave one run (one per trial when runs do not cross trials), and only a run after
+    another has a previous action. Cells smaller than the largest extent along x or y of
+    the rows (of one trial's rows, when runs do not cross trials) always split it: a cell
+    size under that works.
+
+    Raises
+    ------
+    InputError
+        One line naming the data folder, the cell size, the samples it made and the sizes
+        that work.
+    """
+    if (samples["prev_action"].to_numpy() >= 0).any():
+        return
+    rows, g = dataset.rows, dataset.grid
+    by = np.zeros(len(rows), dtype=np.int64) if config.cross_trials else rows["trial"].to_numpy(np.int64)
+    ext = pd.DataFrame({"by": by, "x": rows["x"].to_numpy(float), "y": rows["y"].to_numpy(float)}).groupby("by")
+    span = float((ext.max() - ext.min()).to_numpy().max()) if len(rows) else 0.0
+    whose = "the flights'" if config.cross_trials else "one trial's"
+    n = len(samples)
+    raise InputError(f"{dataset.data_dir}: --cell-size {g.cell_size:g} leaves no sample with a previous action: a "
+                     f"sample is a run of consecutive rows in one cell, and the {g.n_x} x {g.n_y} cells of "
+                     f"{g.cell_size:g} m make {n} sample{'s' if n != 1 else ''} of the {len(rows)} rows"
+                     f"{'' if config.cross_trials else ', one per trial'}; a cell size under {span:.4g} m ({whose} "
+                     "largest extent along x or y) makes several")

@@ -4,16 +4,21 @@ A data folder may hold, instead of the published ``.mat`` files, two tables (csv
 one format per folder; ``docs/data.md`` gives the schema):
 
 * ``trajectories.csv`` / ``.parquet``: one row per tracked sample, columns ``animal``,
-  ``trial`` (integers), ``t`` (s), ``x``, ``y`` (m), the heading (``heading`` in rad, or
-  ``head_x`` and ``head_y``), ``control`` (the yaw control, the published sign and units) and
-  ``fog`` (the visibility distance F, m); optional ``torque`` (default 0), ``fog_min`` (the
-  lower edge of the fog band, default ``fog``) and ``segment`` (an integer numbering the
-  continuous recordings of one trial, default 0; time must increase within each);
+  ``trial`` (integers), ``t`` (s), ``x``, ``y`` (m), the heading (``heading`` in rad,
+  ``heading_deg`` in degrees, or ``head_x`` and ``head_y``), ``control`` (the yaw control, the
+  published sign and units) and ``fog`` (the visibility distance F, m); optional ``torque``
+  (default 0), ``fog_min`` (the lower edge of the fog band, default ``fog``) and ``segment``
+  (an integer numbering the continuous recordings of one trial, default 0; time must
+  increase within each);
 * ``obstacles.csv`` / ``.parquet``: columns ``x``, ``y``, ``r`` (m), one row per tree.
 
 :func:`read_tables` maps them onto the loader's rows frame exactly as the ``.mat`` loader
 maps its fields (``fog`` -> ``fog_max``, ``control`` -> ``-control``, heading =
 ``atan2(head_y, head_x)``); rows holding NaN are kept here and dropped by the loader.
+Values in another unit would pass every other check and change the fit, so two are refused
+from the data themselves: a ``heading`` spanning more than the 2 pi of radians (degrees, or
+unwrapped angles), and time steps whose median within a trial exceeds :data:`MAX_TIME_STEP`
+(milliseconds: the published data step 1/60 s).
 :func:`write_tables` writes a rows frame back (with ``source.json``, the provenance that
 lets converted tables keep the fingerprint of their source, :func:`tables_fingerprint`).
 Row numbers in messages count data rows from 1 (row 1 is line 2 of a csv).
@@ -36,7 +41,7 @@ from ..core.files import write_json, write_table
 __all__ = [
     "ROW_COLUMNS", "TABLE_FORMATS", "TRAJECTORIES", "OBSTACLES", "SOURCE_FILE",
     "TRAJECTORY_COLUMNS", "Tables", "table_files", "read_tables", "read_trajectories", "read_obstacles",
-    "write_tables",
+    "write_tables", "HEADING_SLACK", "MAX_TIME_STEP",
     "content_fingerprint", "tables_fingerprint",
 ]
 
@@ -59,6 +64,13 @@ _INTEGER = ("animal", "trial", "segment")
 #: Columns where NaN is allowed (the loader drops the row, or keeps it for fog_min).
 _NAN_OK = ("x", "y", "heading", "head_x", "head_y", "control", "fog", "fog_min", "torque")
 _FORMAT_TAG = "mothfit tables 1"
+#: The columns that may give the heading: radians, degrees, or a direction vector.
+_HEADING_FORMS = (("heading",), ("heading_deg",), ("head_x", "head_y"))
+#: Slack (rad) on the 2 pi a heading in radians spans ((-pi, pi] or [0, 2 pi)), for rounding.
+HEADING_SLACK: float = 0.01
+#: Largest median time step (s) within a trial: the published data step 1/60 s, so a median
+#: over 1 s is a time in milliseconds (16.7 at 60 Hz) rather than a tracker slower than 1 Hz.
+MAX_TIME_STEP: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -111,7 +123,8 @@ def _read(path: Path) -> pd.DataFrame:
             return pd.read_csv(path, **kw)
         return pd.read_parquet(path)
     except ImportError:
-        raise InputError(f"{path}: reading parquet needs pyarrow (pip install -e \".[parquet]\")") from None
+        raise InputError(f"{path}: reading parquet needs pyarrow, the optional extra 'parquet' "
+                         "(pip install 'mothfit[parquet]')") from None
     except pd.errors.EmptyDataError:
         raise InputError(f"{path}: empty file (expected a header line of column names)") from None
     except Exception as exc:  # pandas and pyarrow raise many types for a malformed file
@@ -175,16 +188,38 @@ def read_obstacles(path: str | Path) -> pd.DataFrame:
     return pd.DataFrame(cols)
 
 
+def _check_heading_unit(h: np.ndarray, path: Path, col: str) -> None:
+    """Refuse a heading column whose values span more than one turn of its unit.
+
+    An angle in radians lies in (-pi, pi] or [0, 2 pi), in degrees in (-180, 180] or
+    [0, 360): ``heading`` holding degrees spans up to 360, far beyond 2 pi.
+    """
+    full, slack = (2 * np.pi, HEADING_SLACK) if col == "heading" else (360.0, float(np.rad2deg(HEADING_SLACK)))
+    finite = h[np.isfinite(h)]
+    if finite.size == 0:
+        return
+    lo, hi = float(finite.min()), float(finite.max())
+    if lo >= -full - slack and hi <= full + slack and hi - lo <= full + slack:
+        return
+    if col == "heading":
+        raise InputError(f"{path.name}: column 'heading' spans [{lo:.6g}, {hi:.6g}], more than the 2 pi of an "
+                         "angle in radians ((-pi, pi] or [0, 2 pi)); degrees? name the column 'heading_deg'; "
+                         "unwrapped radians? wrap them into (-pi, pi]")
+    raise InputError(f"{path.name}: column '{col}' spans [{lo:.6g}, {hi:.6g}], more than the 360 of an angle in "
+                     "degrees ((-180, 180] or [0, 360)); wrap them into (-180, 180]")
+
+
 def read_trajectories(path: str | Path) -> pd.DataFrame:
     """The trajectories table mapped onto the rows frame (columns :data:`ROW_COLUMNS`)."""
     path = Path(path)
     df = _read(path)
     _columns_check(df, path, _REQUIRED)
-    has_heading = "heading" in df.columns
-    has_vector = "head_x" in df.columns or "head_y" in df.columns
-    if has_heading and has_vector:
-        raise InputError(f"{path.name}: give the heading as 'heading' or as 'head_x', 'head_y', not both")
-    _columns_check(df, path, ("heading",) if has_heading else ("head_x", "head_y"))
+    given = [form for form in _HEADING_FORMS if any(c in df.columns for c in form)]
+    if len(given) > 1:
+        raise InputError(f"{path.name}: give the heading one way ('heading' in rad, 'heading_deg' in degrees, or "
+                         f"'head_x', 'head_y'), not both {' and '.join(repr(', '.join(f)) for f in given)}")
+    form = given[0] if given else ("head_x", "head_y")
+    _columns_check(df, path, form)
     if len(df) == 0:
         raise InputError(f"{path.name}: no rows")
     animal = _numeric(df, "animal", path, integer=True)
@@ -192,10 +227,13 @@ def read_trajectories(path: str | Path) -> pd.DataFrame:
     segment = (_numeric(df, "segment", path, integer=True) if "segment" in df.columns
                else np.zeros(len(df), dtype=np.int64))
     t = _numeric(df, "t", path)
-    if has_heading:
-        heading = _numeric(df, "heading", path)
-    else:
+    if form == ("head_x", "head_y"):
         heading = np.arctan2(_numeric(df, "head_y", path), _numeric(df, "head_x", path))
+    else:
+        heading = _numeric(df, form[0], path)
+        _check_heading_unit(heading, path, form[0])
+        if form == ("heading_deg",):
+            heading = np.deg2rad(heading)
     fog = _numeric(df, "fog", path)
     # trials in order of first appearance, each trial's rows in file order
     code, _ = pd.factorize(pd.MultiIndex.from_arrays([animal, label]))
@@ -214,6 +252,12 @@ def read_trajectories(path: str | Path) -> pd.DataFrame:
         raise InputError(f"{_where(path, 't', i)}: time does not increase within trial {label[i]} of "
                          f"animal {animal[i]} ({float(t[i])!r} after {float(t[j])!r} at row {j + 1}); number the "
                          "separate recordings of a trial in a 'segment' column")
+    step = (t[order][1:] - t[order][:-1])[same]
+    if step.size and np.median(step) > MAX_TIME_STEP:
+        med = float(np.median(step))
+        raise InputError(f"{path.name}: column 't': the median time step within a trial is {med:.4g} s "
+                         f"({1 / med:.3g} Hz); t is in seconds and a median step over {MAX_TIME_STEP:g} s (the "
+                         "published data step 1/60 s) says milliseconds: divide t by 1000")
     cols = {
         "moth": animal, "trial": code.astype(np.int64),
         "fog_min": _numeric(df, "fog_min", path) if "fog_min" in df.columns else fog,
@@ -232,7 +276,8 @@ def read_tables(data_dir: str | Path) -> Tables:
     InputError
         A missing table or column, a wrongly typed or non-finite value, a trial of fewer than
         2 rows, time not increasing within a trial (and segment), a radius <= 0: one line
-        naming the file, the column and the row.
+        naming the file, the column and the row; a heading whose range says degrees, a time
+        whose steps say milliseconds: one line naming the file, the column and what was seen.
     """
     files = table_files(data_dir)
     if files is None:

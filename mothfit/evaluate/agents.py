@@ -85,7 +85,8 @@ def simulate_policies(world: World, table, policies, config, seed: int = 0, *, r
     units = [AgentChunk(i, f, min(size, n - f)) for i in range(len(policies)) for f in range(0, n, size)]
     here = in_process(backend, n_jobs, len(units))
     if not here and recipe is None:
-        raise InputError(f"simulate_policies: --backend {backend} runs in other processes, which need recipe=")
+        raise InputError(f"--backend {backend} simulates in other processes, which rebuild the world from a "
+                         "recipe: pass recipe=")
     fn = partial(simulate_chunk, here=(world, table) if here else None, max_memory=max_memory,
                  n_jobs=(n_jobs if backend == "serial" else 1) if here else None)
     params = {"world": recipe, "config": {"agents": n, "steps": int(cfg.steps), "burn_in": int(cfg.burn_in),

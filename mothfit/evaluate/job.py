@@ -20,6 +20,7 @@ It returns an :class:`EvaluateOutcome` whose :meth:`~EvaluateOutcome.report` is 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
@@ -149,9 +150,9 @@ def evaluate_theta_files(job: EvaluateJob, out: str | Path, log: Callable[[str],
         reports.append(rep)
         say(f"{i + 1}/{len(files)} {f}: exact {rep.evaluation.exact:.5f}, damped {rep.evaluation.damped:.5f}")
         if not rep.condition <= MAX_CONDITION:
-            say(f"warning: {f}: the reduced chain is ill-conditioned (condition {rep.condition:.1e} > "
-                f"{MAX_CONDITION:.0e}): its exact value is determined only to about "
-                f"{min(rep.condition * EPS, 1.0):.0e}; see docs/evaluate.md")
+            warnings.warn(f"{f}: the reduced chain is ill-conditioned (condition {rep.condition:.1e} > "
+                          f"{MAX_CONDITION:.0e}): its exact value is determined only to about "
+                          f"{min(rep.condition * EPS, 1.0):.0e}; see docs/evaluate.md", RuntimeWarning, stacklevel=2)
     if budget is not None:
         chunk = job.chunk_agents
         if chunk is None and job.backend != "serial":

@@ -43,7 +43,7 @@ CACHE_SIZE: int = 4
 MTYPE_REAL_UNSYMMETRIC: int = 11
 
 #: The one-line message when MKL is missing.
-EXTRA_MESSAGE = "PARDISO needs MKL, the optional extra [pardiso]: pip install 'mothfit[pardiso]'"
+EXTRA_MESSAGE = "PARDISO needs MKL, the optional extra 'pardiso' (pip install 'mothfit[pardiso]')"
 _ERRORS = {-1: "input inconsistent", -2: "not enough memory", -3: "reordering problem",
            -4: "zero pivot, numerical factorization or iterative refinement problem",
            -5: "unclassified (internal) error", -6: "reordering failed", -7: "diagonal matrix is singular",

@@ -97,11 +97,11 @@ class SimulationConfig:
         for name in ("agents", "steps"):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < 1:
-                raise InputError(f"The '{name}' parameter of SimulationConfig must be an int >= 1. Got {v!r} instead.")
+                raise InputError(f"--simulate AGENTS:STEPS: {name.upper()} must be an int >= 1. Got {v!r} instead.")
         if not isinstance(self.burn_in, (int, np.integer)) or self.burn_in < 0:
-            raise InputError(f"The 'burn_in' parameter of SimulationConfig must be an int >= 0. Got {self.burn_in!r} instead.")
+            raise InputError(f"--burn-in must be an int >= 0. Got {self.burn_in!r} instead.")
         if self.start not in ("occupancy", "uniform"):
-            raise InputError(f"The 'start' parameter of SimulationConfig must be 'occupancy' or 'uniform'. Got {self.start!r} instead.")
+            raise InputError(f"the simulation's start must be 'occupancy' or 'uniform'. Got {self.start!r} instead.")
 
     @property
     def agent_steps(self) -> int:
@@ -110,7 +110,18 @@ class SimulationConfig:
 
 
 def parse_budget(text: str | None, burn_in: int = DEFAULT_BURN_IN, start: str = "occupancy") -> SimulationConfig:
-    """``AGENTS:STEPS`` (e.g. ``2048:100000``) or None/empty for the default budget."""
+    """``AGENTS:STEPS`` (e.g. ``2048:100000``) or None/empty for the default budget.
+
+    A budget must give an interval: at least 2 agents (the 95 % interval is taken over the
+    agents' means) and at least 1 step after the ``burn_in`` (an int >= 0, ``--burn-in``).
+
+    Raises
+    ------
+    InputError
+        One line naming ``--simulate`` or ``--burn-in`` and what they take.
+    """
+    if isinstance(burn_in, bool) or not isinstance(burn_in, (int, np.integer)) or burn_in < 0:
+        raise InputError(f"--burn-in must be an int >= 0 (steps per agent discarded). Got {burn_in!r} instead.")
     if not text:
         return SimulationConfig(burn_in=burn_in, start=start)
     parts = str(text).split(":")
@@ -120,6 +131,9 @@ def parse_budget(text: str | None, burn_in: int = DEFAULT_BURN_IN, start: str = 
         agents, steps = int(parts[0]), int(parts[1])
     except ValueError:
         raise InputError(f"--simulate takes AGENTS:STEPS (e.g. 2048:100000). Got {text!r} instead.") from None
+    if agents < 2 or steps < 1:
+        raise InputError(f"--simulate AGENTS:STEPS needs AGENTS >= 2 (the 95 % interval is taken over agents) and "
+                         f"STEPS >= 1 (the steps averaged after the --burn-in of {burn_in}). Got {text!r} instead.")
     return SimulationConfig(agents=agents, steps=steps, burn_in=burn_in, start=start)
 
 

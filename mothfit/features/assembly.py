@@ -245,7 +245,7 @@ def sample_features(
         A required column is missing, or ``grid`` is not given.
     """
     if grid is None:
-        raise InputError("sample_features needs the grid the samples were quantized on")
+        raise InputError("the samples' features need the grid the samples were quantized on (grid=)")
     need = ("cell_x", "cell_y", "heading_bin", "prev_action", "fog")
     missing = [c for c in need if c not in samples.columns]
     if missing:

@@ -46,10 +46,10 @@ class Standardization:
         object.__setattr__(self, "shift", tuple(float(v) for v in self.shift))
         object.__setattr__(self, "scale", tuple(float(v) for v in self.scale))
         if not (len(names) == len(self.shift) == len(self.scale)):
-            raise InputError("Standardization: names, shift and scale differ in length")
+            raise InputError("the standardization's names, shift and scale differ in length")
         for nm, s, c in zip(names, self.shift, self.scale):
             if not (np.isfinite(s) and np.isfinite(c) and c > 0):
-                raise InputError(f"Standardization: feature {nm!r} needs a finite shift and a "
+                raise InputError(f"the standardization of feature {nm!r} needs a finite shift and a "
                                  f"scale > 0. Got shift {s}, scale {c}.")
 
     @classmethod
@@ -64,7 +64,7 @@ class Standardization:
         names = check_names(names)
         raw = np.asarray(raw, dtype=float)
         if raw.shape[-1] != len(names):
-            raise InputError(f"Standardization.fit: raw has {raw.shape[-1]} features, names {len(names)}")
+            raise InputError(f"the raw features have {raw.shape[-1]} columns but {len(names)} names")
         shift, scale = [], []
         for p, nm in enumerate(names):
             if FEATURES[nm].standardize == "minus_half":
@@ -75,8 +75,8 @@ class Standardization:
             v = v[np.isfinite(v) & (v != 0)]
             sd = float(np.std(v, ddof=1)) if v.size >= 2 else 0.0
             if not sd > 0:
-                raise InputError(f"Standardization.fit: feature {nm!r} has {v.size} nonzero values "
-                                 "and no spread; cannot z-score it")
+                raise InputError(f"feature {nm!r} has {v.size} nonzero values "
+                                 "and no spread; it cannot be z-scored")
             shift.append(float(np.mean(v)))
             scale.append(sd)
         return cls(names, tuple(shift), tuple(scale))
@@ -85,7 +85,7 @@ class Standardization:
         """Standardize raw features (last axis = ``names``), float64."""
         raw = np.asarray(raw, dtype=float)
         if raw.shape[-1] != len(self.names):
-            raise InputError(f"Standardization.apply: raw has {raw.shape[-1]} features; expected "
+            raise InputError(f"the raw features have {raw.shape[-1]} columns; expected "
                              f"{len(self.names)} ({', '.join(self.names)})")
         return (raw - np.asarray(self.shift)) / np.asarray(self.scale)
 

@@ -57,7 +57,7 @@ class StateSpaceTable:
         k = np.asarray(heading_bin, dtype=np.int64)
         if self.headings is None:
             if k.size and (k.min() < 0 or k.max() >= N_HEADINGS):
-                raise InputError(f"heading_bin must lie in [0, 71]. Got [{k.min()}, {k.max()}].")
+                raise InputError(f"heading bins must lie in [0, 71]. Got [{k.min()}, {k.max()}].")
             return k
         lut = np.full(N_HEADINGS, -1, dtype=np.int64)
         lut[self.headings] = np.arange(self.headings.size)
@@ -80,7 +80,7 @@ class StateSpaceTable:
         untab = [nm for nm in names if nm in _NEEDS_PAPER]
         if untab:
             raise InputError(f"{', '.join(untab)} not available from the state-space table "
-                             "(it holds the code's OSD and OF); use states_features")
+                             "(it holds the code's OSD and OF); compute them from the trees")
         cx = np.asarray(cell_x, dtype=np.int64).ravel()
         n = cx.size
         cx = _int_array(cx, n, "cell_x", 0, self.grid.n_x - 1)
@@ -158,16 +158,15 @@ def state_space_table(
     """
     dtype = np.dtype(dtype)
     if dtype not in (np.dtype(np.float32), np.dtype(np.float64)):
-        raise InputError(f"The 'dtype' parameter of state_space_table must be float32 or float64. Got {dtype}.")
+        raise InputError(f"the state-space table's dtype must be float32 or float64. Got {dtype}.")
     if not (np.isfinite(fog) and fog > 0):
-        raise InputError(f"The 'fog' parameter of state_space_table must be a float > 0. Got {fog!r} instead.")
+        raise InputError(f"the fog distance must be a float > 0. Got {fog!r} instead.")
     if headings is None:
         hk = np.arange(N_HEADINGS, dtype=np.int64)
     else:
         hk = np.asarray(headings, dtype=np.int64).ravel()
         if hk.size == 0 or hk.min() < 0 or hk.max() >= N_HEADINGS or np.unique(hk).size != hk.size:
-            raise InputError(f"The 'headings' parameter of state_space_table must hold distinct bins "
-                             f"in 0..71. Got {list(headings)}.")
+            raise InputError(f"the table's headings must be distinct bins in 0..71. Got {list(headings)}.")
     check_memory(table_nbytes(grid, hk.size, dtype, wrap),
                  what=f"the state-space table ({grid.n_x} x {grid.n_y} cells, {hk.size} headings)",
                  hint="compute fewer headings (headings=...) or a smaller forest", max_memory=max_memory)

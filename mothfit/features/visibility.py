@@ -46,6 +46,9 @@ import pandas as pd
 
 from ..core.errors import InputError
 from ..core.numbers import log_spaced
+from ..core.reporting import announce_compiling
+
+announce_compiling()  # one line on stderr when the kernels below compile (once per install)
 
 __all__ = [
     "FOV_HALF",

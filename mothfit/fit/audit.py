@@ -70,7 +70,7 @@ def standard_errors(F, y=None, names=None) -> tuple[np.ndarray, np.ndarray]:
     p = df.n_features
     names = [f"feature {j}" for j in range(p)] if names is None else [str(n) for n in names]
     if len(names) != p:
-        raise InputError(f"The 'names' parameter of standard_errors must name {p} features. Got {len(names)}.")
+        raise InputError(f"names must name the {p} features. Got {len(names)} names.")
     res = make_solver("fast", tol=FAST_TOL).solve(df, L1(0.0))
     H = df.hessian(res.theta)
     rank = int(np.linalg.matrix_rank(H, hermitian=True))
@@ -88,7 +88,7 @@ def standard_errors(F, y=None, names=None) -> tuple[np.ndarray, np.ndarray]:
     se = np.sqrt(np.clip(np.diag(pinv) / df.n_samples, 0, None))
     se[aliased] = np.nan
     warnings.warn(
-        f"standard_errors: the observed information is singular (rank {rank} of {p}); "
+        f"the observed information is singular (rank {rank} of {p}); "
         f"aliased (not identifiable) features: {', '.join(n for n, a in zip(names, aliased) if a)}; "
         f"their standard errors are NaN",
         SingularInformationWarning, stacklevel=2)
@@ -171,8 +171,8 @@ def bootstrap(F, y=None, groups=None, lam: float = 0.0, n_boot: int = 100, seed:
 
     df = as_datafit(F, y, "bootstrap")
     if not isinstance(n_boot, (int, np.integer)) or n_boot < 1:
-        raise InputError(f"The 'n_boot' parameter of bootstrap must be an int >= 1. Got {n_boot!r} instead.")
-    lam = float(check_lambdas([lam], "bootstrap")[0])
+        raise InputError(f"--bootstrap must be an int >= 1. Got {n_boot!r} instead.")
+    lam = float(check_lambdas([lam], "lam")[0])
     if groups is None:
         groups = np.arange(df.n_samples)
     uniq, group_index = np.unique(np.asarray(groups), return_inverse=True)
@@ -199,11 +199,11 @@ def refit_all_solvers(F, y=None, lam: float = 0.0, fast=None) -> dict:
     (SolverResults), the input of :func:`solver_agreement`.
     """
     df = as_datafit(F, y, "refit_all_solvers")
-    lam = float(check_lambdas([lam], "refit_all_solvers")[0])
+    lam = float(check_lambdas([lam], "lam")[0])
     if fast is None:
         fast = make_solver("fast", tol=FAST_TOL).solve(df, L1(lam))
     elif fast.lam != lam:
-        raise InputError(f"refit_all_solvers: the fast result is at lambda={fast.lam:.6g}, not {lam:.6g}.")
+        raise InputError(f"the fast solver's result (fast=) is at lambda={fast.lam:.6g}, not {lam:.6g}.")
     return {"fast": fast,
             "bfgs": make_solver("bfgs").solve(df, L1(lam)),
             "clarabel": make_solver("clarabel").solve(df, L1(lam))}

@@ -35,7 +35,7 @@ def make_folds(cv: str, n_samples: int, seed: int = 0, moth=None, trial=None):
     """
     rng = np.random.default_rng(seed)
     if not isinstance(cv, str):
-        raise InputError(f"The 'cv' parameter must be split:F, kfold:K, moth or trial. Got {cv!r} instead.")
+        raise InputError(f"--cv takes split:F, kfold:K, moth or trial. Got {cv!r} instead.")
     kind, _, arg = cv.partition(":")
     if kind == "split":
         try:
@@ -43,11 +43,11 @@ def make_folds(cv: str, n_samples: int, seed: int = 0, moth=None, trial=None):
         except ValueError:
             frac = float("nan")
         if not (0 < frac < 1):
-            raise InputError(f"The 'cv' parameter split:F needs 0 < F < 1. Got {cv!r} instead.")
+            raise InputError(f"--cv split:F needs 0 < F < 1. Got {cv!r} instead.")
         perm = rng.permutation(n_samples)
         n_train = int(round(frac * n_samples))
         if n_train < 1 or n_train >= n_samples:
-            raise InputError(f"The 'cv' parameter {cv!r} leaves an empty part of {n_samples} samples.")
+            raise InputError(f"--cv {cv} leaves an empty part of the {n_samples} samples.")
         return [(np.sort(perm[:n_train]), np.sort(perm[n_train:]))]
     if kind == "kfold":
         try:
@@ -55,22 +55,22 @@ def make_folds(cv: str, n_samples: int, seed: int = 0, moth=None, trial=None):
         except ValueError:
             k = 0
         if k < 2 or k > n_samples:
-            raise InputError(f"The 'cv' parameter kfold:K needs 2 <= K <= n_samples. Got {cv!r} instead.")
+            raise InputError(f"--cv kfold:K needs 2 <= K <= {n_samples} (the samples). Got {cv!r} instead.")
         perm = rng.permutation(n_samples)
         parts = np.array_split(perm, k)
         return [(np.sort(np.concatenate(parts[:j] + parts[j + 1:])), np.sort(parts[j])) for j in range(k)]
     if kind in ("moth", "trial") and not arg:
         groups = moth if kind == "moth" else trial
         if groups is None:
-            raise InputError(f"The 'cv' parameter {cv!r} needs the {kind} of every sample.")
+            raise InputError(f"--cv {cv} needs the {kind} of every sample.")
         groups = np.asarray(groups)
         if groups.shape != (n_samples,):
-            raise InputError(f"The '{kind}' labels must have shape ({n_samples},). Got {groups.shape} instead.")
+            raise InputError(f"the {kind} labels must have shape ({n_samples},). Got {groups.shape} instead.")
         uniq = np.unique(groups)
         if uniq.size < 2:
-            raise InputError(f"The 'cv' parameter {cv!r} needs >= 2 distinct {kind}s. Got {uniq.size}.")
+            raise InputError(f"--cv {cv} needs >= 2 distinct {kind}s. Got {uniq.size}.")
         return [(np.flatnonzero(groups != g), np.flatnonzero(groups == g)) for g in uniq]
-    raise InputError(f"The 'cv' parameter must be split:F, kfold:K, moth or trial. Got {cv!r} instead.")
+    raise InputError(f"--cv takes split:F, kfold:K, moth or trial. Got {cv!r} instead.")
 
 
 @dataclass(frozen=True)
@@ -213,7 +213,7 @@ def cross_validate(F, y=None, lambdas=None, cv: str = DEFAULT_CV, seed: int = 0,
     CVResult
     """
     t0 = time.perf_counter()
-    lambdas = check_lambdas(lambdas, "cross_validate")
+    lambdas = check_lambdas(lambdas, "lambdas")
     df = as_datafit(F, y, "cross_validate")
     folds = make_folds(cv, df.n_samples, seed=seed, moth=moth, trial=trial)
     F_, y_ = df.F, df.y

@@ -31,6 +31,7 @@ import numpy as np
 from scipy.special import entr, logsumexp, softmax
 
 from ..core.errors import InputError
+from ..core.reporting import announce_compiling
 
 __all__ = ["ConditionalLogit"]
 
@@ -39,6 +40,7 @@ try:  # compiled kernels: one fused pass over the data per call
 
     _HAVE_NUMBA = True
     _njit = numba.njit
+    announce_compiling()  # one line on stderr when the kernels below compile (once per install)
 except ImportError:  # pragma: no cover - numba is a dependency; numpy fallback kept
     _HAVE_NUMBA = False
 
@@ -153,32 +155,31 @@ def _deriv_kernel(F, y, w, theta, want_hess, negent, py):
     return vals.sum(), grads.sum(axis=0), Ht
 
 
-def _as_problem(F, y, sample_weight, where: str):
+def _as_problem(F, y, sample_weight):
     F = np.asarray(F, dtype=np.float64)
     if F.ndim != 3:
         raise InputError(
-            f"The 'F' parameter of {where} must be an array of shape "
-            f"(n_samples, n_actions, n_features). Got shape {F.shape} instead."
+            f"F must be an array of shape (samples, actions, features). Got shape {F.shape} instead."
         )
     n, m, p = F.shape
     if n == 0:
-        raise InputError(f"The 'F' parameter of {where} has no samples (empty data set).")
+        raise InputError("F has no samples (an empty data set).")
     if m < 2 or p < 1:
         raise InputError(
-            f"The 'F' parameter of {where} needs >= 2 actions and >= 1 feature. "
+            f"F needs >= 2 actions and >= 1 feature. "
             f"Got shape {F.shape} instead."
         )
     if not np.all(np.isfinite(F)):
-        raise InputError(f"The 'F' parameter of {where} must be finite. Got NaN or inf entries.")
+        raise InputError("F must be finite. Got NaN or inf entries.")
     y_arr = np.asarray(y)
     if y_arr.shape != (n,) or not np.issubdtype(y_arr.dtype, np.integer):
         raise InputError(
-            f"The 'y' parameter of {where} must be an integer array of shape ({n},). "
+            f"y must be an integer array of shape ({n},). "
             f"Got {y_arr.dtype} array of shape {y_arr.shape} instead."
         )
     if n and (y_arr.min() < 0 or y_arr.max() >= m):
         raise InputError(
-            f"The 'y' parameter of {where} must hold actions in 0..{m - 1}. "
+            f"y must hold actions in 0..{m - 1}. "
             f"Got values in {y_arr.min()}..{y_arr.max()} instead."
         )
     if sample_weight is None:
@@ -187,7 +188,7 @@ def _as_problem(F, y, sample_weight, where: str):
         w = np.asarray(sample_weight, dtype=np.float64)
         if w.shape != (n,) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
             raise InputError(
-                f"The 'sample_weight' parameter of {where} must be {n} finite floats >= 0 "
+                f"sample_weight must be {n} finite floats >= 0 "
                 f"with a positive sum."
             )
     return F, y_arr.astype(np.int64), w
@@ -212,7 +213,7 @@ class ConditionalLogit:
     """
 
     def __init__(self, F, y, sample_weight=None):
-        self.F, self.y, self.sample_weight = _as_problem(F, y, sample_weight, "ConditionalLogit")
+        self.F, self.y, self.sample_weight = _as_problem(F, y, sample_weight)
         self.F = np.ascontiguousarray(self.F)
         n, m, p = self.F.shape
         self.n_samples, self.n_actions, self.n_features = n, m, p

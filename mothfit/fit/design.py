@@ -20,7 +20,7 @@ import pandas as pd
 
 from ..core.errors import InputError
 from ..data.dataset import DEFAULT_DATA_DIR, load_dataset
-from ..data.samples import SampleConfig, samples_from_dataset
+from ..data.samples import SampleConfig, check_previous_action, samples_from_dataset
 from ..features import Standardization, check_names, sample_features
 from ..mdp.grid import Grid, GridSpec
 
@@ -144,13 +144,13 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 @lru_cache(maxsize=8)
 def _cached(data_dir: str, key: tuple, names: tuple, cross_trials: bool, grid: GridSpec | None) -> tuple:
     ds = load_dataset(data_dir, grid)
-    samples = samples_from_dataset(ds, SampleConfig(cross_trials=cross_trials))
+    config = SampleConfig(cross_trials=cross_trials)
+    samples = samples_from_dataset(ds, config)
+    check_previous_action(samples, ds, config)  # what the cell size did, when no sample has one
     n_total = len(samples)
     used = samples.loc[samples["prev_action"] >= 0].copy()
     used.insert(0, "sample", used.index.to_numpy(np.int64))
     used.index = pd.Index(used["sample"].to_numpy(), name=None)
-    if len(used) == 0:
-        raise InputError(f"{data_dir}: no samples with a previous action")
     raw = _readonly(sample_features(used, ds.forest, names, ds.grid))
     return ds, used, raw, n_total
 

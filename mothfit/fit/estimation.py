@@ -6,7 +6,9 @@
    features F, labels y) on the grid of ``EstimateConfig.grid``;
 2. the regularization path of Eq. (7) and the choice of lambda by cross-validation
    (:func:`mothfit.fit.cv.cross_validate`), then the refit at the chosen lambda by all three
-   solvers and their agreement (:mod:`mothfit.fit.audit`); the reported theta is Clarabel's;
+   solvers and their agreement (:mod:`mothfit.fit.audit`); the reported theta is Clarabel's,
+   its support stated by the certificate (:func:`certified_support`). ``check="none"``
+   (``--check none``) skips the Clarabel and BFGS refits: theta is the fast solver's;
 3. the standard errors of the unpenalized fit and, with ``bootstrap > 0``, the bootstrap over
    whole trials (selection frequencies, percentile intervals).
 
@@ -21,7 +23,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -29,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
+from ..core import plotting
 from ..core.errors import InputError
 from ..core.files import write_table
 from ..mdp.grid import GridSpec
@@ -41,15 +44,24 @@ from .audit import (
     standard_errors,
 )
 from .cv import DEFAULT_CV, CVResult, cross_validate
+from .datafit import ConditionalLogit
 from .design import Design, load_design
 from .path import PAPER_GRID_N, as_datafit
-from .solvers import SOLVERS, ConvergenceWarning
+from .penalty import L1
+from .solvers import SOLVERS, ConvergenceWarning, SolverResult, certify
 from .theta import ThetaFile, grid_record, save_theta
 
-__all__ = ["CV_STORE", "BOOT_STORE", "EstimateConfig", "Estimate", "estimate"]
+__all__ = ["CV_STORE", "BOOT_STORE", "CHECKS", "SUPPORT_TOL", "EstimateConfig", "Estimate", "certified_support",
+           "estimate", "path_figures"]
 
 #: Sub-folders of the store folder holding the two sweeps' stores.
 CV_STORE, BOOT_STORE = "sweep_cv", "sweep_bootstrap"
+#: The values of ``--check``: ``all`` refits the chosen lambda with Clarabel and BFGS as well and
+#: checks their agreement (theta is Clarabel's); ``none`` reports the fast solver's refit unchecked.
+CHECKS = ("all", "none")
+#: Tolerance of the subgradient condition |grad_j| <= lambda + SUPPORT_TOL at Clarabel's point
+#: (:func:`certified_support`), above the stationarity Clarabel reaches at its tolerances (docs/fit.md).
+SUPPORT_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -78,6 +90,9 @@ class EstimateConfig:
         The grid the samples are made on.
     backend, scheduler, resume
         Where the sweeps run, and whether they continue their stores.
+    check : str
+        ``all`` (default): the refit at the chosen lambda by all three solvers, their agreement
+        checked, theta Clarabel's; ``none``: the fast solver's refit only (:data:`CHECKS`).
     """
 
     lambdas: np.ndarray | None = field(default=None, repr=False)
@@ -92,8 +107,11 @@ class EstimateConfig:
     backend: str = "loky"
     scheduler: object = None
     resume: bool = False
+    check: str = "all"
 
     def __post_init__(self) -> None:
+        if self.check not in CHECKS:
+            raise InputError(f"--check must be one of {', '.join(CHECKS)}. Got {self.check!r} instead.")
         if self.solver not in SOLVERS:
             raise InputError(f"--solver must be one of {', '.join(sorted(SOLVERS))}. Got {self.solver!r} instead.")
         if not (isinstance(self.bootstrap, (int, np.integer)) and self.bootstrap >= 0):
@@ -113,9 +131,14 @@ class Estimate:
     cv : CVResult
         The path on the training part(s), the scores per lambda, the chosen lambda, the refit.
     refits : dict of str to SolverResult
-        The fit at the chosen lambda by each solver (``clarabel`` is reported).
+        The fit at the chosen lambda by each solver (``--check none``: the fast solver's only).
+    reported : SolverResult
+        The reported fit: Clarabel's with the support of :func:`certified_support` (its
+        objective, kkt and gap recomputed), or with ``--check none`` the fast solver's.
     agreement : dict
-        :func:`mothfit.fit.audit.solver_agreement` of the refits.
+        :func:`mothfit.fit.audit.solver_agreement` of the refits (``--check none``: ``ok`` None).
+    support : dict or None
+        theta.json's ``certificates.support`` (:func:`certified_support`); None with ``--check none``.
     theta_unpenalized, se : ndarray
         The unpenalized fit and its standard errors.
     se_warnings : tuple of str
@@ -128,31 +151,34 @@ class Estimate:
     design: Design = field(repr=False)
     cv: CVResult = field(repr=False)
     refits: dict = field(repr=False)
+    reported: SolverResult = field(repr=False)
     agreement: dict
     theta_unpenalized: np.ndarray = field(repr=False)
     se: np.ndarray = field(repr=False)
     se_warnings: tuple = ()
+    support: dict | None = field(default=None, repr=False)
     bootstrap: BootstrapResult | None = field(default=None, repr=False)
     seconds: float = 0.0
 
     @property
-    def final(self):
-        """The reported refit: Clarabel's."""
-        return self.refits["clarabel"]
+    def final(self) -> SolverResult:
+        """The reported refit (:attr:`reported`)."""
+        return self.reported
 
     @property
     def names(self) -> tuple:
         return tuple(self.design.names)
 
     def certificates(self) -> dict:
-        """theta.json's ``certificates``: every solver's refit, their agreement, the CV, the errors."""
+        """theta.json's ``certificates``: the check, kkt, gap, the refits, agreement, support, CV, errors."""
         final, cvres = self.final, self.cv
         return {
-            "kkt": final.kkt, "gap": final.gap, "status": final.status,
+            "check": self.config.check, "kkt": final.kkt, "gap": final.gap, "status": final.status,
             "solvers": {n: {"objective": r.objective, "kkt": r.kkt, "gap": r.gap, "seconds": r.seconds,
                             "n_iter": r.n_iter, "status": r.status, "theta": list(r.theta)}
                         for n, r in self.refits.items()},
             "agreement": self.agreement,
+            **({"support": self.support} if self.support is not None else {}),
             "cv": {"spec": self.config.cv, "seed": self.config.seed, "n_folds": len(cvres.folds),
                    "best_val_nll": float(cvres.mean_val_nll[cvres.best_index])},
             "standard_errors": {"theta_unpenalized": list(self.theta_unpenalized), "se": list(self.se),
@@ -160,11 +186,11 @@ class Estimate:
         }
 
     def theta_file(self) -> ThetaFile:
-        """The theta.json of the fit: Clarabel's theta, the standardization, the data set, the grid."""
+        """The theta.json of the fit: the reported theta and its solver, the standardization, the data set, the grid."""
         d, std = self.design, self.design.standardization
         std_dict = std.to_dict() if hasattr(std, "to_dict") else dict(std or {})
         return ThetaFile(features=self.names, theta=tuple(float(t) for t in self.final.theta),
-                         lam=self.cv.best_lambda, standardization=std_dict, solver="clarabel",
+                         lam=self.cv.best_lambda, standardization=std_dict, solver=self.final.solver,
                          certificates=self.certificates(),
                          data={"dir": str(d.data_dir), "fingerprint": str(d.fingerprint), "n_samples": int(len(d.y))},
                          mothfit_version=__version__, grid=grid_record(d.grid))
@@ -191,20 +217,21 @@ class Estimate:
 
     def write(self, out: str | Path) -> None:
         """path.csv, theta.json, selection.csv (with a bootstrap), fig3 and fig4 (png, pdf) in ``out``."""
-        from ..core import plotting
-
         out = Path(out)
         write_table(self.path_frame(), out / "path.csv")
         save_theta(self.theta_file(), out / "theta.json")
         sel = self.selection_frame()
         if sel is not None:
             write_table(sel, out / "selection.csv")
-        cvres, lam = self.cv, self.cv.best_lambda
-        fig3 = plotting.nll_path(cvres.lambdas, cvres.mean_train_nll, cvres.mean_val_nll, lam,
-                                 title=f"Sparse logistic regression ({cvres.cv})")
-        plotting.save(fig3, out / "fig3", formats=("png", "pdf"))
-        fig4 = plotting.coef_path(cvres.path.lambdas, cvres.path.coefs, self.names, lam, title="Regularization path")
-        plotting.save(fig4, out / "fig4", formats=("png", "pdf"))
+        for name, fig in zip(("fig3", "fig4"), self.figures()):
+            plotting.save(fig, out / name, formats=("png", "pdf"))
+
+    def figures(self) -> tuple:
+        """Figs 3-4 of the fit (:func:`path_figures`): the NLL along the path, theta along the path."""
+        cvres = self.cv
+        return path_figures(cvres.lambdas, cvres.mean_train_nll, cvres.mean_val_nll, cvres.path.lambdas,
+                            cvres.path.coefs, self.names, cvres.best_lambda, np.array(self.final.theta), cvres.cv,
+                            self.config.seed, [(len(tr), len(va)) for tr, va in cvres.folds], len(self.design.y))
 
     def table(self) -> str:
         """The coefficient table: theta, its share of ||theta||_1, the unpenalized fit, se, bootstrap."""
@@ -234,7 +261,15 @@ class Estimate:
         if b is not None:
             lines.append(f"(bootstrap: {b.thetas.shape[0]} replicates resampling whole trials ({b.n_groups} "
                          f"trials), {BOOTSTRAP_PERCENTILES[0]}-{BOOTSTRAP_PERCENTILES[1]} percentile)")
-        lines.append("theta reported: Clarabel's. Solver agreement at the chosen lambda:")
+        if cfg.check == "none":
+            r = self.final
+            lines += ["theta reported: the fast solver's; --check none: not refitted by Clarabel and BFGS, "
+                      "no agreement check (theta.json: solver 'fast', certificates.check 'none')",
+                      f"  {'fast':<9} objective {r.objective:.12f}  kkt {r.kkt:.2e}  gap {r.gap:.2e}  {r.status}",
+                      f"outputs in {out}/ ({self.seconds:.1f} s)"]
+            return lines
+        lines.append("theta reported: Clarabel's, its support stated by the certificate. "
+                     "Solver agreement at the chosen lambda:")
         for n, r in self.refits.items():
             lines.append(f"  {n:<9} objective {r.objective:.12f}  kkt {r.kkt:.2e}  gap {r.gap:.2e}  "
                          f"{r.seconds:.3f} s  {r.status}")
@@ -244,13 +279,24 @@ class Estimate:
                          f"{'ok' if a['ok'] else 'DISAGREE'}")
         lines += ["  (kkt is the largest subdifferential distance; interior-point (clarabel) and "
                   "subgradient (bfgs) solutions put ~1e-10 where the exact solver has zeros, which "
-                  "inflates their kkt: their duality gap is the certificate)",
+                  "inflates their kkt: their duality gap is the certificate)", *self._support_lines(),
                   f"outputs in {out}/ ({self.seconds:.1f} s)"]
         return lines
 
+    def _support_lines(self) -> list[str]:
+        """What :func:`certified_support` did, and the certificates of the reported theta."""
+        sup, r = self.support, self.final
+        tol = f"|grad| <= lambda + {sup['tol']:.0e} at Clarabel's point"
+        lines = [f"  support: {what} {tol}: " + ", ".join(f"{n} (Clarabel {v['raw']:.1e})" for n, v in sup[key].items())
+                 for key, what in (("zeroed", "reported as 0, exact zeros of the fast solver and"),
+                                   ("not_zeroed", "NOT zeroed, exact zeros of the fast solver but not"))
+                 if sup[key]]
+        return lines + [f"  reported theta: objective {r.objective:.12f}  kkt {r.kkt:.2e}  gap {r.gap:.2e}"
+                        " (Clarabel's raw values: theta.json certificates.support.theta_raw)"]
+
     def disagreement(self) -> str | None:
-        """None when the solvers agree within the stated tolerances; else the pairs that do not."""
-        if self.agreement["ok"]:
+        """None when the solvers agree within the stated tolerances (or were not checked); else who does not."""
+        if self.agreement["ok"] is not False:
             return None
         lam = self.cv.best_lambda
         bad = ", ".join(f"{pair} (max |dtheta| {a['max_abs_theta_diff']:.2e}, tol {a['theta_tol']:.0e}; "
@@ -289,10 +335,18 @@ def estimate(config: EstimateConfig = EstimateConfig(), store: str | Path | None
                            recipe={"builder": "mothfit.fit.cv:fold_arrays",
                                    "args": {**where, "cv": config.cv, "seed": config.seed}})
     lam = cvres.best_lambda
-    say(f"path and cv: {cvres.seconds:.2f} s; refit at lambda={lam:.6g} with all three solvers ...")
-    with warnings.catch_warnings():
-        warnings.simplefilter("always", ConvergenceWarning)
-        refits = refit_all_solvers(df, lam=lam, fast=cvres.refit)
+    if config.check == "all":
+        say(f"path and cv: {cvres.seconds:.2f} s; refit at lambda={lam:.6g} with all three solvers ...")
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", ConvergenceWarning)
+            refits = refit_all_solvers(df, lam=lam, fast=cvres.refit)
+        agreement = solver_agreement(refits)
+        reported, support = certified_support(df, refits["fast"], refits["clarabel"], names)
+    else:
+        say(f"path and cv: {cvres.seconds:.2f} s; --check none: theta at lambda={lam:.6g} is the fast solver's "
+            f"refit, not checked by Clarabel and BFGS")
+        refits, reported, support = {"fast": cvres.refit}, cvres.refit, None
+        agreement = {"reference": None, "pairs": {}, "ok": None, "skipped": "--check none"}
     # a singular information (aliased features: NaN standard errors) is one line on stderr
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -307,6 +361,89 @@ def estimate(config: EstimateConfig = EstimateConfig(), store: str | Path | None
                          n_jobs=config.n_jobs, theta0=np.array(refits["fast"].theta), verbose=True,
                          store=stores[BOOT_STORE], **sweep,
                          recipe={"builder": "mothfit.fit.audit:design_arrays", "args": {**where, "groups": "trial"}})
-    return Estimate(config=config, design=design, cv=cvres, refits=refits, agreement=solver_agreement(refits),
+    return Estimate(config=config, design=design, cv=cvres, refits=refits, reported=reported, agreement=agreement,
                     theta_unpenalized=np.asarray(theta_unpen), se=np.asarray(se), se_warnings=se_warnings,
-                    bootstrap=boot, seconds=time.perf_counter() - t_start)
+                    support=support, bootstrap=boot, seconds=time.perf_counter() - t_start)
+
+
+def path_figures(lambdas, train_nll, val_nll, path_lambdas, coefs, names, lam: float, theta, cv: str, seed: int,
+                 folds, n_samples: int, numbered: bool = False) -> tuple:
+    """Figs 3-4, each saying which samples it shows: (NLL against lambda, theta along the path).
+
+    Parameters
+    ----------
+    lambdas, train_nll, val_nll : array
+        The CV's grid and its mean training and validation NLL (Fig 3).
+    path_lambdas, coefs : array
+        The path of Fig 4 (:attr:`mothfit.fit.cv.CVResult.path`): with one fold the path on the
+        training split, with several the path on all samples.
+    names, lam, theta, cv, seed, n_samples
+        The features, the chosen lambda, the reported theta (refitted on all ``n_samples``
+        samples, drawn at ``lam`` in Fig 4), the CV spec and its seed.
+    folds : sequence of (n_train, n_validation)
+    numbered : bool
+        Begin the titles with ``Fig 3:`` and ``Fig 4:`` (the paper's numbers).
+    """
+    if len(folds) == 1:
+        (n_tr, n_va), = folds
+        labels = (f"training ({n_tr:,} samples)", f"validation ({n_va:,} held-out samples)")
+        on = f"the training split ({n_tr:,} of {n_samples:,} samples)"
+    else:
+        labels = (f"training (mean over {len(folds)} folds)",
+                  f"validation (pooled over the {len(folds)} held-out folds, {n_samples:,} samples)")
+        on = f"all {n_samples:,} samples"
+    fig3 = plotting.nll_path(lambdas, train_nll, val_nll, lam, labels=labels,
+                             title=f"{'Fig 3: ' * numbered}Mean NLL along the path, cv {cv} (seed {seed})")
+    fig4 = plotting.coef_path(path_lambdas, coefs, names, lam, refit=theta,
+                              title=f"{'Fig 4: ' * numbered}Regularization path on {on}",
+                              refit_label=f"reported theta:\nrefit on all {n_samples:,} samples")
+    return fig3, fig4
+
+
+def certified_support(df: ConditionalLogit, fast: SolverResult, clarabel: SolverResult, names,
+                      tol: float = SUPPORT_TOL) -> tuple[SolverResult, dict]:
+    """Clarabel's refit with its support stated by the certificate: its exact zeros set.
+
+    Clarabel, an interior-point method, puts ~1e-10 where the exact solution of Eq. (7) is 0.
+    Coordinate j is reported as exactly 0 when the fast solver puts it at an exact zero and
+    its subgradient condition holds at Clarabel's point with those coordinates at 0:
+    |grad_j L| <= lam + tol there, i.e. 0 lies within ``tol`` of grad_j + lam * d|t|(0) and
+    theta_j = 0 meets the KKT condition of Eq. (7) (a nonzero coordinate zeroed by mistake fails:
+    its gradient moves). Every other coordinate keeps Clarabel's value.
+
+    Parameters
+    ----------
+    df : ConditionalLogit
+        The data of the refit.
+    fast, clarabel : SolverResult
+        The fast solver's and Clarabel's refits at one lambda.
+    names : sequence of str
+        The features, naming the coordinates of the record.
+    tol : float
+        Tolerance of the subgradient condition (:data:`SUPPORT_TOL`).
+
+    Returns
+    -------
+    reported : SolverResult
+        Clarabel's result with the reported theta, its objective, kkt and gap recomputed there.
+    record : dict
+        theta.json's ``certificates.support``: the rule, ``tol``, Clarabel's raw theta
+        (``theta_raw``) and, for each exact zero of the fast solver, Clarabel's raw value and
+        |grad_j| under ``zeroed`` (the condition holds) or ``not_zeroed`` (it fails).
+    """
+    lam, theta, at_zero = clarabel.lam, np.array(clarabel.theta, dtype=np.float64), np.asarray(fast.theta) == 0
+    grad = np.abs(df.gradient(np.where(at_zero, 0.0, theta)))
+    holds = grad <= lam + tol
+    zero = at_zero & holds
+    reported = np.where(zero, 0.0, theta)
+    reported.setflags(write=False)
+    objective, kkt, gap = certify(df, L1(lam), reported)
+
+    def coords(mask):
+        return {str(names[j]): {"raw": float(theta[j]), "abs_grad": float(grad[j])} for j in np.flatnonzero(mask)}
+
+    record = {"rule": "theta_j reported as 0 where the fast solver has theta_j = 0 and |grad_j| <= lambda + tol "
+                      "at Clarabel's theta with those coordinates at 0; its raw value is theta_raw[j]",
+              "tol": float(tol), "theta_raw": [float(t) for t in theta],
+              "zeroed": coords(zero), "not_zeroed": coords(at_zero & ~holds)}
+    return replace(clarabel, theta=reported, objective=objective, kkt=kkt, gap=gap), record

@@ -38,13 +38,16 @@ from .penalty import L1
 from .solvers import SOLVERS, SolverResult, make_solver
 
 __all__ = [
-    "PAPER_GRID_LO", "PAPER_GRID_HI", "PAPER_GRID_N", "PAPER_GRID", "DEFAULT_OUT", "FAST_TOL",
+    "PAPER_GRID_LO", "PAPER_GRID_HI", "PAPER_GRID_N", "PAPER_GRID", "MAX_LAMBDAS", "DEFAULT_OUT", "FAST_TOL",
     "PathResult", "fit_lambda", "fit_path", "parse_lambdas",
 ]
 
 #: The paper's lambda grid: logspace(-4, 1, 40).
 PAPER_GRID_LO, PAPER_GRID_HI, PAPER_GRID_N = -4.0, 1.0, 40
 PAPER_GRID = log_spaced(10.0 ** PAPER_GRID_LO, 10.0 ** PAPER_GRID_HI, PAPER_GRID_N)  # the same bits on every CPU
+#: Most lambdas ``--lambdas`` takes: 25 times the paper's grid (each lambda is fitted on every
+#: CV fold; the fast solver's 40 take about 2 s on the real data, Clarabel's minutes each).
+MAX_LAMBDAS: int = 1000
 #: Default output directory of the command line.
 DEFAULT_OUT = "out/path"
 #: KKT tolerance of the fast path solver.
@@ -56,7 +59,7 @@ FAST_TOL = 1e-10
 # ---------------------------------------------------------------------------------------
 def check_lambdas(lambdas, where: str) -> np.ndarray:
     """Lambdas as a float array sorted descending; InputError unless finite floats >= 0."""
-    msg = f"The 'lambdas' parameter of {where} must be a non-empty list of finite floats >= 0."
+    msg = f"{where} must be {'a finite float' if where == 'lam' else 'a non-empty list of finite floats'} >= 0."
     if lambdas is None:
         return PAPER_GRID[::-1].copy()
     try:
@@ -72,15 +75,15 @@ def as_datafit(F, y=None, where="fit_path", sample_weight=None) -> ConditionalLo
     if isinstance(F, ConditionalLogit):
         return F
     if F is None or y is None:
-        raise InputError(f"{where} needs F and y (or a ConditionalLogit).")
-    try:
-        return ConditionalLogit(F, y, sample_weight)
-    except InputError as exc:
-        raise InputError(str(exc).replace("ConditionalLogit", where)) from None
+        raise InputError("pass the design: F and y (the features and the actions of the samples)")
+    return ConditionalLogit(F, y, sample_weight)
 
 
 def parse_lambdas(values: Sequence[str] | None) -> np.ndarray:
-    """CLI lambdas: none -> paper grid; ``lo:hi:n`` -> log grid; else a list of floats."""
+    """CLI lambdas: none -> paper grid; ``lo:hi:n`` -> log grid; else a list of floats.
+
+    At most :data:`MAX_LAMBDAS` of them: a larger grid is refused before any data is read.
+    """
     if not values:
         return PAPER_GRID[::-1].copy()
     if len(values) == 1 and ":" in values[0]:
@@ -93,12 +96,20 @@ def parse_lambdas(values: Sequence[str] | None) -> np.ndarray:
             raise InputError(f"--lambdas: a log grid is written lo:hi:n (e.g. 1e-4:10:40). Got {values[0]!r} instead.") from None
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi and n >= 1):
             raise InputError(f"--lambdas: a log grid lo:hi:n needs 0 < lo <= hi and n >= 1. Got {values[0]!r} instead.")
+        _check_count(n, f"--lambdas {values[0]}")
         return log_spaced(lo, hi, n)[::-1].copy()
     try:
         vals = [float(v) for v in values]
     except ValueError:
         raise InputError(f"--lambdas must be finite floats >= 0 (or lo:hi:n). Got {list(values)} instead.") from None
+    _check_count(len(vals), "--lambdas")
     return check_lambdas(vals, "--lambdas")
+
+
+def _check_count(n: int, given: str) -> None:
+    if n > MAX_LAMBDAS:
+        raise InputError(f"{given}: {n:,} lambdas, more than the {MAX_LAMBDAS:,} a path takes (the paper's grid has "
+                         f"{PAPER_GRID_N}; each lambda is fitted on every CV fold)")
 
 
 # ---------------------------------------------------------------------------------------
@@ -119,7 +130,7 @@ def fit_lambda(F, y=None, lam: float = 0.0, solver: str = "fast", theta0=None, *
     -------
     SolverResult
     """
-    lam_arr = check_lambdas([lam], "fit_lambda")
+    lam_arr = check_lambdas([lam], "lam")
     df = as_datafit(F, y, "fit_lambda")
     return make_solver(solver, **solver_kw).solve(df, L1(lam_arr[0]), theta0)
 
@@ -230,9 +241,9 @@ def fit_path(F, y=None, lambdas=None, solver: str = "fast", theta0=None, sample_
     -------
     PathResult
     """
-    lambdas = check_lambdas(lambdas, "fit_path")
+    lambdas = check_lambdas(lambdas, "lambdas")
     if solver not in SOLVERS:
-        raise InputError(f"The 'solver' parameter of fit_path must be one of {sorted(SOLVERS)}. Got {solver!r} instead.")
+        raise InputError(f"--solver must be one of {sorted(SOLVERS)}. Got {solver!r} instead.")
     df = as_datafit(F, y, "fit_path", sample_weight)
     if solver == "clarabel" and n_jobs > 1 and lambdas.size > 1:
         from ..sweep import run_sweep

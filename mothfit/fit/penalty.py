@@ -24,9 +24,9 @@ class L1:
         try:
             lam_f = float(lam)
         except (TypeError, ValueError):
-            raise InputError(f"The 'lam' parameter of L1 must be a float >= 0. Got {lam!r} instead.") from None
+            raise InputError(f"lambda must be a float >= 0. Got {lam!r} instead.") from None
         if not math.isfinite(lam_f) or lam_f < 0:
-            raise InputError(f"The 'lam' parameter of L1 must be a finite float >= 0. Got {lam!r} instead.")
+            raise InputError(f"lambda must be a finite float >= 0. Got {lam!r} instead.")
         self.lam = lam_f
 
     def value(self, theta) -> float:

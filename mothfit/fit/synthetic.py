@@ -1,6 +1,7 @@
 """The synthetic default data set: a forest and moths flying a known Boltzmann policy.
 
-``python -m mothfit.synthetic`` regenerates ``data/synthetic`` bit for bit (seeded):
+``python -m mothfit.synthetic`` writes the embedded set, the package data ``mothfit/data/synthetic``
+(:func:`mothfit.data.dataset.default_data_dir`), again bit for bit (seeded), into a new folder:
 
 * ``forest.mat``: a random forest with the experimental forest's tree density (1000 trees
   over its 113.3 x 114.2 m bounding box) and radii (uniform over its 0.036 - 0.125 m range),
@@ -35,6 +36,7 @@ import numpy as np
 import pandas as pd
 import scipy.io
 
+from ..core.errors import InputError
 from ..core.files import atomic_path
 from ..data.dataset import DEFAULT_DATA_DIR
 from ..features import Standardization, check_names, states_features
@@ -187,15 +189,22 @@ def _moth_mat(steps: pd.DataFrame, grid: Grid, moth: int) -> bytes:
     return _savemat_bytes({"n_data": {"id": float(moth), "data": cell}})
 
 
-def write_dataset(out_dir: str | Path = DEFAULT_DATA_DIR, cfg: type[SyntheticConfig] = SyntheticConfig,
-                  seed: int = SEED) -> dict:
-    """Generate and write the data set into ``out_dir`` (atomic per file).
+def write_dataset(out_dir: str | Path, cfg: type[SyntheticConfig] = SyntheticConfig, seed: int = SEED) -> dict:
+    """Generate and write the data set into ``out_dir``, a new or empty folder (atomic per file).
 
     Returns the :func:`generate` result plus ``theta_json`` (the dict written).
+
+    Raises
+    ------
+    InputError
+        ``out_dir`` holds files already (the embedded set, a user's data): none is written over.
     """
     from .design import load_design
 
     out_dir = Path(out_dir)
+    if out_dir.is_dir() and any(out_dir.iterdir()):
+        first = min(p.name for p in out_dir.iterdir())
+        raise InputError(f"--out {out_dir}: already holds {first}; choose a new or empty folder")
     out_dir.mkdir(parents=True, exist_ok=True)
     g = generate(cfg, seed)
     forest = g["forest"]

@@ -8,8 +8,8 @@ Schema (version 1), one JSON object::
       "theta": [0.0, -0.08, ...],               # weights of paper Eq. (2), same order
       "lambda": 0.0053,                         # L1 weight (mean-NLL scale, Eq. 7); >= 0
       "standardization": {...},                 # the feature library's to_dict()
-      "solver": "clarabel",                     # which solver produced theta
-      "certificates": {...},                    # kkt, gap, per-solver agreement, ...
+      "solver": "clarabel",                     # which solver produced theta ("fast": --check none)
+      "certificates": {...},                    # check, kkt, gap, per-solver agreement, support, ...
       "data": {"dir": ..., "fingerprint": ...}, # the data set the fit used
       "mothfit_version": "0.1.0",
       "grid": {"cell_size": 0.23, "x_min": ..., "x_max": ..., "y_min": ..., "y_max": ...,
@@ -18,6 +18,11 @@ Schema (version 1), one JSON object::
 
 :func:`load_theta` validates every field and names the file and the field in a one-line
 :class:`mothfit.core.errors.InputError`; :func:`save_theta` validates before writing (atomically).
+``python -m mothfit.path`` writes in ``certificates`` the check it ran (``check``: ``all`` or
+``none``), the kkt and gap of the reported theta, each solver's refit with its raw theta
+(``solvers``), their agreement and, with ``--check all``, ``support``
+(:func:`mothfit.fit.estimation.certified_support`): Clarabel's raw theta (``theta_raw``) and,
+for each coordinate reported as an exact 0, its raw value.
 ``grid`` (:func:`grid_record`) is the grid the samples and features were built on; a file
 without it (written before the grid options existed) was fitted on the default grid, the
 published 0.23 m cells over its data's bounding box. :func:`check_grid` refuses to refine or
@@ -220,7 +225,7 @@ def load_theta(path: str | os.PathLike) -> ThetaFile:
 def save_theta(obj: ThetaFile, path: str | os.PathLike) -> Path:
     """Validate ``obj`` and write it to ``path`` atomically; returns the path."""
     if not isinstance(obj, ThetaFile):
-        raise InputError(f"save_theta expects a ThetaFile; got {type(obj).__name__}")
+        raise InputError(f"only a theta file object can be saved; got a {type(obj).__name__}")
     d = json.loads(json.dumps(obj.to_dict(), default=json_default))
     _validate(d, path)
     return write_json(d, path)

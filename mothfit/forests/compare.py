@@ -80,7 +80,7 @@ class SearchResult:
 
 def search_best(pf, reward: np.ndarray, weights, theta0, value0: float, best_of: tuple[int, int, int],
                 seed: int = 0, n_jobs: int = -1, label: str = "", variant: str = "natural",
-                protocol: str = "paper") -> SearchResult:
+                protocol: str = "paper", max_memory: int | str | None = None) -> SearchResult:
     """The actor-critic search for the best policy of one forest.
 
     ``best_of = (runs, steps, top)``: ``runs`` runs of ``steps`` steps of the ``variant``
@@ -98,14 +98,14 @@ def search_best(pf, reward: np.ndarray, weights, theta0, value0: float, best_of:
     from ..refine.protocols import PROTOCOLS, diverged_runs, select_runs
 
     if protocol not in PROTOCOLS:
-        raise InputError(f"The 'protocol' parameter must be one of {list(PROTOCOLS)}. Got {protocol!r} instead.")
+        raise InputError(f"--protocol must be one of {list(PROTOCOLS)}. Got {protocol!r} instead.")
     n_runs, steps, top = best_of
     theta0 = np.asarray(theta0, float)
     cfg = ActorCriticConfig(steps=steps, variant=variant)
-    runs = run_many(pf, theta0, reward, value0, n_runs, cfg, seed=seed, n_jobs=n_jobs)
+    runs = run_many(pf, theta0, reward, value0, n_runs, cfg, seed=seed, n_jobs=n_jobs, max_memory=max_memory)
     bad = diverged_runs(runs)
     if bad:
-        warnings.warn(f"compare_in_forest{label}: {len(bad)} of {len(runs)} actor-critic runs "
+        warnings.warn(f"the search{label}: {len(bad)} of {len(runs)} actor-critic runs "
                       "diverged (non-finite theta); they are excluded", RuntimeWarning, stacklevel=3)
     tags = dict(variant=cfg.variant, protocol=protocol)
     if len(bad) == len(runs):

@@ -185,7 +185,7 @@ def study_policies(pf, reward: np.ndarray, thetas: dict, weights, *, search: tup
         t0 = time.perf_counter()
         todo = [(k, thetas[k]) for k in names] + ([("best_exact", opt.best.theta)] if simulate_best and opt else [])
         if len(sim_seeds) < len(todo):
-            raise ValueError(f"study_policies: {len(todo)} simulations need as many seeds, got {len(sim_seeds)}")
+            raise ValueError(f"{len(todo)} simulations need as many seeds; got {len(sim_seeds)}")
         for (k, th), sd in zip(todo, sim_seeds):
             sims[k] = simulate(pf, th, reward, weights, simulation, seed=int(sd))
         seconds["simulate"] = time.perf_counter() - t0

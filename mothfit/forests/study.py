@@ -24,8 +24,10 @@ script ``analysis/fig_artificial_forests.py`` draws Figs 8-9 from them.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -34,14 +36,17 @@ import pandas as pd
 from .. import __version__
 from ..core.errors import InputError
 from ..core.files import write_json, write_table
+from ..core.memory import check_memory
+from ..mdp.grid import CELL_SIDE, N_HEADINGS
 from ..sweep import check_sweep, run_sweep
-from ..world.builder import DataSource, make_world
+from ..world.builder import DataSource, eval_headings, make_world
 from ..world.layouts import artificial_forest
 from ..world.reward import RewardConfig
 from .measure import ratio_ci95
-from .units import ForestPlan, OptimumUnit, forest_unit, optimum_unit
+from .units import BEST, ForestPlan, OptimumUnit, forest_unit, optimum_unit
 
-__all__ = ["TABLES", "OPTIMUM_STORE", "ForestTables", "forest_tables", "plan_from_files", "study_forests", "check_study"]
+__all__ = ["TABLES", "OPTIMUM_STORE", "ForestTables", "forest_tables", "plan_from_files", "study_forests",
+           "check_study", "check_study_memory"]
 
 #: The csv files :func:`study_forests` writes (``searches`` and ``optimizer`` when they ran).
 TABLES = ("forests.csv", "searches.csv", "optimizer.csv")
@@ -124,13 +129,19 @@ def plan_from_files(policies, data=None, **settings) -> tuple[ForestPlan, dict]:
     Raises
     ------
     InputError
-        Policies of other features or standardizations, or another data set than the first
-        policy's.
+        Policies of other features or standardizations, fitted on cells of another size
+        than the artificial forests' 0.23 m, or another data set than the first policy's.
     """
     from ..features import Standardization
     from ..fit.theta import load_theta, recorded_data_dir
 
     tfs = [(name, Path(path), load_theta(path)) for name, path in policies]
+    for _, path, tf in tfs:  # the features measure the cells: a theta fitted on other cells is refused
+        cell = float((tf.grid or {}).get("cell_size", CELL_SIDE))
+        if not math.isclose(cell, CELL_SIDE, rel_tol=1e-9):
+            raise InputError(f"--policies {path}: fitted on {cell:.10g} m cells, but the artificial forests have "
+                             f"{CELL_SIDE:g} m cells; evaluate it in the forest of its data "
+                             "(python -m mothfit.evaluate --data)")
     _, first_path, first = tfs[0]
     std = Standardization.from_dict(first.standardization)
     for _, path, tf in tfs[1:]:
@@ -232,6 +243,37 @@ def forest_tables(plan: ForestPlan, units: pd.DataFrame, optima: pd.DataFrame | 
     return ForestTables(forests, pd.DataFrame(searches), pd.DataFrame(starts), secs)
 
 
+def check_study_memory(layout: str, ns, study_n=None, best=BEST, simulation=None, max_memory=None) -> None:
+    """Refuse, before any data is read or table built, a study whose largest forest would not fit.
+
+    A unit holds its forest's state-space table (all 72 headings in a studied forest with a
+    search, the optimizer or a simulation; else the 8 of Eq. 11) and, when it simulates, the
+    simulation's state scores; the largest of the ``ns`` must fit in ``max_memory``
+    (``--max-memory``; default the memory available). Each worker process holds its own.
+
+    Raises
+    ------
+    InputError
+        ``the state-space table of paper n = 20 (...) needs ..., more than --max-memory (...)``.
+    """
+    from ..evaluate.simulation import simulation_nbytes
+    from ..features import table_nbytes
+
+    studied = set(ns if study_n is None else study_n)
+    worst = None
+    for n in ns:
+        grid = artificial_forest(int(n), layout=layout).grid
+        sim = n in studied and simulation is not None
+        n_h = N_HEADINGS if n in studied and (bool(best) or sim) else eval_headings().size
+        nbytes = table_nbytes(grid, n_h) + (simulation_nbytes(grid, simulation.agents) if sim else 0)
+        if worst is None or nbytes > worst[0]:
+            what = "the state-space table" + (" and the simulation's state scores" if sim else "")
+            var = "k" if layout == "code" else "n"
+            worst = (nbytes, f"{what} of {layout} {var} = {n} ({grid.n_x} x {grid.n_y} cells, {n_h} headings)")
+    if worst is not None:
+        check_memory(worst[0], worst[1], "study smaller forests (--n, --study-n)", max_memory)
+
+
 def check_study(plan: ForestPlan, *, seed: int, out: str | Path, resume: bool) -> None:
     """Refuse now (one line, nothing written) a study that :func:`study_forests` would refuse
     at its start: ``out`` holding a study without ``resume``, or a resumed one with other
@@ -241,7 +283,7 @@ def check_study(plan: ForestPlan, *, seed: int, out: str | Path, resume: bool) -
 
 def study_forests(plan: ForestPlan, *, seed: int = 0, out: str | Path | None = None, backend: str = "loky",
                   n_jobs: int | None = None, scheduler=None, resume: bool = False, progress: bool = True,
-                  info: dict | None = None) -> ForestTables:
+                  info: dict | None = None, max_memory: int | str | None = None) -> ForestTables:
     """Run the study's sweeps and return (and, with ``out``, write) its tables.
 
     Parameters
@@ -257,12 +299,16 @@ def study_forests(plan: ForestPlan, *, seed: int = 0, out: str | Path | None = N
         atomically once every unit is done.
     backend, n_jobs, scheduler, resume, progress
         Of :func:`mothfit.sweep.run_sweep`.
+    max_memory : int or str, optional
+        The largest arrays a unit may allocate (``--max-memory``: its table, simulation and
+        runs; default the memory available). It does not change the numbers, and is not a
+        parameter of the sweep.
     """
     params = plan.params()
     sweep = dict(backend=backend, n_jobs=n_jobs, scheduler=scheduler, resume=resume, progress=progress)
     t0 = time.perf_counter()
-    units = run_sweep(forest_unit, plan.units(), seed=seed, params=params, name=SWEEP_NAME,
-                      store=out, **sweep)
+    units = run_sweep(partial(forest_unit, max_memory=max_memory), plan.units(), seed=seed, params=params,
+                      name=SWEEP_NAME, store=out, **sweep)
     optima = None
     if plan.simulation is not None and plan.optimize_n:
         todo = []
@@ -272,7 +318,8 @@ def study_forests(plan: ForestPlan, *, seed: int = 0, out: str | Path | None = N
                 opt = sorted((r for r in recs if r["task"] == "optimize"
                               and (r["n"], r["alpha"], r["beta"]) == (n, a, b)), key=lambda r: r["index"])
                 todo.append(OptimumUnit(plan.layout, n, a, b, tuple(opt[_best_start(opt)]["theta"])))
-        optima = run_sweep(optimum_unit, todo, seed=seed, name="mothfit.forests.optimum",
+        optima = run_sweep(partial(optimum_unit, max_memory=max_memory), todo, seed=seed,
+                           name="mothfit.forests.optimum",
                            params={k: params[k] for k in ("features", "standardization", "source", "simulation")}
                            | {"n_policies": len(plan.thetas)},
                            store=None if out is None else Path(out) / OPTIMUM_STORE, **sweep)

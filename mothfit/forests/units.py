@@ -153,8 +153,10 @@ class ForestPlan:
         object.__setattr__(self, "optimize_n", opt if "exact" in self.best else ())
         object.__setattr__(self, "rewards", tuple((float(a), float(b)) for a, b in self.rewards))
         bad = [b for b in self.best if b not in BEST]
-        if bad or not self.thetas or not ns:
-            raise InputError(f"ForestPlan: best must be of {list(BEST)} (got {bad}), with policies and forests")
+        if bad:
+            raise InputError(f"--best takes {' and/or '.join(BEST)}, or none. Got {bad} instead.")
+        if not self.thetas or not ns:
+            raise InputError("a forest study needs policies (--policies) and forests (--n)")
 
     @property
     def names(self) -> tuple:
@@ -191,28 +193,34 @@ class ForestPlan:
                                                         "burn_in": int(sim.burn_in), "start": sim.start}}
 
 
-def _world(unit, features, standardization, source):
+def _world(unit, features, standardization, source, max_memory=None):
     """The unit's world (its forest under its reward, the source's Eq. (11) weights) and the
-    policy's compiled features there: the table is built once per worker process and forest."""
+    policy's compiled features there: the table is built once per worker process and forest
+    (refused beyond ``max_memory``, default the memory available)."""
     world = make_world((unit.layout, int(unit.n)), DataSource.from_dict(source),
                        RewardConfig(alpha=unit.alpha, beta=unit.beta))
     key = ("forest-features", unit.layout, int(unit.n), unit.headings, tuple(features), canonical(standardization))
     t0 = time.perf_counter()
     pf = worker_cache(key, lambda: world.policy_features(features, standardization,
-                                                         headings=None if unit.headings == "all" else "eval"))
+                                                         headings=None if unit.headings == "all" else "eval",
+                                                         max_memory=max_memory))
     return world, pf, time.perf_counter() - t0
 
 
-def _simulation(pf, theta, R, weights, simulation, seed):
+def _simulation(pf, theta, R, weights, simulation, seed, max_memory=None):
     from ..evaluate.simulation import simulate
 
     cfg = SimulationConfig(**simulation)
-    return simulate(pf, np.asarray(theta, float), R, weights, cfg, seed=int(seed))
+    return simulate(pf, np.asarray(theta, float), R, weights, cfg, seed=int(seed), max_memory=max_memory)
 
 
 def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, standardization, thetas, source,
-                search=None, variant="natural", protocol="paper", optimizer=None, simulation=None) -> dict:
+                search=None, variant="natural", protocol="paper", optimizer=None, simulation=None,
+                max_memory=None) -> dict:
     """Run one :class:`ForestUnit` (the sweep's function; ``seed.entropy`` is the root seed).
+
+    ``max_memory`` (``--max-memory``; default the memory available) bounds the unit's large
+    arrays: the table, the simulation's state scores, the searches' runs.
 
     Returns
     -------
@@ -229,7 +237,7 @@ def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, sta
     from .compare import search_best
 
     root = int(seed.entropy)
-    world, pf, t_table = _world(unit, features, standardization, source)
+    world, pf, t_table = _world(unit, features, standardization, source, max_memory)
     R, w = world.reward, world.weights
     names = list(thetas)
     t0 = time.perf_counter()
@@ -240,7 +248,7 @@ def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, sta
         out.update(exact=ev.exact, damped=ev.damped)
         if unit.simulate:
             t1 = time.perf_counter()
-            sim = _simulation(pf, th, R, w, simulation, simulation_seed(root, unit.n, unit.index))
+            sim = _simulation(pf, th, R, w, simulation, simulation_seed(root, unit.n, unit.index), max_memory)
             out.update(sim_mean=sim.mean, sim_ci95=sim.ci95, seconds_simulate=time.perf_counter() - t1)
     elif unit.task == "search":
         th0 = np.asarray(thetas[names[0]], float)
@@ -248,7 +256,8 @@ def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, sta
         s_seed = search_seeds(root, unit.n, unit.index + 1)[unit.index]
         var = "k" if unit.layout == "code" else "n"
         s = search_best(pf, R, w, th0, value0, (search["runs"], search["steps"], search["top"]), seed=s_seed, n_jobs=numba.get_num_threads(),
-                        label=f" ({unit.layout} {var} = {unit.n})", variant=variant, protocol=protocol)
+                        label=f" ({unit.layout} {var} = {unit.n})", variant=variant, protocol=protocol,
+                        max_memory=max_memory)
         out.update(value=s.value, from_runs=bool(s.from_runs), n_runs=s.n_runs, n_diverged=s.n_diverged,
                    seed=s.seed, theta=[float(t) for t in s.theta])
     elif unit.task == "optimize":
@@ -258,19 +267,19 @@ def forest_unit(unit: ForestUnit, seed: np.random.SeedSequence, *, features, sta
                    converged=bool(r.converged), message=r.message, theta=[float(t) for t in r.theta],
                    condition=r.condition, multiplier=r.multiplier, n_rejected=r.n_rejected, n_newton=r.n_newton)
     else:
-        raise ValueError(f"unknown forest task {unit.task!r}")
+        raise ValueError(f"a forest study has no task {unit.task!r}")
     out.update(seconds_table=t_table, seconds=time.perf_counter() - t0)
     return out
 
 
 def optimum_unit(unit: OptimumUnit, seed: np.random.SeedSequence, *, features, standardization, source,
-                 simulation, n_policies: int) -> dict:
+                 simulation, n_policies: int, max_memory=None) -> dict:
     """Simulate one forest's exact optimum (seed ``simulation_seed(seed, n, n_policies)``)."""
     spec = ForestUnit("simulate", unit.layout, unit.n, unit.alpha, unit.beta, 0, "all", True)
-    world, pf, t_table = _world(spec, features, standardization, source)
+    world, pf, t_table = _world(spec, features, standardization, source, max_memory)
     t0 = time.perf_counter()
     sim = _simulation(pf, unit.theta, world.reward, world.weights, simulation,
-                      simulation_seed(int(seed.entropy), unit.n, n_policies))
+                      simulation_seed(int(seed.entropy), unit.n, n_policies), max_memory)
     return {"sim_mean": sim.mean, "sim_ci95": sim.ci95, "seconds_table": t_table,
             "seconds_simulate": time.perf_counter() - t0}
 

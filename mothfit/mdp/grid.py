@@ -124,7 +124,7 @@ def action_of_control(control: np.ndarray | float) -> np.ndarray:
     """
     c = np.asarray(control, dtype=float)
     if np.isnan(c).any():
-        raise ValueError("action_of_control: control holds NaN; expected finite values")
+        raise ValueError("the control holds NaN; expected finite values")
     j = np.searchsorted(ACTION_EDGES, c, side="right") - 1
     return np.clip(j, 0, N_ACTIONS - 1).astype(np.int64)
 
@@ -174,16 +174,16 @@ class Grid:
     def __post_init__(self) -> None:
         for name in ("x_min", "x_max", "y_min", "y_max"):
             if not np.isfinite(getattr(self, name)):
-                raise ValueError(f"Grid: {name} must be finite. Got {getattr(self, name)!r}.")
+                raise ValueError(f"the grid's {name} must be finite. Got {getattr(self, name)!r}.")
         if not (self.x_max > self.x_min and self.y_max > self.y_min):
             raise ValueError(
-                f"Grid: extent must have x_max > x_min and y_max > y_min. Got "
+                f"the grid's extent must have x_max > x_min and y_max > y_min. Got "
                 f"x [{self.x_min}, {self.x_max}], y [{self.y_min}, {self.y_max}]."
             )
         if self.n_x < 1 or self.n_y < 1:
-            raise ValueError(f"Grid: n_x and n_y must be >= 1. Got {self.n_x} x {self.n_y}.")
+            raise ValueError(f"the grid's n_x and n_y must be >= 1. Got {self.n_x} x {self.n_y}.")
         if not (np.isfinite(self.cell_size) and self.cell_size > 0):
-            raise ValueError(f"Grid: cell_size must be a finite number > 0. Got {self.cell_size!r}.")
+            raise ValueError(f"the grid's cell size must be a finite number > 0. Got {self.cell_size!r}.")
 
     @classmethod
     def from_extent(
@@ -205,7 +205,7 @@ class Grid:
         x = np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in xs])
         y = np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in ys])
         if not np.isfinite(x).any() or not np.isfinite(y).any():
-            raise ValueError("Grid.from_points: no finite coordinates to span a grid")
+            raise ValueError("no finite coordinates to span a grid over")
         return cls.from_extent(np.nanmin(x), np.nanmax(x), np.nanmin(y), np.nanmax(y), cell_side)
 
     @property

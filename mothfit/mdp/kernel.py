@@ -66,9 +66,10 @@ class KernelConfig:
 
     def __post_init__(self) -> None:
         if not (self.aspect > 0 and np.isfinite(self.aspect)):
-            raise ValueError(f"KernelConfig: aspect must be a float > 0. Got {self.aspect!r}.")
+            raise ValueError(f"the kernel's aspect must be a float > 0. Got {self.aspect!r} instead.")
         if self.n_heading_samples < 1 or self.n_control_samples < 1:
-            raise ValueError("KernelConfig: sample counts must be >= 1")
+            raise ValueError(f"the kernel's sample counts must be >= 1. Got {self.n_heading_samples!r} and "
+                             f"{self.n_control_samples!r}.")
 
 
 def move_probabilities(a: np.ndarray, aspect: float = 1.0) -> np.ndarray:

@@ -24,7 +24,10 @@ import numba
 import numpy as np
 
 from ..core.errors import InputError
+from ..core.reporting import announce_compiling
 from ..mdp.grid import N_ACTIONS, N_HEADINGS, Grid
+
+announce_compiling()  # one line on stderr when the kernels below compile (once per install)
 
 __all__ = [
     "KIND_OSD",
@@ -54,9 +57,9 @@ def _affine_of(standardization, p: int) -> tuple[np.ndarray, np.ndarray]:
     z2 = np.asarray(standardization.apply(np.full((1, 1, p), 2.0)), dtype=float).reshape(p)
     inv = z1 - z0
     if not (np.isfinite(inv).all() and (inv > 0).all()):
-        raise InputError(f"standardization: scales must be finite and > 0 (1/scale = {inv.tolist()})")
+        raise InputError(f"the standardization's scales must be finite and > 0 (1/scale = {inv.tolist()})")
     if not np.allclose(z2 - z1, inv, rtol=1e-9, atol=1e-12):
-        raise InputError("standardization: apply() is not affine per feature")
+        raise InputError("the standardization is not affine per feature")
     scale = 1.0 / inv
     return -z0 * scale, scale
 

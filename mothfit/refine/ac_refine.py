@@ -214,12 +214,11 @@ def refine_policy(world: World, features: Sequence[str], theta0, standardization
     """
     for name, v in (("runs", runs), ("top", top)):
         if not (isinstance(v, (int, np.integer)) and v >= 1):
-            raise InputError(f"The '{name}' parameter of refine_policy must be an int >= 1. Got {v!r} instead.")
+            raise InputError(f"--{name} must be an int >= 1. Got {v!r} instead.")
     if top > runs:
-        raise InputError(f"top ({top}) exceeds runs ({runs})")
+        raise InputError(f"--top {top} exceeds --runs {runs}")
     if isinstance(protocol, str) and protocol not in PROTOCOLS:
-        raise InputError(f"The 'protocol' parameter of refine_policy must be one of {list(PROTOCOLS)}. "
-                         f"Got {protocol!r} instead.")
+        raise InputError(f"--protocol must be one of {list(PROTOCOLS)}. Got {protocol!r} instead.")
     say = log if log is not None else (lambda msg: None)
     features = tuple(str(n) for n in features)
     theta0 = np.asarray(theta0, dtype=float).ravel()

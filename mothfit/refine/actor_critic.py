@@ -141,25 +141,26 @@ class ActorCriticConfig:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.steps, (int, np.integer)) and self.steps >= 1):
-            raise InputError(f"The 'steps' parameter of ActorCriticConfig must be an int >= 1. Got {self.steps!r} instead.")
+            raise InputError(f"--steps must be an int >= 1. Got {self.steps!r} instead.")
         if not 0.0 <= self.rho < 1.0:
-            raise InputError(f"The 'rho' parameter of ActorCriticConfig must be in [0, 1). Got {self.rho!r} instead.")
+            raise InputError(f"the actor-critic's rho must be a float in [0, 1). Got {self.rho!r} instead.")
         for name in ("c", "eta_first", "D"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
-                raise InputError(f"The '{name}' parameter of ActorCriticConfig must be a float >= 0. Got {v!r} instead.")
+                raise InputError(f"the actor-critic's {name} must be a float >= 0. Got {v!r} instead.")
         if self.actor not in ACTOR_RULES:
-            raise InputError(f"The 'actor' parameter of ActorCriticConfig must be one of {list(ACTOR_RULES)}. Got {self.actor!r} instead.")
+            raise InputError(f"--actor must be one of {list(ACTOR_RULES)}. Got {self.actor!r} instead.")
         if self.variant not in VARIANTS:
-            raise InputError(f"The 'variant' parameter of ActorCriticConfig must be one of {list(VARIANTS)}. Got {self.variant!r} instead.")
+            raise InputError(f"--variant must be one of {list(VARIANTS)}. Got {self.variant!r} instead.")
         if self.a0 is None:
             object.__setattr__(self, "a0", A0_DEFAULT[self.variant])
         if self.a0 not in A0_RULES:
-            raise InputError(f"The 'a0' parameter of ActorCriticConfig must be one of {list(A0_RULES)} or None. Got {self.a0!r} instead.")
+            raise InputError(f"--a0 must be one of {list(A0_RULES)} (default the variant's). Got {self.a0!r} instead.")
         if not 0 <= self.start_prev_action < N_ACTIONS:
-            raise InputError(f"The 'start_prev_action' parameter must be in 0..{N_ACTIONS - 1}. Got {self.start_prev_action!r} instead.")
+            raise InputError(f"the actor-critic's start_prev_action must be an action in 0..{N_ACTIONS - 1}. "
+                             f"Got {self.start_prev_action!r} instead.")
         if self.record_every < 1:
-            raise InputError("The 'record_every' parameter of ActorCriticConfig must be >= 1.")
+            raise InputError(f"the actor-critic's record_every must be an int >= 1. Got {self.record_every!r} instead.")
 
     @property
     def sign(self) -> float:
@@ -420,15 +421,16 @@ def run_many(pf: PolicyFeatures, theta0, reward: np.ndarray, a0: float, n_runs: 
     from ..sweep.backends import resolve_n_jobs
 
     if n_runs < 1:
-        raise InputError(f"The 'runs' parameter must be an int >= 1. Got {n_runs!r} instead.")
+        raise InputError(f"--runs must be an int >= 1. Got {n_runs!r} instead.")
     n_rec = _record_steps(record_at, config.steps).size
     _check_run_memory(config, np.asarray(theta0).size, n_runs, effective_n_jobs(n_jobs), max_memory, n_rec)
     here = backend in ("threads", "serial") or (backend == "loky" and resolve_n_jobs(n_jobs, n_runs) == 1)
     if not here and (recipe is None or kernel is not None):
-        raise InputError(f"run_many: --backend {backend} runs in other processes, which build the runs' table "
+        raise InputError(f"--backend {backend} runs in other processes, which build the runs' table "
                          "from a recipe: pass recipe= (and the default kernel)")
     if store is not None and recipe is None:
-        raise InputError("run_many: a store needs recipe= (it names the runs' world in the store's manifest)")
+        raise InputError("a store of actor-critic runs needs recipe= (it names the runs' world in the store's "
+                         "manifest)")
     theta0 = np.asarray(theta0, dtype=float).ravel()
     fn = ac_run
     if here:

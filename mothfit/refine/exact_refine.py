@@ -207,7 +207,7 @@ def refine_exact(world: World, features: Sequence[str], theta0, standardization,
         kept; possible only when the box clips the moth theta).
     """
     if not (isinstance(starts, (int, np.integer)) and starts >= 1):
-        raise InputError(f"The 'starts' parameter of refine_exact must be an int >= 1. Got {starts!r} instead.")
+        raise InputError(f"--starts must be an int >= 1. Got {starts!r} instead.")
     say = log if log is not None else (lambda msg: None)
     features = tuple(str(n) for n in features)
     theta0 = np.asarray(theta0, dtype=float).ravel()

@@ -85,7 +85,7 @@ class RefineJob:
         if self.method not in ("ac", "exact"):
             raise InputError(f"--method must be ac or exact. Got {self.method!r} instead.")
         if self.method == "ac" and self.top > self.runs:
-            raise InputError(f"--top ({self.top}) exceeds --runs ({self.runs})")
+            raise InputError(f"--top {self.top} exceeds --runs {self.runs}")
         if self.ac_runs is not None and self.starts < 2:
             raise InputError(f"--ac-runs gives the starts after the first: it needs --starts K >= 2. Got {self.starts}.")
 

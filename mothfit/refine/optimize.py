@@ -146,25 +146,25 @@ class OptimizeConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:
-            raise InputError(f"The 'max_iter' parameter must be an int >= 1. Got {self.max_iter!r} instead.")
+            raise InputError(f"--max-iter must be an int >= 1. Got {self.max_iter!r} instead.")
         if self.max_eval is not None and (not isinstance(self.max_eval, (int, np.integer)) or self.max_eval < 2):
-            raise InputError(f"The 'max_eval' parameter must be an int >= 2 or None. Got {self.max_eval!r} instead.")
+            raise InputError(f"--max-eval must be an int >= 2 or none. Got {self.max_eval!r} instead.")
         if not (self.pgtol > 0):
-            raise InputError(f"The 'pgtol' parameter must be a float > 0. Got {self.pgtol!r} instead.")
+            raise InputError(f"--pgtol must be a float > 0. Got {self.pgtol!r} instead.")
         if self.bound is not None and not (np.isfinite(self.bound) and self.bound > 0):
-            raise InputError(f"The 'bound' parameter must be a float > 0 or None. Got {self.bound!r} instead.")
+            raise InputError(f"--bound must be a float > 0 or none. Got {self.bound!r} instead.")
         if self.max_condition is not None and not (self.max_condition > 0):
-            raise InputError(f"The 'max_condition' parameter must be a float > 0 or None. Got {self.max_condition!r} instead.")
+            raise InputError(f"--max-condition must be a float > 0 or none. Got {self.max_condition!r} instead.")
         if self.fence not in FENCES:
-            raise InputError(f"The 'fence' parameter must be one of {list(FENCES)}. Got {self.fence!r} instead.")
+            raise InputError(f"--fence must be one of {list(FENCES)}. Got {self.fence!r} instead.")
         if not (0 < self.barrier_mu_min <= self.barrier_mu0):
-            raise InputError(f"The barrier weights must satisfy 0 < barrier_mu_min <= barrier_mu0. Got "
-                             f"{self.barrier_mu_min!r} and {self.barrier_mu0!r} instead.")
+            raise InputError(f"--barrier-mu0 must be a float >= the barrier's last weight {self.barrier_mu_min!r} > 0. "
+                             f"Got {self.barrier_mu0!r} instead.")
         if not (np.isfinite(self.hold_margin) and self.hold_margin > 0):
-            raise InputError(f"The 'hold_margin' parameter must be a float > 0. Got {self.hold_margin!r} instead.")
+            raise InputError(f"--hold-margin must be a float > 0. Got {self.hold_margin!r} instead.")
         for name in ("newton_switch", "restart_tol"):  # relative gains per iteration
             if getattr(self, name) is not None and not (0 < getattr(self, name) < 1):
-                raise InputError(f"The {name!r} parameter must be a float in (0, 1) or None. Got "
+                raise InputError(f"--{name.replace('_', '-')} must be a float in (0, 1) or none. Got "
                                  f"{getattr(self, name)!r} instead.")
 
     def to_dict(self) -> dict:
@@ -231,11 +231,11 @@ def optimize_exact(pf: PolicyFeatures, starts: Sequence, reward: np.ndarray, wei
     """
     starts = [np.asarray(s, dtype=float).ravel() for s in starts]
     if not starts:
-        raise InputError("optimize_exact needs at least one start")
+        raise InputError("the exact optimizer needs at least one start")
     for s in starts:
         pf.coef(s)  # length check
         if not np.isfinite(s).all():
-            raise InputError("optimize_exact: a start holds non-finite values")
+            raise InputError("a start of the exact optimizer holds NaN or inf")
     out = []
     for i, s in enumerate(starts):
         r = Climb(pf, s, reward, weights, config, i, kernel, progress).run()

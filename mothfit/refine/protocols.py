@@ -25,7 +25,7 @@ import numpy as np
 from ..core.errors import InputError
 from .actor_critic import RunResult
 
-__all__ = ["Protocol", "PROTOCOLS", "Selection", "diverged_runs", "select_runs"]
+__all__ = ["Protocol", "PROTOCOLS", "Selection", "diverged_runs", "search_counts", "select_runs"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,38 @@ PROTOCOLS: dict[str, Protocol] = {
     "code": Protocol("code", 20, 1, False,
                      "20 runs; the largest final estimate kept; no evaluation in the choice"),
 }
+
+
+def search_counts(runs: int | None, top: int | None, default_runs: int, default_top: int) -> tuple[int, int]:
+    """The runs of a search and the top final estimates it keeps: the values given, else the defaults.
+
+    A default never conflicts with a value given: without ``top`` it is ``default_top`` or
+    the runs, whichever is fewer (``--runs 8`` keeps the top 8 of 8); a ``top`` given above
+    the runs is refused, naming both options.
+
+    Parameters
+    ----------
+    runs, top : int or None
+        ``--runs`` and ``--top`` as given (None: not given).
+    default_runs, default_top : int
+        The command's defaults (a protocol's, e.g. :data:`PROTOCOLS` ``["paper"]``).
+
+    Raises
+    ------
+    InputError
+        A count below 1, or ``top`` given above the runs.
+    """
+    n = default_runs if runs is None else runs
+    for name, v in (("runs", n), ("top", top)):
+        if v is not None and not (isinstance(v, (int, np.integer)) and v >= 1):
+            raise InputError(f"--{name} must be an int >= 1. Got {v!r} instead.")
+    if top is None:
+        return int(n), int(min(default_top, n))
+    if top > n:
+        given = f"--runs {n}" if runs is not None else f"the default --runs {n}"
+        raise InputError(f"--top {top} exceeds {given}: a search keeps its top runs among its runs; "
+                         f"give --top {n} or less, or --runs {top} or more")
+    return int(n), int(top)
 
 
 @dataclass(frozen=True)
@@ -127,11 +159,11 @@ def select_runs(runs: Sequence[RunResult], protocol: str | Protocol = "paper",
     """
     if isinstance(protocol, str):
         if protocol not in PROTOCOLS:
-            raise InputError(f"The 'protocol' parameter must be one of {list(PROTOCOLS)}. Got {protocol!r} instead.")
+            raise InputError(f"--protocol must be one of {list(PROTOCOLS)}. Got {protocol!r} instead.")
         protocol = PROTOCOLS[protocol]
     if top is not None:
         if not (isinstance(top, (int, np.integer)) and top >= 1):
-            raise InputError(f"The 'top' parameter must be an int >= 1. Got {top!r} instead.")
+            raise InputError(f"--top must be an int >= 1. Got {top!r} instead.")
         protocol = Protocol(protocol.name, protocol.runs, int(top), protocol.evaluate, protocol.description)
     if protocol.evaluate and evaluate is None:
         raise InputError(f"the {protocol.name!r} protocol evaluates its top runs: pass evaluate=")

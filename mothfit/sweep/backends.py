@@ -18,13 +18,21 @@ single-threaded worker processes, started for the sweep and closed after it), a
 submits its tasks through a client of its own on that scheduler (:func:`dask_client`), closed
 after it: joblib's dask backend keeps up to ``2 * n_jobs`` tasks submitted ahead, and closing
 the client releases those a sweep stopped early leaves queued. joblib groups units shorter
-than 0.2 s into batches of several units (its auto-batching), one dask task each.
+than 0.2 s into batches of several units (its auto-batching), one dask task each. A
+scheduler's address is reached first, within :data:`CONNECT_TIMEOUT` seconds
+(:func:`check_scheduler`: the host resolved, a TCP connection, a client's handshake); a
+scheduler that cannot be reached is one line naming the address and why.
 """
 
 from __future__ import annotations
 
 import json
+import logging
+import multiprocessing
 import os
+import signal
+import socket
+import threading
 import time
 import warnings
 from contextlib import contextmanager
@@ -37,8 +45,8 @@ from ..core.errors import InputError
 from .store import worker_name
 from .units import plain, unit_key
 
-__all__ = ["BACKENDS", "EXTRA_HINT", "JOBLIB_BACKENDS", "run_task", "result_dict", "execute", "import_distributed",
-           "dask_client", "parse_local", "resolve_n_jobs"]
+__all__ = ["BACKENDS", "EXTRA_HINT", "JOBLIB_BACKENDS", "CONNECT_TIMEOUT", "run_task", "result_dict", "execute",
+           "import_distributed", "dask_client", "check_scheduler", "parse_local", "resolve_n_jobs"]
 
 #: Backends of :func:`~mothfit.sweep.run_sweep` (``"serial"``: in this process, one by one).
 BACKENDS = ("loky", "threads", "dask", "serial")
@@ -48,6 +56,8 @@ EXTRA_HINT = "pip install 'mothfit[distributed]'"
 JOBLIB_BACKENDS = {"loky": "loky", "dask": "dask"}
 #: Seconds a dask sweep waits for the scheduler's first worker (then a one-line error).
 WAIT_FOR_WORKERS = 60
+#: Seconds to reach a dask scheduler's address (the TCP connection, then the client's handshake).
+CONNECT_TIMEOUT = 5
 #: Tasks joblib hands to the workers ahead of the results (joblib's default).
 PRE_DISPATCH = "2 * n_jobs"
 
@@ -84,7 +94,14 @@ def run_task(fn: Callable, unit: Any, index: int, seed: np.random.SeedSequence,
     (index, result, seconds, worker)
         The unit's position, its result (:func:`result_dict`), the wall time of ``fn`` and
         ``host:pid`` of the process that ran it.
+
+    Notes
+    -----
+    In a worker process (loky's) a Ctrl-C is left to the client: a terminal sends it to the
+    workers too, whose tracebacks would bury the client's one line (:func:`~mothfit.core.errors.run_cli`).
     """
+    if multiprocessing.parent_process() is not None and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     t0 = time.perf_counter()
     try:
         out = fn(unit, seed, **params) if params else fn(unit, seed)
@@ -113,7 +130,7 @@ def import_distributed():
     try:
         import distributed
     except ImportError:
-        raise InputError(f"--backend dask needs the optional extra 'distributed' ({EXTRA_HINT})") from None
+        raise InputError(f"--backend dask needs dask.distributed, the optional extra 'distributed' ({EXTRA_HINT})") from None
     return distributed
 
 
@@ -129,6 +146,68 @@ def parse_local(scheduler: str) -> int | None:
     if n < 1:
         raise InputError(f"--scheduler local:N takes an int N >= 1. Got {text!r} instead.")
     return n
+
+
+def _reach(address: str) -> None:
+    """Refuse in one line an address where no server answers within :data:`CONNECT_TIMEOUT`:
+    the host resolved and a TCP connection opened (tcp:// and tls://; others are left to dask)."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, where = parse_address(address)
+        host, port = parse_host_port(where, default_port=8786)
+    except (ValueError, TypeError):
+        raise InputError(f"--scheduler {address}: not an address; expected tcp://HOST:PORT or local:N") from None
+    if scheme not in ("tcp", "tls"):
+        return
+    try:
+        socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except (socket.gaierror, UnicodeError):
+        raise InputError(f"--scheduler {address}: unknown host {host!r}; expected tcp://HOST:PORT of a running "
+                         "dask scheduler, or local:N") from None
+    try:
+        socket.create_connection((host, port), timeout=CONNECT_TIMEOUT).close()
+    except OSError as exc:
+        why = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or type(exc).__name__).lower()
+        raise InputError(f"--scheduler {address}: no dask scheduler reached at {host}:{port} within "
+                         f"{CONNECT_TIMEOUT} s ({why}); start one (dask scheduler) or check the address") from None
+
+
+def _client(distributed, address, security, scheduler):
+    """``distributed.Client`` on ``address`` within :data:`CONNECT_TIMEOUT`, or one line naming ``scheduler``."""
+    try:
+        return distributed.Client(address, security=security, timeout=f"{CONNECT_TIMEOUT}s", set_as_default=False)
+    except Exception as exc:  # a timeout, refused, or another server answering there
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(f"--scheduler {scheduler}: cannot reach a dask scheduler there ({text})") from None
+
+
+def check_scheduler(scheduler: Any) -> None:
+    """Connect to ``scheduler`` (an address) now, and close: one line if it cannot be reached.
+
+    A command calls it (through :func:`~mothfit.sweep.sweep_config`) before any work, so that
+    a wrong ``--scheduler`` costs :data:`CONNECT_TIMEOUT` seconds at most, and no store. A
+    ``local:N`` (started by the sweep) or a client of the caller is not checked.
+    """
+    if not isinstance(scheduler, str) or parse_local(scheduler) is not None:
+        return
+    distributed = import_distributed()
+    _reach(scheduler)
+    _client(distributed, scheduler, None, scheduler).close()
+
+
+@contextmanager
+def _ctrl_c_left_to_the_client() -> Iterator[None]:
+    """Processes started inside ignore SIGINT (inherited): a terminal's Ctrl-C reaches every
+    process of its group, and a LocalCluster's workers would each print their tracebacks."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 @contextmanager
@@ -151,18 +230,18 @@ def dask_client(scheduler: Any = None) -> Iterator[Any]:
     cluster = None
     if n is not None:
         # dashboard on a free port: another user's cluster may hold the default 8787
-        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                           dashboard_address=":0")
+        # its workers' warnings on the tasks a stopped sweep cancels are noise: errors only
+        with _ctrl_c_left_to_the_client():
+            cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                               dashboard_address=":0", silence_logs=logging.ERROR)
         address, security = cluster, None
     elif isinstance(scheduler, str):
         address, security = scheduler, None
+        _reach(address)
     else:  # the caller's Client
         address, security = scheduler.scheduler.address, scheduler.security
     try:
-        try:
-            client = distributed.Client(address, security=security, timeout="20s", set_as_default=False)
-        except (OSError, TimeoutError) as exc:
-            raise InputError(f"--scheduler {scheduler}: cannot reach a dask scheduler there ({exc})".replace("\n", " ")) from None
+        client = _client(distributed, address, security, scheduler)
         try:
             yield client
         finally:

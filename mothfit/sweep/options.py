@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..core.errors import InputError
-from .backends import import_distributed, parse_local
+from .backends import CONNECT_TIMEOUT, check_scheduler, import_distributed, parse_local
 
 __all__ = ["SweepConfig", "add_backend_options", "sweep_config", "CLI_BACKENDS"]
 
@@ -106,7 +106,8 @@ def add_backend_options(parser, *, resume: bool = True, n_jobs: bool = False, de
     g.add_argument("--backend", choices=CLI_BACKENDS, default=None, help="; ".join(said))
     g.add_argument("--scheduler", default=None, metavar="ADDRESS|local:N",
                    help="for --backend dask (implied by it): a running scheduler's address, e.g. "
-                        "tcp://host:8786, or local:N to start N local worker processes")
+                        f"tcp://host:8786 (reached within {CONNECT_TIMEOUT} s, before any work), or local:N to "
+                        "start N local worker processes")
     if resume:
         g.add_argument("--resume", action="store_true",
                        help="continue the sweep of the output folder: skip its finished units "
@@ -121,13 +122,14 @@ def sweep_config(args, *, check_extra: bool = True, default: str = "loky") -> Sw
 
     ``--scheduler`` alone implies ``--backend dask``; neither gives ``default``. With
     ``check_extra``, ``--backend dask`` without the ``distributed`` extra installed is refused
-    here, before any work.
+    here, before any work, and so is a scheduler's address that cannot be reached (connected
+    to and closed: :func:`~mothfit.sweep.backends.check_scheduler`).
 
     Raises
     ------
     InputError
         One line: ``--scheduler`` with another backend, a bad ``local:N``, ``--backend dask``
-        without ``--scheduler`` or without the extra.
+        without ``--scheduler`` or without the extra, a scheduler that cannot be reached.
     """
     backend = getattr(args, "backend", None)
     scheduler = getattr(args, "scheduler", None)
@@ -141,4 +143,5 @@ def sweep_config(args, *, check_extra: bool = True, default: str = "loky") -> Sw
                              "tcp://host:8786) or --scheduler local:N")
         if check_extra:
             import_distributed()
+            check_scheduler(scheduler)
     return config

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -19,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from ..core.errors import InputError
-from .backends import BACKENDS, execute, import_distributed
+from .backends import BACKENDS, dask_client, execute, import_distributed
 from .store import MANIFEST, RESULTS, SweepStore, manifest_of, read_results
 from .units import canonical, check_root_seed, plain, spawn_key, unit_params
 
@@ -166,6 +167,9 @@ def run_sweep(fn: Callable[..., Any], units: Iterable[Any], *, seed: int, params
     -----
     A unit raising stops the sweep: the units finished before it stay in the store, the
     exception (naming the unit, Python >= 3.11) propagates, and ``resume=True`` continues.
+    The dask scheduler is reached before the store is opened, and a sweep failing before its
+    first unit is stored leaves no store behind (:meth:`SweepStore.close
+    <mothfit.sweep.SweepStore.close>`).
     Results are equal bit for bit across backends as long as ``fn`` depends only on its unit,
     seed and parameters (BLAS reductions with another number of threads can differ in the
     last bits; joblib's loky limits each worker's BLAS threads).
@@ -183,27 +187,36 @@ def run_sweep(fn: Callable[..., Any], units: Iterable[Any], *, seed: int, params
     seeds = [np.random.SeedSequence(root, spawn_key=spawn_key(u, i, seed_key)) for i, u in enumerate(units)]
 
     sweep_store = None if store is None else (store if isinstance(store, SweepStore) else SweepStore(store))
-    done: dict[str, dict] = {}
-    if sweep_store is not None:
-        manifest = manifest_of(name, common, root, _seed_key_name(seed_key), unit_dicts)
-        done = sweep_store.open(manifest, resume)
-    try:
-        results: dict[str, dict] = dict(done)
-        pending = [i for i, k in enumerate(keys) if k not in results]
-        bar = _Progress(name, len(units), len(units) - len(pending), progress)
-        if pending:
-            bar.say(f"{len(pending)} of {len(units)} units to run on {backend}"
-                    + (f" ({len(units) - len(pending)} done in {sweep_store.folder})" if results else ""))
-        tasks = [(fn, units[i], i, seeds[i], common) for i in pending]
-        for index, result, seconds, worker in execute(tasks, backend=backend, n_jobs=n_jobs, scheduler=scheduler):
-            results[keys[index]] = result
-            if sweep_store is not None:
-                sweep_store.append(keys[index], result, seconds, worker)
-            bar.tick()
-        bar.end()
-    finally:
+    with ExitStack() as stack:
+        # the scheduler first (a local:N cluster started): one that cannot be reached costs one
+        # line, and leaves no store; the units then go through a client of their own on it
+        if backend == "dask" and units:
+            scheduler = stack.enter_context(dask_client(scheduler))
+        done: dict[str, dict] = {}
         if sweep_store is not None:
-            sweep_store.close()
+            manifest = manifest_of(name, common, root, _seed_key_name(seed_key), unit_dicts)
+            done = sweep_store.open(manifest, resume)
+        try:
+            results: dict[str, dict] = dict(done)
+            pending = [i for i, k in enumerate(keys) if k not in results]
+            bar = _Progress(name, len(units), len(units) - len(pending), progress)
+            if pending:
+                bar.say(f"{len(pending)} of {len(units)} units to run on {backend}"
+                        + (f" ({len(units) - len(pending)} done in {sweep_store.folder})" if results else ""))
+            tasks = [(fn, units[i], i, seeds[i], common) for i in pending]
+            for index, result, seconds, worker in execute(tasks, backend=backend, n_jobs=n_jobs, scheduler=scheduler):
+                results[keys[index]] = result
+                if sweep_store is not None:
+                    sweep_store.append(keys[index], result, seconds, worker)
+                bar.tick()
+            bar.end()
+        except BaseException:
+            if sweep_store is not None:
+                sweep_store.close(discard=True)  # nothing stored yet: no store left behind
+            raise
+        finally:
+            if sweep_store is not None:
+                sweep_store.close()
     return sweep_table(unit_dicts, [results[k] for k in keys])
 
 

@@ -12,8 +12,14 @@ An output folder ``DIR`` of a sweep holds
     which shows as a last line without its newline (a *torn* line). Reading skips it (and
     any line that is not a result) and resuming cuts it off before appending, so its unit
     simply runs again.
-``DIR/.sweep.lock``
-    held (``flock``) while a sweep writes the folder: a second sweep into it is refused.
+``DIR/.mothfit.lock``
+    held (``flock``) while a sweep writes the folder: a second sweep into it is refused, and
+    so is any command (:func:`mothfit.core.files.claim_output_dir`, which holds it for the
+    whole run of a command writing ``DIR``; the sweep of that run writes under its lock).
+
+A sweep failing before its first unit is stored (a scheduler that cannot be reached, a
+refusal, a Ctrl-C) takes back what it made: the folder, the manifest, the results file, the
+lock file (:meth:`SweepStore.close` with ``discard``).
 
 Only the process that runs :func:`~mothfit.sweep.run_sweep` (the client) writes these files;
 workers return results to it.
@@ -28,15 +34,14 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from ..core.errors import InputError
-from ..core.files import prepare_output_dir, write_json
+from ..core.errors import CommandRun, InputError
+from ..core.files import LOCK, held_by_this_run, lock_folder, prepare_output_dir, write_json
 from .units import canonical
 
 __all__ = ["SweepStore", "MANIFEST", "RESULTS", "FORMAT", "refuse_held_sweep", "fresh_store"]
 
 MANIFEST = "sweep.json"
 RESULTS = "sweep.jsonl"
-LOCK = ".sweep.lock"
 FORMAT = "mothfit-sweep/2"
 #: Formats of earlier mothfit versions, and why they cannot be resumed.
 OLD_FORMATS = {"mothfit-sweep/1": "written by mothfit 0.1, whose units named its modules by the old layout"}
@@ -91,6 +96,9 @@ class SweepStore:
         self.results_path = self.folder / RESULTS
         self._fd: int | None = None
         self._lock_fd: int | None = None
+        self._made: list[Path] = []  # what open() created: taken back by close(discard=True)
+        self._appended = 0
+        self._progress = None
 
     # -- opening: checks against what the folder holds --------------------------------
     def open(self, manifest: Mapping[str, Any], resume: bool) -> dict[str, dict]:
@@ -118,9 +126,12 @@ class SweepStore:
             units (names what differs); the results have no manifest; another sweep holds
             the folder.
         """
+        paths = (self.folder, self.manifest_path, self.results_path, self.folder / LOCK)
+        made = [q for q in paths if not q.exists()]
         prepare_output_dir(self.folder, self.option)
-        self._take_lock()
+        self._made, self._appended = made, 0
         try:
+            self._take_lock()
             done, end, skipped, old = self._checked(manifest, resume)
             if skipped:
                 print(f"sweep: {self.results_path}: {skipped} torn or unreadable line(s) skipped; "
@@ -129,10 +140,13 @@ class SweepStore:
                 write_json(dict(manifest, format=FORMAT), self.manifest_path)
             self._open_results(end if done else 0)
         except BaseException:
-            self.close()
+            self.close(discard=True)
             raise
         keys = {canonical(u) for u in manifest["units"]}
-        return {k: v for k, v in done.items() if k in keys}
+        done = {k: v for k, v in done.items() if k in keys}
+        run = CommandRun.current()  # a Ctrl-C of a command says how far its sweep got
+        self._progress = run.track(manifest["name"], len(keys), len(done), self.folder) if run else None
+        return done
 
     def check(self, manifest: Mapping[str, Any], resume: bool) -> None:
         """The checks of :meth:`open`, now, without taking or writing anything (a command
@@ -206,17 +220,8 @@ class SweepStore:
 
     # -- writing ------------------------------------------------------------------------
     def _take_lock(self) -> None:
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - not on POSIX: no lock
-            return
-        fd = os.open(self.folder / LOCK, os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            raise InputError(f"{self.option} {self.folder}: another sweep is writing this folder") from None
-        self._lock_fd = fd
+        if not held_by_this_run(self.folder):  # else the command writing the folder holds it for this sweep
+            self._lock_fd = lock_folder(self.folder, "sweep", self.option)
 
     def _open_results(self, keep: int) -> None:
         """Open the results file for appending, cut to its first ``keep`` bytes (whole lines)."""
@@ -246,14 +251,33 @@ class SweepStore:
         while view:  # a regular file takes it in one write; loop all the same
             view = view[os.write(self._fd, view):]
         os.fsync(self._fd)
+        self._appended += 1
+        if self._progress is not None:
+            self._progress.done += 1
 
-    def close(self) -> None:
-        """Close the results file and release the folder's lock."""
-        for name in ("_fd", "_lock_fd"):
-            fd = getattr(self, name)
-            if fd is not None:
-                os.close(fd)
-                setattr(self, name, None)
+    def close(self, discard: bool = False) -> None:
+        """Close the results file and release the folder's lock.
+
+        With ``discard`` (the sweep failed) and no unit stored since :meth:`open`, first
+        remove what :meth:`open` created: the results file, the manifest, the lock file and
+        the folder (if left empty).
+        """
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+        if discard and not self._appended:
+            for q in reversed(self._made):
+                try:
+                    if q == self.folder:
+                        q.rmdir()
+                    else:
+                        q.unlink()
+                except OSError:  # gone, or a folder holding other files: leave it
+                    pass
+            self._made = []
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
     def __enter__(self) -> "SweepStore":
         return self

@@ -106,13 +106,13 @@ def spawn_key(unit: Any, index: int, seed_key: str | Callable[[Any], Sequence[in
     if seed_key == "params":
         digest = hashlib.blake2b(unit_key(unit).encode(), digest_size=16).digest()
         return tuple(int.from_bytes(digest[i:i + 4], "little") for i in range(0, 16, 4))
-    raise ValueError(f"The 'seed_key' parameter must be 'params', 'index' or a callable. Got {seed_key!r} instead.")
+    raise ValueError(f"seed_key must be 'params', 'index' or a callable. Got {seed_key!r} instead.")
 
 
 def check_root_seed(seed: Any) -> int:
     """The root seed as an int >= 0 (a user's ``--seed``)."""
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError(f"The 'seed' parameter of run_sweep must be an int >= 0. Got {seed!r} instead.")
+        raise InputError(f"--seed must be an int >= 0. Got {seed!r} instead.")
     return int(seed)
 
 

@@ -33,12 +33,13 @@ import numpy as np
 import pandas as pd
 
 from ..core.errors import InputError
+from ..core.memory import check_memory
 from ..data.dataset import DEFAULT_DATA_DIR, Dataset, load_dataset
 from ..data.samples import samples_from_dataset
 from ..data.tables import read_obstacles
 from ..mdp.grid import FOG_SIM, N_ACTIONS, N_HEADINGS, Grid, GridSpec
 from .layouts import artificial_forest
-from .reward import RewardConfig, reward_map
+from .reward import RewardConfig, reward_map, reward_map_nbytes
 
 __all__ = ["FOG_EVAL", "EVAL_HEADING_STEP", "World", "DataSource", "make_world", "eval_headings",
            "action_frequencies", "empirical_occupancy", "parse_forest", "world_recipe", "world_and_table"]
@@ -66,9 +67,9 @@ def action_frequencies(actions, symmetric: bool = True) -> np.ndarray:
     """
     a = np.asarray(actions).ravel()
     if a.size == 0:
-        raise InputError("action_frequencies: no actions")
+        raise InputError("no samples to count the actions of (the weights of Eq. 11)")
     if a.min() < 0 or a.max() >= N_ACTIONS:
-        raise InputError(f"action_frequencies: actions must lie in 0..{N_ACTIONS - 1}")
+        raise InputError(f"the samples' actions must lie in 0..{N_ACTIONS - 1}")
     f = np.bincount(a.astype(np.int64), minlength=N_ACTIONS) / a.size
     return (f + f[::-1]) / 2.0 if symmetric else f
 
@@ -77,7 +78,7 @@ def empirical_occupancy(cell_x, cell_y, grid: Grid) -> np.ndarray:
     """Fraction of samples in each cell, flattened as ``cell_x * n_y + cell_y``."""
     c = np.asarray(cell_x, dtype=np.int64) * grid.n_y + np.asarray(cell_y, dtype=np.int64)
     if c.size == 0:
-        raise InputError("empirical_occupancy: no samples")
+        raise InputError("no samples to count the occupancy of the cells from")
     return np.bincount(c, minlength=grid.n_cells) / c.size
 
 
@@ -227,8 +228,17 @@ def _obstacles(obstacles) -> pd.DataFrame:
     return trees
 
 
+def _check_reward_memory(kind: str, g: Grid, max_memory) -> None:
+    """Refuse, before it is computed, a reward map (and so a world) that would not fit."""
+    hint = {"experimental": "choose a larger --cell-size or a smaller --extent",
+            "obstacles": "give an obstacle map over a smaller area"}.get(kind, "choose a smaller forest (paper:N or "
+                                                                               "code:K with a smaller N)")
+    check_memory(reward_map_nbytes(g), f"the reward map of the {kind} forest ({g.n_x:,} x {g.n_y:,} cells)", hint,
+                 max_memory)
+
+
 def make_world(forest="experimental", data=None, reward: RewardConfig = RewardConfig(),
-               grid: GridSpec | None = None) -> World:
+               grid: GridSpec | None = None, max_memory=None) -> World:
     """The world of ``forest``: its grid, trees, reward map, Eq. (11) weights and start.
 
     Parameters
@@ -244,30 +254,29 @@ def make_world(forest="experimental", data=None, reward: RewardConfig = RewardCo
     grid : GridSpec, optional
         The cell size and extent the data set's samples are made on (default the published
         0.23 m cells over the data); the grid of the experimental forest.
+    max_memory : int or str, optional
+        Limit on the reward map (``--max-memory``; default the memory available), checked
+        before it is computed and, for an artificial forest or an obstacle map, before the
+        data set is read.
 
     Raises
     ------
     InputError
         An unknown forest, bad obstacles, or a data set that cannot be read; the
-        experimental forest from a :class:`DataSource` alone.
+        experimental forest from a :class:`DataSource` alone; a grid whose reward map
+        would not fit in memory.
     """
     if isinstance(forest, str) and forest == "experimental":
         if isinstance(data, DataSource):
-            raise InputError("make_world: the experimental forest needs its data set (a folder or a Dataset), "
-                             "not a DataSource")
+            raise InputError("the experimental forest needs its data set (a data folder or a loaded one), not only "
+                             "the weights of Eq. (11)")
         ds = data if isinstance(data, Dataset) else load_dataset(DEFAULT_DATA_DIR if data is None else data, grid)
+        _check_reward_memory("experimental", ds.grid, max_memory)
         samples = samples_from_dataset(ds)
         source = DataSource.from_dataset(ds, samples)
         occupancy = empirical_occupancy(samples["cell_x"].to_numpy(), samples["cell_y"].to_numpy(), ds.grid)
         kind, g, trees = "experimental", ds.grid, ds.forest
     else:
-        if isinstance(data, DataSource):
-            source = data
-        elif isinstance(data, Dataset):
-            source = DataSource.from_dataset(data)
-        else:
-            source = DataSource.load(data, grid)
-        occupancy = None
         if isinstance(forest, tuple) or (isinstance(forest, str) and ":" in forest and not Path(forest).is_file()):
             layout, n = parse_forest(forest) if isinstance(forest, str) else forest
             af = artificial_forest(int(n), layout=layout)
@@ -275,6 +284,14 @@ def make_world(forest="experimental", data=None, reward: RewardConfig = RewardCo
         else:
             trees = _obstacles(forest)
             kind, g = "obstacles", Grid.from_points([trees["x"].to_numpy()], [trees["y"].to_numpy()])
+        _check_reward_memory(kind, g, max_memory)  # before the data set is read
+        if isinstance(data, DataSource):
+            source = data
+        elif isinstance(data, Dataset):
+            source = DataSource.from_dataset(data)
+        else:
+            source = DataSource.load(data, grid)
+        occupancy = None
     return World(kind, g, trees, reward_map(trees, g, reward), np.asarray(source.weights, dtype=np.float64),
                  occupancy, source, reward, GridSpec() if grid is None else grid)
 
@@ -282,7 +299,8 @@ def make_world(forest="experimental", data=None, reward: RewardConfig = RewardCo
 def world_recipe(world: World) -> dict:
     """How a worker rebuilds ``world`` and its 72-heading table (:func:`world_and_table`)."""
     if world.kind == "obstacles":
-        raise InputError("world_recipe: an obstacle map is not rebuilt elsewhere; run its units in this process")
+        raise InputError("an obstacle map is not rebuilt in other processes; run its units in this one "
+                         "(--backend threads)")
     grid, rc = world.spec, world.reward_config
     return {"builder": "mothfit.world.builder:world_and_table",
             "args": {"kind": world.kind, "source": world.source.to_dict(),

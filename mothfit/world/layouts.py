@@ -97,9 +97,9 @@ def artificial_forest(
     ArtificialForest
     """
     if not (isinstance(n, (int, np.integer)) and n >= 1):
-        raise InputError(f"The 'n' parameter of artificial_forest must be an int >= 1. Got {n!r} instead.")
+        raise InputError(f"an artificial forest's n (paper:N, code:K, --n) must be an int >= 1. Got {n!r} instead.")
     if not (radius > 0 and np.isfinite(radius)):
-        raise InputError(f"The 'radius' parameter of artificial_forest must be a float > 0. Got {radius!r} instead.")
+        raise InputError(f"an artificial forest's tree radius must be a float > 0. Got {radius!r} instead.")
     if layout == "paper":
         w, h = 4.0 * n, 3.0 * n
         grid = Grid.from_extent(0.0, w, 0.0, h, CELL_SIDE)
@@ -110,7 +110,7 @@ def artificial_forest(
         grid = Grid(0.0, w, 0.0, h, 3 * n, 4 * n)
         tx, ty = float(grid.centre_x(0)), float(grid.centre_y(0))
     else:
-        raise InputError(f"The 'layout' parameter of artificial_forest must be 'paper' or 'code'. Got {layout!r} instead.")
+        raise InputError(f"--layout must be 'paper' or 'code'. Got {layout!r} instead.")
     forest = tile_trees(pd.DataFrame({"x": [tx], "y": [ty], "r": [float(radius)]}), w, h, reach)
     return ArtificialForest(int(n), layout, grid, forest, (tx, ty, float(radius)))
 

@@ -54,6 +54,7 @@ __all__ = [
     "RewardPolynomial",
     "reward_polynomial",
     "reward_map",
+    "reward_map_nbytes",
 ]
 
 #: P, the peak value of f at s = (alpha + gamma) / 2 (Eq. 10).
@@ -103,17 +104,13 @@ class RewardConfig:
         for name in ("alpha", "beta", "peak"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise InputError(f"The '{name}' parameter of RewardConfig must be a float > 0. Got {v!r} instead.")
+                what = f"--{name}" if name != "peak" else "the reward's peak"
+                raise InputError(f"{what} must be a float > 0. Got {v!r} instead.")
         if self.f_zero not in F_ZERO:
-            raise InputError(
-                f"The 'f_zero' parameter of RewardConfig must be one of {sorted(F_ZERO)}. "
-                f"Got {self.f_zero!r} instead."
-            )
+            raise InputError(f"--f-zero must be one of {sorted(F_ZERO)}. Got {self.f_zero!r} instead.")
         if not self.gamma > self.alpha:
-            raise InputError(
-                f"RewardConfig: gamma = beta / sin(pi/72) = {self.gamma:.4g} must exceed "
-                f"alpha = {self.alpha}"
-            )
+            raise InputError(f"--alpha {self.alpha:g} must be below gamma = --beta / sin(pi/72) = {self.gamma:.4g} "
+                             f"(--beta {self.beta:g})")
 
     @property
     def gamma(self) -> float:
@@ -217,13 +214,13 @@ def _tree_arrays(forest) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ty = np.asarray(forest["y"], dtype=float).ravel()
         tr = np.asarray(forest["r"], dtype=float).ravel()
     except (KeyError, IndexError, TypeError, ValueError) as exc:
-        raise InputError(f"reward_map: forest must have columns x, y, r ({exc})") from exc
+        raise InputError(f"the trees must have columns x, y, r ({exc})") from exc
     if not (tx.size == ty.size == tr.size):
-        raise InputError("reward_map: forest x, y, r differ in length")
+        raise InputError("the trees' columns x, y, r differ in length")
     if not (np.isfinite(tx).all() and np.isfinite(ty).all() and np.isfinite(tr).all()):
-        raise InputError("reward_map: forest holds non-finite values")
+        raise InputError("the trees' x, y, r hold NaN or inf")
     if (tr <= 0).any():
-        raise InputError(f"reward_map: tree radii must be > 0 (found {tr.min()})")
+        raise InputError(f"the trees' radii r must be > 0. Got {tr.min()}")
     return tx, ty, tr
 
 
@@ -234,6 +231,12 @@ def _window(lo: float, w: float, c: float, reach: float, n: int, periodic: bool)
     if not periodic:
         i0, i1 = max(i0, 0), min(i1, n - 1)
     return np.arange(i0, i1 + 1)
+
+
+def reward_map_nbytes(grid: Grid) -> int:
+    """Bytes :func:`reward_map` holds at its peak: four float64 maps of the grid (the sum, the
+    nearest tree inside, its absolute value, the result) and a boolean mask."""
+    return int(grid.n_x) * int(grid.n_y) * (4 * 8 + 1)
 
 
 def reward_map(forest, grid: Grid, config: RewardConfig = RewardConfig(),

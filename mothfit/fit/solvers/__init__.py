@@ -28,7 +28,7 @@ def make_solver(name: str = "fast", **kwargs) -> Solver:
     if isinstance(name, Solver):
         return name
     if name not in SOLVERS:
-        raise InputError(f"The 'solver' parameter must be one of {sorted(SOLVERS)}. Got {name!r} instead.")
+        raise InputError(f"--solver must be one of {sorted(SOLVERS)}. Got {name!r} instead.")
     return SOLVERS[name](**kwargs)
 
 

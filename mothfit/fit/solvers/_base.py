@@ -83,9 +83,9 @@ class Solver:
 
     def __init__(self, tol: float = 1e-10, max_iter: int = 100, verbose: bool = False):
         if not (isinstance(tol, (int, float)) and np.isfinite(tol) and tol > 0):
-            raise InputError(f"The 'tol' parameter of {type(self).__name__} must be a float > 0. Got {tol!r} instead.")
+            raise InputError(f"the {self.name} solver's tol must be a float > 0. Got {tol!r} instead.")
         if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 1):
-            raise InputError(f"The 'max_iter' parameter of {type(self).__name__} must be an int >= 1. Got {max_iter!r} instead.")
+            raise InputError(f"the {self.name} solver's max_iter must be an int >= 1. Got {max_iter!r} instead.")
         self.tol = float(tol)
         self.max_iter = int(max_iter)
         self.verbose = verbose
@@ -105,7 +105,7 @@ class Solver:
         theta0 = np.array(theta0, dtype=np.float64)
         if theta0.shape != (p,) or not np.all(np.isfinite(theta0)):
             raise InputError(
-                f"The 'theta0' parameter of {self.name} solve must be {p} finite floats. "
+                f"the {self.name} solver's start theta0 must be {p} finite floats. "
                 f"Got shape {theta0.shape} instead."
             )
         return theta0
