@@ -25,6 +25,7 @@ from mothfit.cli import refine as refine_cli
 from mothfit.cli import synthetic as synthetic_cli
 from mothfit.cli._options import root_seed
 from mothfit.core.errors import InputError
+from mothfit.data import cache
 from mothfit.data.dataset import DEFAULT_DATA_DIR, load_dataset, load_raw
 from mothfit.data.tables import read_trajectories, write_tables
 from mothfit.evaluate.simulation import parse_budget
@@ -40,6 +41,8 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 @pytest.fixture(autouse=True)
 def _private_cache(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("MOTHFIT_CACHE", str(tmp_path_factory.getbasetemp() / "cache-bad-input"))
+    yield
+    cache.set_enabled(True)  # --no-cache switches the cache off for the process: not for the next test
 
 
 def refused(run, argv, capsys, *needles) -> str:

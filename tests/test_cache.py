@@ -22,6 +22,7 @@ from mothfit.data.dataset import DEFAULT_DATA_DIR, _loaded, load_dataset, load_r
 def cache_dir(tmp_path, monkeypatch):
     d = tmp_path / "cache"
     monkeypatch.setenv("MOTHFIT_CACHE", str(d))
+    cache.set_enabled(True)  # whatever an earlier command run in this process chose (--no-cache)
     _loaded.cache_clear()  # the in-process memo would hide the on-disk cache
     yield d
     cache.set_enabled(True)

@@ -186,9 +186,15 @@ def test_workers_leave_ctrl_c_to_the_client(backend):
     if backend == "dask":
         pytest.importorskip("distributed")
     kw = {"scheduler": "local:2"} if backend == "dask" else {"n_jobs": 2}  # one worker: joblib runs them here
-    table = run_sweep(_sigint, [{"i": 0}, {"i": 1}], seed=0, backend=backend, progress=False, **kw)
-    assert table["ignored"].tolist() == [backend != "serial"] * 2
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # a session started in the background inherits SIGINT ignored: give this process Python's
+    # own handler first, as a terminal's session has it, so the check sees what the sweep does
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        table = run_sweep(_sigint, [{"i": 0}, {"i": 1}], seed=0, backend=backend, progress=False, **kw)
+        assert table["ignored"].tolist() == [backend != "serial"] * 2
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, inherited)
 
 
 def test_a_sweep_failing_before_its_first_unit_leaves_no_store(tmp_path):
@@ -223,6 +229,13 @@ def test_an_early_failure_leaves_no_empty_out_folder(tmp_path, capsys):
 LONG = ["--runs", "200", "--steps", "100000", "--top", "1", "--n-jobs", "1"]
 
 
+def _sigint_as_at_a_terminal() -> None:
+    """In the child before it starts Python: SIGINT's default action, so that Python installs its
+    KeyboardInterrupt handler even when this session was started with SIGINT ignored (a
+    background job of a shell, as CI may start it)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.fixture(scope="module")
 def running(theta_file, tmp_path_factory):
     """``python -m mothfit.refine`` at work in a fresh process (its folder, its stderr file)."""
@@ -231,7 +244,7 @@ def running(theta_file, tmp_path_factory):
     args = ["--theta", str(theta_file[0]), *LONG, "--out", str(out)]
     with open(err, "w") as fh:
         proc = subprocess.Popen([sys.executable, "-m", "mothfit.refine", *args], stdout=subprocess.PIPE,
-                                stderr=fh, text=True, cwd=tmp)
+                                stderr=fh, text=True, cwd=tmp, preexec_fn=_sigint_as_at_a_terminal)
     yield proc, out, err, args
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
