@@ -8,10 +8,11 @@ exact zero, whose subgradient condition holds, is reported as 0 and its raw valu
 """
 
 import json
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 import pytest
+from design_stub import GeneratorDesign, GeneratorStandardization
 
 import mothfit.cli.path as mpath
 import mothfit.fit.estimation as estimate_module
@@ -22,32 +23,12 @@ from mothfit.fit.path import fit_lambda
 from mothfit.fit.solvers import BFGS, Clarabel
 from mothfit.fit.synthetic import make_logit_problem
 from mothfit.fit.theta import load_theta
-from mothfit.mdp.grid import Grid
 
 THETA = np.array([0.0, -0.1, 0.12, 0.76, -1.13, 0.75])
 NAMES = ("OSD", "OSD(0)", "OSD(0.5)", "OF", "History", "Energy")
 #: At this lambda the fast solver puts OSD (coordinate 0) at an exact zero and Clarabel ~1e-11.
 LAM = 0.063
 ARGS = ["--lambdas", str(LAM), "--n-jobs", "1"]
-
-
-@dataclass(frozen=True)
-class _Std:
-    def to_dict(self):
-        return {"rule": "generator: none"}
-
-
-@dataclass(frozen=True)
-class _Design:
-    F: np.ndarray
-    y: np.ndarray
-    names: tuple
-    moth: np.ndarray
-    trial: np.ndarray
-    standardization: object
-    fingerprint: str
-    data_dir: str
-    grid: object = Grid(0.0, 2.3, 0.0, 2.3, 10, 10)
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +39,7 @@ def problem():
 @pytest.fixture
 def fake_design(monkeypatch, problem):
     p = problem
-    d = _Design(p.F, p.y, NAMES, p.moth, p.trial, _Std(), "gen", "<generator>")
+    d = GeneratorDesign(p.F, p.y, NAMES, p.moth, p.trial, GeneratorStandardization(), "gen", "<generator>")
     monkeypatch.setattr(estimate_module, "load_design", lambda data, features, grid=None: d)
     return d
 

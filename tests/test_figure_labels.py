@@ -14,12 +14,12 @@ from __future__ import annotations
 import json
 import shutil
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from design_stub import GeneratorDesign
 
 import mothfit.fit.estimation as estimate_module
 from mothfit.cli.evaluate import main as evaluate_main
@@ -88,25 +88,6 @@ def test_stationary_png_of_a_small_forest(tmp_path, monkeypatch):
     assert (out / "stationary.png").stat().st_size > 0
 
 
-@dataclass(frozen=True)
-class _Std:
-    def to_dict(self):
-        return {"rule": "generator: none"}
-
-
-@dataclass(frozen=True)
-class _Design:
-    F: np.ndarray
-    y: np.ndarray
-    names: tuple
-    moth: np.ndarray
-    trial: np.ndarray
-    standardization: object = _Std()
-    fingerprint: str = "gen"
-    data_dir: str = "<generator>"
-    grid: object = Grid(0.0, 2.3, 0.0, 2.3, 10, 10)
-
-
 def _texts(ax) -> str:
     return " ".join([ax.get_title(), *(t.get_text() for t in ax.get_legend().get_texts())])
 
@@ -115,7 +96,7 @@ def _texts(ax) -> str:
                                          ("kfold:2", "on all 500 samples")])
 def test_fig4_says_which_samples_the_path_and_the_reported_theta_were_fitted_on(monkeypatch, cv, path_on):
     p = make_logit_problem(500, np.array(MOTH), seed=2, groups=10)
-    d = _Design(p.F, p.y, ("OSD", "OSD(0)", "OSD(0.5)", "OF", "History", "Energy"), p.moth, p.trial)
+    d = GeneratorDesign(p.F, p.y, ("OSD", "OSD(0)", "OSD(0.5)", "OF", "History", "Energy"), p.moth, p.trial)
     monkeypatch.setattr(estimate_module, "load_design", lambda data, features, grid=None: d)
     fit = estimate(EstimateConfig(lambdas=np.array([0.1, 0.01]), cv=cv, n_jobs=1, backend="threads", check="none"))
     fig3, fig4 = fit.figures()

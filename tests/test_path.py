@@ -1,11 +1,12 @@
 """The path, cross-validation, audit and the CLI (on the generator; real data when present)."""
 
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
 import pytest
+from design_stub import GeneratorDesign, GeneratorStandardization
 
 import mothfit.cli.path as mpath
 import mothfit.fit.estimation as estimate_module
@@ -26,7 +27,6 @@ from mothfit.fit.penalty import L1
 from mothfit.fit.solvers import BFGS, ProxNewton
 from mothfit.fit.synthetic import make_logit_problem
 from mothfit.fit.theta import load_theta
-from mothfit.mdp.grid import Grid
 
 THETA = np.array([0.0, -0.1, 0.12, 0.76, -1.13, 0.75])
 SHORT_GRID = np.logspace(-4, 0, 8)
@@ -125,30 +125,11 @@ def test_standard_errors_and_bootstrap(pr):
     np.testing.assert_allclose(b.thetas, b2.thetas)  # same seeds whatever the split
 
 
-@dataclass(frozen=True)
-class _Std:
-    def to_dict(self):
-        return {"rule": "generator: none"}
-
-
-@dataclass(frozen=True)
-class _Design:
-    F: np.ndarray
-    y: np.ndarray
-    names: tuple
-    moth: np.ndarray
-    trial: np.ndarray
-    standardization: object
-    fingerprint: str
-    data_dir: str
-    grid: object = Grid(0.0, 2.3, 0.0, 2.3, 10, 10)
-
-
 @pytest.fixture
 def fake_design(monkeypatch):
     p = make_logit_problem(500, THETA, seed=2, groups=10)
-    d = _Design(p.F, p.y, ("OSD", "OSD(0)", "OSD(0.5)", "OF", "History", "Energy"), p.moth, p.trial,
-                _Std(), "gen", "<generator>")
+    d = GeneratorDesign(p.F, p.y, ("OSD", "OSD(0)", "OSD(0.5)", "OF", "History", "Energy"), p.moth, p.trial,
+                GeneratorStandardization(), "gen", "<generator>")
     monkeypatch.setattr(estimate_module, "load_design", lambda data, features, grid=None: d)
     return d
 
